@@ -1,0 +1,1 @@
+"""The ``haoi`` command line."""

@@ -1,0 +1,51 @@
+"""The ``haoi`` entry point: assembles the subcommands that each package contributes.
+
+Packages contribute subcommands through the ``haoi.commands`` entry-point group (see
+``pyproject.toml``): each entry is a function ``register(subparsers)`` that adds its parsers and
+sets ``func`` on each to a callable ``func(args) -> int``. This is the one place where
+``haoi_envs``, ``policies`` and ``robots`` meet, and it imports none of them directly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from importlib.metadata import entry_points
+
+from haoi_envs.errors import HaoiError
+
+GROUP = "haoi.commands"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser with every installed package's subcommands."""
+    parser = argparse.ArgumentParser(
+        prog="haoi", description="Language-guided hand manipulation of articulated objects."
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for ep in sorted(entry_points(group=GROUP), key=lambda e: e.name):
+        try:
+            register = ep.load()
+        except ImportError as e:  # a package of the distribution that is not importable
+            print(f"haoi: skipping subcommand {ep.name!r}: {e}", file=sys.stderr)
+            continue
+        register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Runs the ``haoi`` command; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except HaoiError as e:
+        print(f"haoi {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,429 @@
+"""The hand-agnostic articulated-object manipulation environment."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+
+from haoi_envs.constants import CATEGORIES
+from haoi_envs.envs.embodiment import Embodiment
+from haoi_envs.envs.manipulation_scene import ManipulationScene
+from haoi_envs.envs.manipulation_task import ManipulationTask
+from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError, check_choice
+
+OBS_MODES = ("state", "state+points")
+RENDER_MODES = ("rgb_array", "human")
+WARNINGS_DIVERGED = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+)
+MAX_WRIST_STEP = 0.01
+"""Wrist translation per step at full action, metres."""
+MAX_WRIST_ROT_STEP = 0.05
+"""Wrist rotation per step at full action (Euler-angle increment), radians."""
+APPROACH_STANDOFF = 0.06
+"""Distance of the palm from the grasp region at reset, metres."""
+
+
+class ManipulationEnv(gym.Env, EzPickle):
+    """Open or close an articulated object with a hand (base class; see the hand's subclass).
+
+    The object's canonical frame is the world frame (its base is fixed at the origin, on the
+    floor, z up). ``nh`` is the number of hand joints (6 wrist + fingers), ``J`` the number of
+    object joints, ``nf`` the number of finger actuators.
+
+    ## Action space
+    ``Box(-1, 1, (6 + nf,), float32)``:
+
+    | index | meaning | mapping |
+    |---|---|---|
+    | 0-2 | wrist translation delta x, y, z | ``a * 0.01`` m per step, added to the wrist target |
+    | 3-5 | wrist rotation delta (Euler x, y, z) | ``a * 0.05`` rad per step, added to the target |
+    | 6.. | finger actuator targets | ``a = -1..1`` maps linearly onto each actuator's range |
+
+    ## Observation space
+    ``obs_mode="state"``: ``Box(-inf, inf, (D,), float64)`` with, in order:
+
+    | slice | size | meaning | unit |
+    |---|---|---|---|
+    | hand qpos | nh | wrist slides, wrist hinges, finger joints | m, rad |
+    | hand qvel | nh | their velocities | m/s, rad/s |
+    | wrist position | 3 | hand root position | m |
+    | wrist quaternion | 4 | hand root orientation, w x y z | - |
+    | keypoints | 63 | the 21 MANO-21 keypoints, flattened (21, 3) | m |
+    | object q | J | object joint values | rad or m |
+    | object qdot | J | object joint velocities | rad/s or m/s |
+    | goal | J | goal joint values | rad or m |
+    | goal - q | J | remaining joint motion | rad or m |
+    | region position | 3 | target grasp region centre in the palm frame | m |
+    | region quaternion | 4 | target grasp region orientation in the palm frame | - |
+
+    ``obs_mode="state+points"``: ``Dict(state=<the above>, points=Box((N, 3)), point_labels=
+    Box((N, 2)))``, the object's surface points at the current joint state (m, object frame) and
+    per point ``[on the moved part, graspable]`` in {0, 1}.
+
+    ## Rewards
+    ``reward = 0.5 reach + 0.5 contact + 2 joint + 5 success + ctrl`` with the parts in ``info``:
+    ``reward_reach = 1 - tanh(10 d)`` (d: palm-and-fingertip centroid to the grasp region, m),
+    ``reward_contact`` = min(contacts with the moved part, 3) / 3, ``reward_joint`` = progress of
+    the moved joint from start to goal in [-1, 1], ``reward_success`` in {0, 1},
+    ``reward_ctrl = -0.01 |a|^2``.
+
+    ## Info
+    ``success``, ``instruction`` (a sentence that states the task), ``joint_error`` (rad or m),
+    ``num_contacts``, ``diverged`` (a MuJoCo warning or non-finite state ended the episode, which is
+    then truncated and the last finite observation returned), and the reward parts.
+
+    Args:
+        category: object category (``haoi_envs.constants.CATEGORIES``).
+        instance: instance index, or ``None`` for a new random instance at each reset.
+        variant: object variant (cabinet: door/drawer; dishwasher: door/rack).
+        task: ``"open"`` or ``"close"``.
+        target: goal value of the moved joint, rad or m (``None``: the task's default).
+        joint: index of the joint to move (eyeglasses have two).
+        obs_mode: ``"state"`` or ``"state+points"``.
+        num_points: points in the point cloud observation.
+        frame_skip: physics steps (2 ms each) per environment step.
+        render_mode: ``"rgb_array"``, ``"human"`` (needs a display) or ``None``.
+        width: rendered image width, pixels.
+        height: rendered image height, pixels.
+        terminate_on_success: end the episode when the task succeeds.
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}
+
+    def __init__(
+        self,
+        embodiment: Embodiment,
+        category: str = "laptop",
+        instance: int | None = 0,
+        variant: str | None = None,
+        task: str = "open",
+        target: float | None = None,
+        joint: int = 0,
+        obs_mode: str = "state",
+        num_points: int = 512,
+        frame_skip: int = 10,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+        terminate_on_success: bool = False,
+    ):
+        from haoi_envs.objects import INSTANCES_PER_CATEGORY, variants
+
+        EzPickle.__init__(
+            self, category=category, instance=instance, variant=variant, task=task,
+            target=target, joint=joint, obs_mode=obs_mode, num_points=num_points,
+            frame_skip=frame_skip, render_mode=render_mode, width=width, height=height,
+            terminate_on_success=terminate_on_success,
+        )  # fmt: skip
+        check_choice("category", category, CATEGORIES)
+        if instance is not None:
+            check_choice("instance", instance, list(range(INSTANCES_PER_CATEGORY)))
+        if variant is not None:
+            check_choice(f"variant of {category}", variant, variants(category))
+        check_choice("task", task, ("open", "close"))
+        check_choice("obs_mode", obs_mode, OBS_MODES)
+        if render_mode is not None:
+            check_choice("render_mode", render_mode, RENDER_MODES)
+        if not isinstance(frame_skip, int | np.integer) or frame_skip < 1:
+            raise InvalidArgumentError(f"frame_skip must be a positive integer, got {frame_skip!r}")
+        if obs_mode == "state+points" and num_points < 1:
+            raise InvalidArgumentError(f"num_points must be positive, got {num_points}")
+        self.embodiment = embodiment
+        self.category, self.instance, self.variant = category, instance, variant
+        self.task_kind, self.target, self.joint = task, target, joint
+        self.obs_mode, self.num_points, self.frame_skip = obs_mode, int(num_points), int(frame_skip)
+        self.render_mode, self.width, self.height = render_mode, width, height
+        self.terminate_on_success = terminate_on_success
+        self._renderer = None
+        self._viewer = None
+        self._load(self._make_object(instance, None))
+        nu = len(self.scene.actuator_ids)
+        self.action_space = spaces.Box(-1.0, 1.0, (nu,), np.float32)
+        state = spaces.Box(-np.inf, np.inf, (self._obs_size,), np.float64)
+        if obs_mode == "state":
+            self.observation_space = state
+        else:
+            self.observation_space = spaces.Dict(
+                {
+                    "state": state,
+                    "points": spaces.Box(-np.inf, np.inf, (self.num_points, 3), np.float32),
+                    "point_labels": spaces.Box(0.0, 1.0, (self.num_points, 2), np.float32),
+                }
+            )
+
+    # ------------------------------------------------------------------ construction
+    def _make_object(self, instance: int | None, rng: np.random.Generator | None):
+        from haoi_envs.objects import make_object
+
+        if instance is not None:
+            return make_object(self.category, instance, variant=self.variant)
+        seed = int((rng or np.random.default_rng(0)).integers(2**31))
+        variant = self.variant
+        if variant is None:
+            from haoi_envs.objects import variants
+
+            variant = variants(self.category)[0]
+        return make_object(self.category, instance=None, variant=variant, seed=seed)
+
+    def _load(self, obj) -> None:
+        old = getattr(self, "scene", None)
+        if old is not None and old.obj is obj:
+            return
+        self.obj = obj
+        self.scene = ManipulationScene(obj, self.embodiment)
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        self.task = ManipulationTask.make(obj, self.task_kind, self.target, self.joint)
+        moved = obj.joints[self.joint].part
+        regions = [k for k, r in enumerate(obj.grasp_regions) if r.part == moved]
+        self._regions = regions or list(range(len(obj.grasp_regions)))
+        self._region = self._regions[0]
+        self._moved_part = [p.name for p in obj.parts].index(moved)
+        nh, J = self.scene.num_hand_joints, obj.num_joints
+        self._obs_size = 2 * nh + 7 + 63 + 4 * J + 7
+        self._obs = np.zeros(self._obs_size)
+        self._wrist_target = np.zeros(6)
+        self._ctrl = np.zeros(self.model.nu)
+        lo, hi = self.scene.ctrl_range[6:, 0], self.scene.ctrl_range[6:, 1]
+        self._finger_mid, self._finger_half = (lo + hi) / 2, (hi - lo) / 2
+        self._wrist_lo, self._wrist_hi = self.scene.ctrl_range[:6, 0], self.scene.ctrl_range[:6, 1]
+        self._act_wrist = self.scene.actuator_ids[:6]
+        self._act_finger = self.scene.actuator_ids[6:]
+        self._warn0 = 0
+        if self.obs_mode == "state+points":
+            self._init_points()
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def _init_points(self) -> None:
+        pc = self.obj.sample_point_cloud(self.num_points, q=None, seed=0)
+        poses0 = self.obj.part_poses(np.zeros(self.obj.num_joints))  # (P, 4, 4)
+        pid = pc.part_id
+        inv = np.linalg.inv(poses0)[pid]  # (N, 4, 4)
+        self._pc_local = np.einsum("nij,nj->ni", inv[:, :3, :3], pc.points) + inv[:, :3, 3]
+        self._pc_part = pid
+        self._pc_labels = np.stack(
+            [(pid == self._moved_part).astype(np.float32), pc.graspable.astype(np.float32)], 1
+        )
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if self.instance is None:
+            self._load(self._make_object(None, self.np_random))
+        m, d, s = self.model, self.data, self.scene
+        mujoco.mj_resetData(m, d)
+        s.set_object_q(d, self.task.start)
+        self._region = int(self._regions[self.np_random.integers(len(self._regions))])
+        d.qpos[s.wrist_qpos_adr] = self._reset_wrist(d)
+        mujoco.mj_forward(m, d)
+        self._wrist_target = d.qpos[s.wrist_qpos_adr].copy()
+        self._ctrl[:] = 0.0
+        self._ctrl[self._act_wrist] = self._wrist_target
+        # Finger targets start where the fingers are (actuator length = joint or tendon value).
+        lengths = d.actuator_length[self._act_finger] / m.actuator_gear[self._act_finger, 0]
+        self._ctrl[self._act_finger] = np.clip(lengths, *s.ctrl_range[6:].T)
+        d.ctrl[:] = self._ctrl
+        self._warn0 = self._warnings(d)
+        return self._observation(), self._info(0, 0.0, {}, False)
+
+    def _reset_wrist(self, d: mujoco.MjData) -> np.ndarray:
+        """Places the palm a few centimetres out from the target grasp region, facing it."""
+        mujoco.mj_kinematics(self.model, d)
+        sid = self.scene.region_site_ids[self._region]
+        centre = d.site_xpos[sid].copy()
+        approach = d.site_xmat[sid].reshape(3, 3)[:, 2].copy()
+        jitter = self.np_random.normal(0.0, 0.01, 3)
+        z = approach  # palm normal points out of the palm, toward the region: -approach
+        x = np.cross(z, [0.0, 0.0, 1.0])
+        if np.linalg.norm(x) < 1e-3:
+            x = np.cross(z, [0.0, 1.0, 0.0])
+        x /= np.linalg.norm(x)
+        palm_z = -z
+        palm_x = x
+        palm_y = np.cross(palm_z, palm_x)
+        R = np.stack([palm_x, palm_y, palm_z], axis=1)
+        pos = centre + approach * APPROACH_STANDOFF + jitter
+        q = self.scene.wrist_qpos_for_palm(pos, R)
+        return np.clip(q, self._wrist_lo, self._wrist_hi)
+
+    def step(self, action):
+        a = self._apply_action(action)
+        m, d = self.model, self.data
+        good_qpos, good_qvel = d.qpos.copy(), d.qvel.copy()
+        mujoco.mj_step(m, d, nstep=self.frame_skip)
+        diverged = self._warnings(d) != self._warn0 or not np.isfinite(d.qpos).all()
+        if diverged:
+            d.qpos[:], d.qvel[:] = good_qpos, good_qvel
+            d.qacc_warmstart[:] = 0.0
+            mujoco.mj_forward(m, d)
+            self._warn0 = self._warnings(d)
+        obs = self._observation()
+        reward, success, info = self._evaluate(a, diverged)
+        terminated = success and self.terminate_on_success
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, diverged, info
+
+    def _apply_action(self, action) -> np.ndarray:
+        """Validates an action and writes the actuator targets it maps to into ``data.ctrl``.
+
+        Returns:
+            The action, clipped to [-1, 1], float64.
+
+        Raises:
+            InvalidArgumentError: wrong shape, or NaN/infinite entries (never fed to physics).
+        """
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise InvalidArgumentError(
+                f"action has shape {a.shape}, expected {self.action_space.shape}"
+            )
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a)).tolist()
+            raise InvalidArgumentError(
+                f"action contains NaN or infinite values at indices {bad}; they are never fed "
+                "to the physics"
+            )
+        a = np.clip(a, -1.0, 1.0)
+        wt = self._wrist_target
+        wt[:3] += a[:3] * MAX_WRIST_STEP
+        wt[3:] += a[3:6] * MAX_WRIST_ROT_STEP
+        np.clip(wt, self._wrist_lo, self._wrist_hi, out=wt)
+        ctrl = self._ctrl
+        ctrl[self._act_wrist] = wt
+        ctrl[self._act_finger] = self._finger_mid + a[6:] * self._finger_half
+        self.data.ctrl[:] = ctrl
+        return a
+
+    def _evaluate(self, a: np.ndarray, diverged: bool) -> tuple[float, bool, dict[str, Any]]:
+        """Reward, success and info of the current state after action ``a``."""
+        d, s = self.data, self.scene
+        q = d.qpos[s.obj_qpos_adr]
+        j = self.joint
+        err = abs(q[j] - self.task.goal[j])
+        success = bool(err <= self.task.tolerance)
+        span = self.task.goal[j] - self.task.start[j]
+        parts_hit, _ = s.contacts(d)
+        ncon = int(np.count_nonzero(parts_hit == self._moved_part))
+        cen = (d.site_xpos[s.tip_site_ids].sum(0) + d.site_xpos[s.palm_site_id]) / 6.0
+        dist = float(np.linalg.norm(cen - d.site_xpos[s.region_site_ids[self._region]]))
+        rew = {
+            "reward_reach": 1.0 - math.tanh(10.0 * dist),
+            "reward_contact": min(ncon, 3) / 3.0,
+            "reward_joint": float(np.clip((q[j] - self.task.start[j]) / span, -1.0, 1.0)),
+            "reward_success": float(success),
+            "reward_ctrl": -0.01 * float(a @ a),
+        }
+        reward = (
+            0.5 * rew["reward_reach"] + 0.5 * rew["reward_contact"] + 2.0 * rew["reward_joint"]
+            + 5.0 * rew["reward_success"] + rew["reward_ctrl"]
+        )  # fmt: skip
+        return reward, success, self._info(ncon, err, rew, diverged, success)
+
+    def _info(self, ncon, err, rew, diverged, success=False) -> dict[str, Any]:
+        info = {
+            "success": success,
+            "instruction": self.task.instruction,
+            "joint_error": float(err),
+            "num_contacts": ncon,
+            "diverged": diverged,
+        }
+        info.update(rew)
+        return info
+
+    @staticmethod
+    def _warnings(d: mujoco.MjData) -> int:
+        w = d.warning
+        return sum(int(w[k].number) for k in WARNINGS_DIVERGED)
+
+    def _observation(self):
+        d, s, o = self.data, self.scene, self._obs
+        nh, J = s.num_hand_joints, len(s.obj_qpos_adr)
+        i = 0
+        o[i : i + nh] = d.qpos[s.hand_qpos_adr]
+        i += nh
+        o[i : i + nh] = d.qvel[s.hand_dof_adr]
+        i += nh
+        o[i : i + 3] = d.xpos[s.root_body_id]
+        o[i + 3 : i + 7] = d.xquat[s.root_body_id]
+        i += 7
+        o[i : i + 63] = d.site_xpos[s.kp_site_ids].ravel()
+        i += 63
+        q = d.qpos[s.obj_qpos_adr]
+        o[i : i + J] = q
+        o[i + J : i + 2 * J] = d.qvel[s.obj_dof_adr]
+        o[i + 2 * J : i + 3 * J] = self.task.goal
+        o[i + 3 * J : i + 4 * J] = self.task.goal - q
+        i += 4 * J
+        sid = s.region_site_ids[self._region]
+        Rp = d.site_xmat[s.palm_site_id].reshape(3, 3)
+        o[i : i + 3] = Rp.T @ (d.site_xpos[sid] - d.site_xpos[s.palm_site_id])
+        rel = Rp.T @ d.site_xmat[sid].reshape(3, 3)
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, rel.ravel())
+        o[i + 3 : i + 7] = quat
+        if not np.isfinite(o).all():
+            np.nan_to_num(o, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+        state = o.copy()
+        if self.obs_mode == "state":
+            return state
+        return {"state": state, "points": self.point_cloud(), "point_labels": self._pc_labels}
+
+    def point_cloud(self) -> np.ndarray:
+        """(N, 3) float32 object surface points at the current joint state, object frame, m."""
+        d, s = self.data, self.scene
+        bid = s.part_body_ids[self._pc_part]
+        R = d.xmat[bid].reshape(-1, 3, 3)
+        pts = np.einsum("nij,nj->ni", R, self._pc_local) + d.xpos[bid]
+        return pts.astype(np.float32)
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self.render_mode == "human":
+            return self._render_human()
+        from haoi_envs.render import SceneRenderer, look_at_camera
+
+        if self._renderer is None:
+            self._renderer = SceneRenderer(self.model, self.width, self.height)
+            b = self.obj.bounds(self.data.qpos[self.scene.obj_qpos_adr])
+            hand = self.data.site_xpos[self.scene.kp_site_ids]
+            lo = np.minimum(b[0], hand.min(0))
+            hi = np.maximum(b[1], hand.max(0))
+            self._camera = look_at_camera(np.stack([lo, hi]), zoom=1.3)
+        return self._renderer.render(self.data, self._camera)
+
+    def _render_human(self):
+        import os
+
+        if self._viewer is None:
+            if not os.environ.get("DISPLAY") and os.name != "nt":
+                raise InvalidChoiceError(
+                    "render_mode without a display", "human", ["rgb_array", None]
+                )
+            import mujoco.viewer
+
+            self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
+        self._viewer.sync()
+        return None
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None

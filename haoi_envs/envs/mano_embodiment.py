@@ -1,0 +1,38 @@
+"""The MANO-like hand as an :class:`~haoi_envs.envs.embodiment.Embodiment`."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from haoi_envs.envs.embodiment import Embodiment, HandNames
+from haoi_envs.mjcf import MjcfFragment, compose_scene
+
+
+class ManoEmbodiment(Embodiment):
+    """The open MANO-like hand with a 6-DoF actuated wrist.
+
+    Args:
+        shape: (10,) shape parameters of the hand (``None``: the adult mean hand).
+        prefix: name prefix of the hand's elements.
+    """
+
+    name = "MANO"
+
+    def __init__(self, shape: np.ndarray | None = None, prefix: str = "hand/"):
+        self.shape = None if shape is None else np.asarray(shape, dtype=np.float64)
+        self.prefix = prefix
+
+    def build(self, object_fragment: MjcfFragment) -> tuple[mujoco.MjModel, HandNames]:
+        from haoi_envs.hand import build_hand_fragment
+
+        hand = build_hand_fragment(shape=self.shape, prefix=self.prefix)
+        model = mujoco.MjModel.from_xml_string(compose_scene([object_fragment, hand.fragment]))
+        names = HandNames(
+            wrist_joint_names=tuple(hand.wrist_joint_names),
+            finger_joint_names=tuple(hand.finger_joint_names),
+            actuator_names=tuple(hand.actuator_names),
+            keypoint_site_names=tuple(hand.site_names),
+            palm_site=hand.palm_site,
+        )
+        return model, names

@@ -1,0 +1,121 @@
+"""MJCF fragments and scene composition.
+
+Every MuJoCo model in haoi is composed from :class:`MjcfFragment` objects: the articulated object
+contributes one, the hand another, and :func:`compose_scene` joins them with the shared physics
+options (``../shared/notes/contact-physics.md``: 2 ms, implicitfast, elliptic cone, impratio 10).
+
+Collision filtering (``contype``/``conaffinity``): hands use (1, 0), objects and the floor (0, 1).
+A pair collides when ``contype_a & conaffinity_b or contype_b & conaffinity_a``, so the hand
+touches the object and the floor, never itself, and object parts never collide with each other
+(their articulation is fully defined by their joints).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+HAND_CONTYPE, HAND_CONAFFINITY = 1, 0
+OBJECT_CONTYPE, OBJECT_CONAFFINITY = 0, 1
+
+TIMESTEP = 0.002
+"""Physics timestep, seconds."""
+
+CONTACT_DEFAULTS = (
+    'condim="4" friction="1.0 0.01 0.0002" solref="0.004 1" solimp="0.95 0.99 0.001 0.5 2"'
+)
+"""Hand-object contact parameters measured to give at most 1 mm penetration."""
+
+
+@dataclass(frozen=True)
+class MjcfFragment:
+    """Pieces of MJCF XML that one model element contributes to a scene.
+
+    Each attribute holds the *children* of the MJCF section of the same name, as XML text
+    (for example ``worldbody`` is one or more ``<body>`` elements). Names inside must be
+    prefixed by the producer so fragments never clash.
+    """
+
+    worldbody: str = ""
+    asset: str = ""
+    default: str = ""
+    actuator: str = ""
+    contact: str = ""
+    equality: str = ""
+    tendon: str = ""
+    sensor: str = ""
+    compiler_meshdir: str | None = None
+
+
+@dataclass(frozen=True)
+class SceneOptions:
+    """Physics and visual options of a composed scene."""
+
+    timestep: float = TIMESTEP
+    integrator: str = "implicitfast"
+    cone: str = "elliptic"
+    impratio: float = 10.0
+    iterations: int = 50
+    ls_iterations: int = 20
+    floor: bool = True
+    offwidth: int = 640
+    offheight: int = 480
+    extra_option: str = field(default="")
+
+
+def compose_scene(fragments: list[MjcfFragment], options: SceneOptions | None = None,
+                  model_name: str = "haoi_scene") -> str:
+    """Joins fragments into one MJCF document.
+
+    Args:
+        fragments: model elements (object, hand, ...), each with prefixed names.
+        options: physics options; defaults follow the measured contact settings.
+        model_name: the ``<mujoco model=...>`` name.
+
+    Returns:
+        The MJCF XML text, ready for ``mujoco.MjModel.from_xml_string``.
+    """
+    o = options or SceneOptions()
+    def join(attr: str) -> str:
+        return "\n".join(getattr(f, attr) for f in fragments if getattr(f, attr))
+
+    floor = ""
+    if o.floor:
+        floor = (
+            '<geom name="floor" type="plane" size="3 3 0.05" material="floor_mat" '
+            f'contype="{OBJECT_CONTYPE}" conaffinity="{OBJECT_CONAFFINITY}"/>'
+        )
+    meshdirs = {f.compiler_meshdir for f in fragments if f.compiler_meshdir}
+    compiler = '<compiler angle="radian" autolimits="true"/>'
+    if len(meshdirs) == 1:
+        compiler = f'<compiler angle="radian" autolimits="true" meshdir="{meshdirs.pop()}"/>'
+    sections = {
+        "default": join("default"),
+        "asset": (
+            '<texture name="grid" type="2d" builtin="checker" rgb1=".82 .82 .80" rgb2=".74 .74 .72" '
+            'width="256" height="256"/>'
+            '<material name="floor_mat" texture="grid" texrepeat="8 8" reflectance="0"/>'
+            + join("asset")
+        ),
+        "contact": join("contact"),
+        "equality": join("equality"),
+        "tendon": join("tendon"),
+        "actuator": join("actuator"),
+        "sensor": join("sensor"),
+    }
+    body = "\n".join(
+        f"<{k}>\n{v}\n</{k}>" for k, v in sections.items() if v
+    )
+    return f"""<mujoco model="{model_name}">
+{compiler}
+<option timestep="{o.timestep}" integrator="{o.integrator}" cone="{o.cone}" impratio="{o.impratio}"
+        iterations="{o.iterations}" ls_iterations="{o.ls_iterations}" {o.extra_option}/>
+<visual><global offwidth="{o.offwidth}" offheight="{o.offheight}"/>
+<quality shadowsize="0"/><headlight ambient=".45 .45 .45" diffuse=".6 .6 .6"/></visual>
+{body}
+<worldbody>
+<light name="key" pos="0.6 -0.6 2.0" dir="-0.3 0.3 -1" castshadow="false"/>
+{floor}
+{join("worldbody")}
+</worldbody>
+</mujoco>
+"""

@@ -1,0 +1,97 @@
+"""Offscreen rendering of MuJoCo scenes (``MUJOCO_GL=egl`` works without a display).
+
+Shadows and reflections are turned off: about 4x faster on the CPU, and the pictures stay clear.
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+
+from haoi_envs.errors import HaoiError
+
+
+def ensure_gl_backend() -> None:
+    """Selects EGL for offscreen rendering unless the user chose a backend or has a display."""
+    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+        os.environ["MUJOCO_GL"] = "egl"
+        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+
+def look_at_camera(
+    bounds: np.ndarray, azimuth: float = 145.0, elevation: float = -25.0, zoom: float = 1.9
+) -> mujoco.MjvCamera:
+    """A free camera that frames an axis-aligned box.
+
+    Args:
+        bounds: (2, 3) lower and upper corners, metres.
+        azimuth: degrees about the world z axis.
+        elevation: degrees (negative looks down).
+        zoom: distance as a multiple of the box diagonal.
+    """
+    bounds = np.asarray(bounds, dtype=np.float64)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = bounds.mean(axis=0)
+    cam.distance = float(zoom * max(np.linalg.norm(bounds[1] - bounds[0]), 0.05))
+    cam.azimuth = azimuth
+    cam.elevation = elevation
+    return cam
+
+
+class SceneRenderer:
+    """An offscreen renderer for one model.
+
+    Args:
+        model: the compiled model.
+        width: image width, pixels.
+        height: image height, pixels.
+    """
+
+    def __init__(self, model: mujoco.MjModel, width: int = 480, height: int = 480):
+        ensure_gl_backend()
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        try:
+            self._renderer = mujoco.Renderer(model, height=height, width=width)
+        except Exception as e:  # noqa: BLE001 - the GL stack raises many kinds
+            raise HaoiError(
+                f"offscreen rendering failed ({e}); set MUJOCO_GL=egl (or osmesa) and retry"
+            ) from e
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        self.width, self.height = width, height
+
+    def render(self, data: mujoco.MjData, camera: mujoco.MjvCamera | int | str = -1) -> np.ndarray:
+        """Renders the current state.
+
+        Args:
+            data: the simulation state (kinematics must be current).
+            camera: a free camera, or a model camera id or name (-1: the default free camera).
+
+        Returns:
+            (H, W, 3) uint8 image.
+        """
+        self._renderer.update_scene(data, camera=camera)
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        return self._renderer.render().copy()
+
+    def close(self) -> None:
+        """Frees the GL context."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def save_image(path: str | os.PathLike, image: np.ndarray) -> None:
+    """Writes a PNG atomically (temporary file, then rename)."""
+    import imageio.v3 as iio
+
+    path = os.fspath(path)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f"{path}.tmp{os.getpid()}.png"
+    iio.imwrite(tmp, image)
+    os.replace(tmp, path)

@@ -1,0 +1,32 @@
+"""Every example runs (each is a short script of one capability)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(script: str, *args: str, timeout: float = 120) -> str:
+    env = dict(os.environ, MUJOCO_GL="egl")
+    res = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / script), *args],
+        capture_output=True, text=True, timeout=timeout, env=env, cwd=ROOT,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr[-3000:]
+    return res.stdout
+
+
+def test_random_policy_example():
+    out = _run("random_policy.py", "--steps", "30")
+    assert "haoi_envs/Laptop-MANO-v0: obs" in out and "return" in out
+
+
+def test_render_objects_example(tmp_path):
+    out = _run("render_objects.py", "--out", str(tmp_path), "--size", "96")
+    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert len(pngs) == 7, out
+    assert all((tmp_path / p).stat().st_size > 1000 for p in pngs)
