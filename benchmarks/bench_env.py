@@ -23,8 +23,9 @@ import haoi_envs  # noqa: F401
 from haoi_envs.envs.registration import registered_ids
 
 
-def bench(env_name: str, steps: int, repeats: int = 3) -> tuple[float, float]:
-    env = gym.make(env_name).unwrapped
+def bench(env_name: str, steps: int, frame_skip: int | None, repeats: int = 3):
+    kw = {} if frame_skip is None else {"frame_skip": frame_skip}
+    env = gym.make(env_name, **kw).unwrapped
     rng = np.random.default_rng(0)
     actions = rng.uniform(-0.3, 0.3, (steps, *env.action_space.shape)).astype(np.float32)
     best_env, best_raw = np.inf, np.inf
@@ -52,12 +53,13 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--hand", default=None, help="MANO or Shadow (default: all registered)")
     p.add_argument("--steps", type=int, default=400)
+    p.add_argument("--frame-skip", type=int, default=None, help="default: the env's (20)")
     args = p.parse_args()
     print(f"{'environment':<32}{'env ms/step':>12}{'raw ms/step':>12}{'ratio':>8}")
     ratios = []
     for i in registered_ids(args.hand):
         try:
-            e, r = bench(i, args.steps)
+            e, r = bench(i, args.steps, args.frame_skip)
         except ImportError as err:
             print(f"{i:<32} skipped ({err})")
             continue

@@ -84,7 +84,29 @@ NUM_KEYPOINTS = 21
 NUM_MANO_JOINTS = 16
 NUM_HAND_VERTICES = 778
 
-MANO16_TO_21: tuple[int, ...] = (0, 13, 14, 15, 16, 1, 2, 3, 17, 4, 5, 6, 18, 10, 11, 12, 19, 7, 8, 9, 20)
+MANO16_TO_21: tuple[int, ...] = (
+    0,
+    13,
+    14,
+    15,
+    16,
+    1,
+    2,
+    3,
+    17,
+    4,
+    5,
+    6,
+    18,
+    10,
+    11,
+    12,
+    19,
+    7,
+    8,
+    9,
+    20,
+)
 """Index into the 21 points ``[16 MANO joints, 5 tips (thumb, index, middle, ring, little)]`` for
 each MANO-21 keypoint: ``keypoints21 = concat(joints16, tips5)[MANO16_TO_21]``."""
 

@@ -62,8 +62,11 @@ class SceneOptions:
     extra_option: str = field(default="")
 
 
-def compose_scene(fragments: list[MjcfFragment], options: SceneOptions | None = None,
-                  model_name: str = "haoi_scene") -> str:
+def compose_scene(
+    fragments: list[MjcfFragment],
+    options: SceneOptions | None = None,
+    model_name: str = "haoi_scene",
+) -> str:
     """Joins fragments into one MJCF document.
 
     Args:
@@ -75,6 +78,7 @@ def compose_scene(fragments: list[MjcfFragment], options: SceneOptions | None = 
         The MJCF XML text, ready for ``mujoco.MjModel.from_xml_string``.
     """
     o = options or SceneOptions()
+
     def join(attr: str) -> str:
         return "\n".join(getattr(f, attr) for f in fragments if getattr(f, attr))
 
@@ -91,7 +95,8 @@ def compose_scene(fragments: list[MjcfFragment], options: SceneOptions | None = 
     sections = {
         "default": join("default"),
         "asset": (
-            '<texture name="grid" type="2d" builtin="checker" rgb1=".82 .82 .80" rgb2=".74 .74 .72" '
+            '<texture name="grid" type="2d" builtin="checker" rgb1=".82 .82 .80" '
+            'rgb2=".74 .74 .72" '
             'width="256" height="256"/>'
             '<material name="floor_mat" texture="grid" texrepeat="8 8" reflectance="0"/>'
             + join("asset")
@@ -102,9 +107,7 @@ def compose_scene(fragments: list[MjcfFragment], options: SceneOptions | None = 
         "actuator": join("actuator"),
         "sensor": join("sensor"),
     }
-    body = "\n".join(
-        f"<{k}>\n{v}\n</{k}>" for k, v in sections.items() if v
-    )
+    body = "\n".join(f"<{k}>\n{v}\n</{k}>" for k, v in sections.items() if v)
     return f"""<mujoco model="{model_name}">
 {compiler}
 <option timestep="{o.timestep}" integrator="{o.integrator}" cone="{o.cone}" impratio="{o.impratio}"

@@ -56,7 +56,7 @@ class SceneRenderer:
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
-        except Exception as e:  # noqa: BLE001 - the GL stack raises many kinds
+        except Exception as e:
             raise HaoiError(
                 f"offscreen rendering failed ({e}); set MUJOCO_GL=egl (or osmesa) and retry"
             ) from e

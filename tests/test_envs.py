@@ -32,6 +32,8 @@ def test_gymnasium_and_sb3_check_env(env_name):
     env = gym.make(env_name)
     with warnings.catch_warnings():
         warnings.simplefilter("error", category=UserWarning)
+        # Unbounded observations are the MuJoCo-environment convention (as in gymnasium's own).
+        warnings.filterwarnings("ignore", message=".*infinity.*", category=UserWarning)
         gym_check_env(env.unwrapped, skip_render_check=True)
     sb3_check_env(gym.make(env_name).unwrapped, warn=True)
     env.close()
@@ -64,7 +66,7 @@ def test_one_second_of_random_control_is_finite_and_warning_free(env_name):
     env = gym.make(env_name).unwrapped
     obs, info = env.reset(seed=0)
     env.action_space.seed(0)
-    n = int(round(1.0 / (env.model.opt.timestep * env.frame_skip)))
+    n = round(1.0 / (env.model.opt.timestep * env.frame_skip))
     for _ in range(n):
         obs, r, term, trunc, info = env.step(env.action_space.sample())
         assert np.isfinite(obs).all() and np.isfinite(r)
@@ -107,7 +109,7 @@ def test_observation_layout_matches_the_docstring():
     # The hand starts a few centimetres from the grasp region, palm facing it.
     region = obs[-7:-4]
     assert 0.02 < np.linalg.norm(region) < 0.12
-    assert region[2] < 0, "the grasp region should lie on the palm side (palm z points out)"
+    assert region[2] > 0, "the grasp region should lie in front of the palm (palm z points out)"
     assert info["instruction"].startswith("Open the laptop's")
 
 

@@ -77,7 +77,9 @@ class HaoiTask(control.Task):
         return self._last[2]
 
 
-def load(category: str, hand: str = "MANO", seed: int | None = None, **kwargs) -> control.Environment:
+def load(
+    category: str, hand: str = "MANO", seed: int | None = None, **kwargs
+) -> control.Environment:
     """A dm_env environment of a category's manipulation task.
 
     Args:
@@ -90,7 +92,14 @@ def load(category: str, hand: str = "MANO", seed: int | None = None, **kwargs) -
         A ``dm_control.rl.control.Environment`` (a ``dm_env.Environment``).
     """
     env = gym.make(env_id(category, hand), **kwargs).unwrapped
+    if env.instance is None:
+        from haoi_envs.errors import InvalidArgumentError
+
+        raise InvalidArgumentError(
+            "the dm_env view needs a fixed instance (an index), not instance=None"
+        )
     physics = dm_mujoco.Physics.from_model(dm_core.MjModel(env.model))
+    # dm_control's default stepping (mj_step2 ... mj_step1) is the Gymnasium environment's too.
     task = HaoiTask(env, seed=seed)
     dt = env.model.opt.timestep * env.frame_skip
     return control.Environment(

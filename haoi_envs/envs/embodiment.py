@@ -31,7 +31,9 @@ class HandNames:
         finger_joint_names: the hand's other joints.
         actuator_names: wrist actuators (6, in wrist-joint order) then finger actuators.
         keypoint_site_names: 21 sites in MANO-21 order.
-        palm_site: a site at the palm centre; its z axis points out of the palm.
+        palm_site: a site at the palm centre.
+        palm_z_out: whether the palm site's z axis points out of the palm (``False``: it points
+            out of the back of the hand, as in the MANO-like hand frame).
     """
 
     wrist_joint_names: tuple[str, ...]
@@ -39,6 +41,7 @@ class HandNames:
     actuator_names: tuple[str, ...]
     keypoint_site_names: tuple[str, ...]
     palm_site: str
+    palm_z_out: bool = True
 
     @property
     def num_finger_actuators(self) -> int:

@@ -24,6 +24,7 @@ WARNINGS_DIVERGED = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
     mujoco.mjtWarning.mjWARN_BADQVEL,
 )
+_DIVERGED_IDX = np.array([int(w) for w in WARNINGS_DIVERGED])
 MAX_WRIST_STEP = 0.01
 """Wrist translation per step at full action, metres."""
 MAX_WRIST_ROT_STEP = 0.05
@@ -90,14 +91,15 @@ class ManipulationEnv(gym.Env, EzPickle):
         joint: index of the joint to move (eyeglasses have two).
         obs_mode: ``"state"`` or ``"state+points"``.
         num_points: points in the point cloud observation.
-        frame_skip: physics steps (2 ms each) per environment step.
+        frame_skip: physics steps (2 ms each) per environment step; the default, 20, gives
+            25 Hz control, as Gymnasium-Robotics' hand environments.
         render_mode: ``"rgb_array"``, ``"human"`` (needs a display) or ``None``.
         width: rendered image width, pixels.
         height: rendered image height, pixels.
         terminate_on_success: end the episode when the task succeeds.
     """
 
-    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}  # noqa: RUF012
 
     def __init__(
         self,
@@ -110,7 +112,7 @@ class ManipulationEnv(gym.Env, EzPickle):
         joint: int = 0,
         obs_mode: str = "state",
         num_points: int = 512,
-        frame_skip: int = 10,
+        frame_skip: int = 20,
         render_mode: str | None = None,
         width: int = 480,
         height: int = 480,
@@ -190,12 +192,17 @@ class ManipulationEnv(gym.Env, EzPickle):
         self._moved_part = [p.name for p in obj.parts].index(moved)
         nh, J = self.scene.num_hand_joints, obj.num_joints
         self._obs_size = 2 * nh + 7 + 63 + 4 * J + 7
-        self._obs = np.zeros(self._obs_size)
+        self._quat = np.zeros(4)
+        self._good_qpos = np.zeros(self.model.nq)
+        self._good_qvel = np.zeros(self.model.nv)
+        self._region_site = int(self.scene.region_site_ids[self._region])
+        self._centroid_sites = np.append(self.scene.tip_site_ids, self.scene.palm_site_id)
         self._wrist_target = np.zeros(6)
         self._ctrl = np.zeros(self.model.nu)
         lo, hi = self.scene.ctrl_range[6:, 0], self.scene.ctrl_range[6:, 1]
         self._finger_mid, self._finger_half = (lo + hi) / 2, (hi - lo) / 2
         self._wrist_lo, self._wrist_hi = self.scene.ctrl_range[:6, 0], self.scene.ctrl_range[:6, 1]
+        self._wrist_scale = np.array([MAX_WRIST_STEP] * 3 + [MAX_WRIST_ROT_STEP] * 3)
         self._act_wrist = self.scene.actuator_ids[:6]
         self._act_finger = self.scene.actuator_ids[6:]
         self._warn0 = 0
@@ -225,6 +232,7 @@ class ManipulationEnv(gym.Env, EzPickle):
         mujoco.mj_resetData(m, d)
         s.set_object_q(d, self.task.start)
         self._region = int(self._regions[self.np_random.integers(len(self._regions))])
+        self._region_site = int(s.region_site_ids[self._region])
         d.qpos[s.wrist_qpos_adr] = self._reset_wrist(d)
         mujoco.mj_forward(m, d)
         self._wrist_target = d.qpos[s.wrist_qpos_adr].copy()
@@ -253,6 +261,11 @@ class ManipulationEnv(gym.Env, EzPickle):
         palm_x = x
         palm_y = np.cross(palm_z, palm_x)
         R = np.stack([palm_x, palm_y, palm_z], axis=1)
+        # Roll about the finger axis, 11-23 degrees either way: diversity, and it keeps the Euler
+        # wrist hinges away from gimbal lock when the palm faces a vertical surface (a door).
+        tilt = self.np_random.choice([-1.0, 1.0]) * self.np_random.uniform(0.2, 0.4)
+        c, s_ = math.cos(tilt), math.sin(tilt)
+        R = R @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s_], [0.0, s_, c]])
         pos = centre + approach * APPROACH_STANDOFF + jitter
         q = self.scene.wrist_qpos_for_palm(pos, R)
         return np.clip(q, self._wrist_lo, self._wrist_hi)
@@ -260,9 +273,16 @@ class ManipulationEnv(gym.Env, EzPickle):
     def step(self, action):
         a = self._apply_action(action)
         m, d = self.model, self.data
-        good_qpos, good_qvel = d.qpos.copy(), d.qvel.copy()
-        mujoco.mj_step(m, d, nstep=self.frame_skip)
-        diverged = self._warnings(d) != self._warn0 or not np.isfinite(d.qpos).all()
+        good_qpos, good_qvel = self._good_qpos, self._good_qvel
+        np.copyto(good_qpos, d.qpos)
+        np.copyto(good_qvel, d.qvel)
+        # mj_step2, (frame_skip - 1) mj_step, mj_step1: the same physics as frame_skip mj_step
+        # calls, with positions, contacts and sites in sync with qpos for the observation.
+        mujoco.mj_step2(m, d)
+        if self.frame_skip > 1:
+            mujoco.mj_step(m, d, nstep=self.frame_skip - 1)
+        mujoco.mj_step1(m, d)
+        diverged = self._warnings(d) != self._warn0 or not math.isfinite(d.qpos.sum())
         if diverged:
             d.qpos[:], d.qvel[:] = good_qpos, good_qvel
             d.qacc_warmstart[:] = 0.0
@@ -289,17 +309,16 @@ class ManipulationEnv(gym.Env, EzPickle):
             raise InvalidArgumentError(
                 f"action has shape {a.shape}, expected {self.action_space.shape}"
             )
-        if not np.isfinite(a).all():
+        if not math.isfinite(a.sum()):
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise InvalidArgumentError(
                 f"action contains NaN or infinite values at indices {bad}; they are never fed "
                 "to the physics"
             )
-        a = np.clip(a, -1.0, 1.0)
+        a = a.clip(-1.0, 1.0)
         wt = self._wrist_target
-        wt[:3] += a[:3] * MAX_WRIST_STEP
-        wt[3:] += a[3:6] * MAX_WRIST_ROT_STEP
-        np.clip(wt, self._wrist_lo, self._wrist_hi, out=wt)
+        wt += a[:6] * self._wrist_scale
+        wt.clip(self._wrist_lo, self._wrist_hi, out=wt)
         ctrl = self._ctrl
         ctrl[self._act_wrist] = wt
         ctrl[self._act_finger] = self._finger_mid + a[6:] * self._finger_half
@@ -309,24 +328,27 @@ class ManipulationEnv(gym.Env, EzPickle):
     def _evaluate(self, a: np.ndarray, diverged: bool) -> tuple[float, bool, dict[str, Any]]:
         """Reward, success and info of the current state after action ``a``."""
         d, s = self.data, self.scene
-        q = d.qpos[s.obj_qpos_adr]
         j = self.joint
-        err = abs(q[j] - self.task.goal[j])
-        success = bool(err <= self.task.tolerance)
-        span = self.task.goal[j] - self.task.start[j]
-        parts_hit, _ = s.contacts(d)
-        ncon = int(np.count_nonzero(parts_hit == self._moved_part))
-        cen = (d.site_xpos[s.tip_site_ids].sum(0) + d.site_xpos[s.palm_site_id]) / 6.0
-        dist = float(np.linalg.norm(cen - d.site_xpos[s.region_site_ids[self._region]]))
+        qj = float(d.qpos[s.obj_qpos_adr[j]])
+        start, goal = float(self.task.start[j]), float(self.task.goal[j])
+        err = abs(qj - goal)
+        success = err <= self.task.tolerance
+        ncon = 0
+        if d.ncon:
+            parts_hit, _ = s.contacts(d)
+            ncon = int(np.count_nonzero(parts_hit == self._moved_part))
+        diff = d.site_xpos[self._centroid_sites].mean(0) - d.site_xpos[self._region_site]
+        dist = math.sqrt(float(diff @ diff))
+        progress = min(1.0, max(-1.0, (qj - start) / (goal - start)))
         rew = {
             "reward_reach": 1.0 - math.tanh(10.0 * dist),
             "reward_contact": min(ncon, 3) / 3.0,
-            "reward_joint": float(np.clip((q[j] - self.task.start[j]) / span, -1.0, 1.0)),
+            "reward_joint": progress,
             "reward_success": float(success),
             "reward_ctrl": -0.01 * float(a @ a),
         }
         reward = (
-            0.5 * rew["reward_reach"] + 0.5 * rew["reward_contact"] + 2.0 * rew["reward_joint"]
+            0.5 * rew["reward_reach"] + 0.5 * rew["reward_contact"] + 2.0 * progress
             + 5.0 * rew["reward_success"] + rew["reward_ctrl"]
         )  # fmt: skip
         return reward, success, self._info(ncon, err, rew, diverged, success)
@@ -344,41 +366,37 @@ class ManipulationEnv(gym.Env, EzPickle):
 
     @staticmethod
     def _warnings(d: mujoco.MjData) -> int:
-        w = d.warning
-        return sum(int(w[k].number) for k in WARNINGS_DIVERGED)
+        return int(d.warning.number[_DIVERGED_IDX].sum())
 
     def _observation(self):
-        d, s, o = self.data, self.scene, self._obs
-        nh, J = s.num_hand_joints, len(s.obj_qpos_adr)
-        i = 0
-        o[i : i + nh] = d.qpos[s.hand_qpos_adr]
-        i += nh
-        o[i : i + nh] = d.qvel[s.hand_dof_adr]
-        i += nh
-        o[i : i + 3] = d.xpos[s.root_body_id]
-        o[i + 3 : i + 7] = d.xquat[s.root_body_id]
-        i += 7
-        o[i : i + 63] = d.site_xpos[s.kp_site_ids].ravel()
-        i += 63
+        d, s = self.data, self.scene
         q = d.qpos[s.obj_qpos_adr]
-        o[i : i + J] = q
-        o[i + J : i + 2 * J] = d.qvel[s.obj_dof_adr]
-        o[i + 2 * J : i + 3 * J] = self.task.goal
-        o[i + 3 * J : i + 4 * J] = self.task.goal - q
-        i += 4 * J
-        sid = s.region_site_ids[self._region]
-        Rp = d.site_xmat[s.palm_site_id].reshape(3, 3)
-        o[i : i + 3] = Rp.T @ (d.site_xpos[sid] - d.site_xpos[s.palm_site_id])
+        goal = self.task.goal
+        sid = self._region_site
+        Rp = d.site_xmat[s.palm_site_id].reshape(3, 3) @ s.palm_flip
         rel = Rp.T @ d.site_xmat[sid].reshape(3, 3)
-        quat = np.empty(4)
+        quat = self._quat
         mujoco.mju_mat2Quat(quat, rel.ravel())
-        o[i + 3 : i + 7] = quat
-        if not np.isfinite(o).all():
+        o = np.concatenate(
+            (
+                d.qpos[s.hand_qpos_adr],
+                d.qvel[s.hand_dof_adr],
+                d.xpos[s.root_body_id],
+                d.xquat[s.root_body_id],
+                d.site_xpos[s.kp_site_ids].ravel(),
+                q,
+                d.qvel[s.obj_dof_adr],
+                goal,
+                goal - q,
+                (d.site_xpos[sid] - d.site_xpos[s.palm_site_id]) @ Rp,
+                quat,
+            )
+        )
+        if not np.isfinite(o.sum()):
             np.nan_to_num(o, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
-        state = o.copy()
         if self.obs_mode == "state":
-            return state
-        return {"state": state, "points": self.point_cloud(), "point_labels": self._pc_labels}
+            return o
+        return {"state": o, "points": self.point_cloud(), "point_labels": self._pc_labels}
 
     def point_cloud(self) -> np.ndarray:
         """(N, 3) float32 object surface points at the current joint state, object frame, m."""

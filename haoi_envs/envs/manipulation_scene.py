@@ -16,7 +16,9 @@ from haoi_envs.errors import InvalidChoiceError
 OBJECT_PREFIX = "obj/"
 
 
-def _ids(model: mujoco.MjModel, obj: mujoco.mjtObj, names: tuple[str, ...] | list[str]) -> np.ndarray:
+def _ids(
+    model: mujoco.MjModel, obj: mujoco.mjtObj, names: tuple[str, ...] | list[str]
+) -> np.ndarray:
     out = []
     for n in names:
         i = mujoco.mj_name2id(model, obj, n)
@@ -76,6 +78,8 @@ class ManipulationScene:
             m, mujoco.mjtObj.mjOBJ_BODY, [OBJECT_PREFIX + p.name for p in obj.parts]
         )
         self.root_body_id = int(m.jnt_bodyid[wrist[-1]])
+        # Rotation from the palm site frame to the palm frame used here (z out of the palm).
+        self.palm_flip = np.eye(3) if n.palm_z_out else np.diag([1.0, -1.0, -1.0])
         # Geom tables: which geoms belong to the hand, and to which object part.
         hand_bodies = set()
         for b in range(m.nbody):
@@ -103,7 +107,7 @@ class ManipulationScene:
         d.qpos[self.wrist_qpos_adr] = 0.0
         mujoco.mj_kinematics(self.model, d)
         p = d.site_xpos[self.palm_site_id].copy()
-        R = d.site_xmat[self.palm_site_id].reshape(3, 3).copy()
+        R = d.site_xmat[self.palm_site_id].reshape(3, 3) @ self.palm_flip
         return p, R
 
     def wrist_qpos_for_palm(self, palm_pos: np.ndarray, palm_rot: np.ndarray) -> np.ndarray:
@@ -111,7 +115,7 @@ class ManipulationScene:
 
         Args:
             palm_pos: (3,) desired palm site position, metres.
-            palm_rot: (3, 3) desired palm site orientation (z out of the palm).
+            palm_rot: (3, 3) desired palm orientation (z out of the palm).
 
         Returns:
             (6,) wrist joint values: slides (m) then Euler-xyz hinges (rad).
@@ -121,6 +125,10 @@ class ManipulationScene:
         p_root = palm_pos - R_root @ p0
         euler = Rotation.from_matrix(R_root).as_euler("XYZ")
         return np.concatenate([p_root, euler])
+
+    def palm_rotation(self, d: mujoco.MjData) -> np.ndarray:
+        """(3, 3) palm orientation in the object frame, z out of the palm."""
+        return d.site_xmat[self.palm_site_id].reshape(3, 3) @ self.palm_flip
 
     def object_q(self, d: mujoco.MjData) -> np.ndarray:
         """(J,) object joint values (rad or m)."""

@@ -11,7 +11,7 @@ from haoi_envs.constants import TASKS
 from haoi_envs.errors import InvalidArgumentError, check_choice
 
 DEFAULT_OPEN_FRACTION = 0.7
-"""Default goal of an "open" task (and start of a "close" task), as a fraction of the joint range."""
+"""Goal of an "open" task (and start of a "close" task), as a fraction of the joint range."""
 
 SUCCESS_TOLERANCE = {"revolute": math.radians(5.0), "prismatic": 0.02}
 """Distance to the goal (rad or m) within which the task counts as done."""

@@ -1,0 +1,1 @@
+"""ShadowHand environments (registered by ``haoi_envs`` as ``haoi_envs/<Category>-Shadow-v0``)."""
