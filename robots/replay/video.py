@@ -136,7 +136,7 @@ def render_retargeted(
     if obj is not None:
         b = obj.bounds(None)
         lo, hi = np.minimum(lo, b[0]), np.maximum(hi, b[1])
-    cam = look_at_camera(np.stack([lo, hi]), zoom=1.2)
+    cam = look_at_camera(np.stack([lo, hi]), zoom=0.9)
     r = SceneRenderer(model, size, size)
     src = None
     if source_qpos is not None:

@@ -1,0 +1,228 @@
+"""Import of URDF articulated objects (PartNet-Mobility's ``mobility.urdf`` layout).
+
+Supported: links with ``<collision>`` geometry (``<visual>`` when a link has no collision
+element): ``mesh`` (OBJ/STL/PLY/... via trimesh, with ``scale``), ``box``, ``cylinder``,
+``sphere``; joints ``revolute``, ``continuous``, ``prismatic`` and ``fixed`` with ``origin``
+(xyz, rpy), ``axis``, ``limit`` and ``dynamics`` (damping, friction); ``<inertial><mass>``.
+Links joined by fixed joints are merged into one part, placed in the frame of the upper link.
+Mesh paths are resolved against the URDF's folder (``package://pkg/`` is dropped). Meshes that
+are not watertight (common in PartNet-Mobility) are closed by hole filling or replaced by their
+convex hulls for the part meshes, masses and signed distances (MuJoCo collides with each mesh's
+convex hull anyway). Joint ranges follow :mod:`haoi_envs.objects.import_common`. The object
+keeps the file's orientation; with ``recentre`` (default) it is shifted so its closed footprint is
+centred on the origin and its bottom is at z = 0.
+"""
+
+from __future__ import annotations
+
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
+
+import numpy as np
+
+from haoi_envs.errors import InvalidArgumentError
+from haoi_envs.objects.articulated_object import ArticulatedObject
+from haoi_envs.objects.import_common import (
+    DEFAULT_DENSITY,
+    ImportedPart,
+    assemble,
+    primitive_from_pose,
+    region_labels,
+)
+from haoi_envs.objects.transforms import rpy_to_matrix
+
+MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
+SUPPORTED_JOINTS = ("revolute", "continuous", "prismatic", "fixed")
+
+
+def _floats(text: str | None, default) -> np.ndarray:
+    return np.asarray(default if text is None else [float(v) for v in text.split()], float)
+
+
+def _origin(el: ET.Element | None) -> np.ndarray:
+    t = np.eye(4)
+    if el is None:
+        return t
+    t[:3, :3] = rpy_to_matrix(_floats(el.get("rpy"), (0, 0, 0)))
+    t[:3, 3] = _floats(el.get("xyz"), (0, 0, 0))
+    return t
+
+
+def _resolve(filename: str, base_dir: str) -> str:
+    if filename.startswith("package://"):
+        filename = filename[len("package://") :].split("/", 1)[-1]
+    if filename.startswith("file://"):
+        filename = filename[len("file://") :]
+    path = filename if os.path.isabs(filename) else os.path.join(base_dir, filename)
+    if not os.path.exists(path):
+        raise InvalidArgumentError(f"mesh file not found: {path}")
+    return os.path.abspath(path)
+
+
+def _geometry(el: ET.Element, base_dir: str, cache: dict) -> list:
+    import trimesh
+
+    pose = _origin(el.find("origin"))
+    geo = el.find("geometry")
+    if geo is None or len(geo) == 0:
+        return []
+    g = geo[0]
+    if g.tag == "box":
+        return [primitive_from_pose("box", _floats(g.get("size"), None) / 2, pose)]
+    if g.tag == "cylinder":
+        size = (float(g.get("radius")), float(g.get("length")) / 2)
+        return [primitive_from_pose("cylinder", size, pose)]
+    if g.tag == "sphere":
+        return [primitive_from_pose("sphere", (float(g.get("radius")),), pose)]
+    if g.tag == "mesh":
+        path = _resolve(g.get("filename"), base_dir)
+        scale = _floats(g.get("scale"), (1, 1, 1))
+        if scale.size == 1:
+            scale = np.repeat(scale, 3)
+        key = (path, tuple(scale))
+        if key not in cache:
+            m = trimesh.load(path, force="mesh")
+            m.apply_scale(scale) if np.allclose(scale, scale[0]) else m.apply_transform(
+                np.diag([*scale, 1.0])
+            )
+            cache[key] = m
+        return [primitive_from_pose("mesh", scale, pose, mesh_file=path, mesh=cache[key])]
+    raise InvalidArgumentError(f"unsupported URDF geometry <{g.tag}>")
+
+
+def load_urdf(
+    path: str | os.PathLike,
+    graspable_links: list[str] | Mapping[str, str],
+    category: str = "custom",
+    joint_range_override: Mapping[str, tuple[float, float]] | None = None,
+    *,
+    density: float = DEFAULT_DENSITY,
+    recentre: bool = True,
+    name: str | None = None,
+) -> ArticulatedObject:
+    """Loads a URDF articulated object.
+
+    Args:
+        path: the ``.urdf`` file.
+        graspable_links: link names whose oriented bounding boxes become grasp regions (label
+            ``"handle"``), or a mapping ``{link: label}``.
+        category: the object's category.
+        joint_range_override: ``{joint: (closed, open)}`` in the file's joint values (rad or m),
+            replacing the limits (see :mod:`haoi_envs.objects.import_common`).
+        density: kg/m^3 for links without ``<inertial><mass>``.
+        recentre: shift so the closed footprint is centred and the bottom is at z = 0.
+        name: object name (default: the robot name).
+
+    Raises:
+        InvalidChoiceError: an unknown graspable link (lists the links) or override joint.
+        InvalidArgumentError: unsupported joint types or geometry, missing files, no joints.
+    """
+    path = os.path.abspath(os.fspath(path))
+    if not os.path.exists(path):
+        raise InvalidArgumentError(f"URDF file not found: {path}")
+    root = ET.parse(path).getroot()
+    base_dir = os.path.dirname(path)
+    cache: dict = {}
+    links: dict[str, dict] = {}
+    for ln in root.findall("link"):
+        els = ln.findall("collision") or ln.findall("visual")
+        prims = [p for el in els for p in _geometry(el, base_dir, cache)]
+        m = ln.find("inertial/mass")
+        links[ln.get("name")] = {
+            "prims": prims,
+            "mass": None if m is None else float(m.get("value")),
+        }
+    link_names = list(links)
+    labels = region_labels(graspable_links, "graspable link", link_names)
+    joints = []
+    for j in root.findall("joint"):
+        jt = j.get("type")
+        if jt not in SUPPORTED_JOINTS:
+            raise InvalidArgumentError(
+                f"joint {j.get('name')!r}: unsupported type {jt!r} (supported: {SUPPORTED_JOINTS})"
+            )
+        lim, dyn = j.find("limit"), j.find("dynamics")
+        low = None if lim is None or lim.get("lower") is None else float(lim.get("lower"))
+        up = None if lim is None or lim.get("upper") is None else float(lim.get("upper"))
+        if jt == "continuous":
+            low = up = None
+        if jt == "revolute" and low is not None and up is not None and low == up == 0:
+            low = up = None  # no limits given
+        joints.append(
+            {
+                "name": j.get("name"),
+                "utype": jt,
+                "parent": j.find("parent").get("link"),
+                "child": j.find("child").get("link"),
+                "origin": _origin(j.find("origin")),
+                "axis": _floats(
+                    j.find("axis").get("xyz") if j.find("axis") is not None else None, (1, 0, 0)
+                ),
+                "lower": low,
+                "upper": up,
+                "damping": None
+                if dyn is None or dyn.get("damping") is None
+                else float(dyn.get("damping")),
+                "frictionloss": None
+                if dyn is None or dyn.get("friction") is None
+                else float(dyn.get("friction")),
+            }
+        )
+    children = {j["child"] for j in joints}
+    roots = [n for n in link_names if n not in children]
+    if len(roots) != 1:
+        raise InvalidArgumentError(f"URDF must have exactly one root link, found {roots}")
+    by_parent: dict[str, list[dict]] = {}
+    for j in joints:
+        by_parent.setdefault(j["parent"], []).append(j)
+    # walk the tree: parts are groups of links joined by fixed joints
+    items: list[ImportedPart] = []
+    group_of: dict[str, tuple[str, np.ndarray]] = {}  # link -> (part name, link pose in part)
+
+    def add_part(link: str, parent: str | None, rest: np.ndarray, joint: dict | None) -> None:
+        item = ImportedPart(link, parent, rest, [], {}, joint=joint)
+        items.append(item)
+        masses: list[float | None] = []
+        stack = [(link, np.eye(4))]
+        pending = []
+        while stack:
+            ln, t = stack.pop(0)
+            group_of[ln] = (link, t)
+            item.links[ln] = [
+                primitive_from_pose(p.kind, p.size, t @ p.pose, mesh_file=p.mesh_file, mesh=p.mesh)
+                for p in links[ln]["prims"]
+            ]
+            item.primitives += item.links[ln]
+            masses.append(links[ln]["mass"])
+            for j in by_parent.get(ln, []):
+                if j["utype"] == "fixed":
+                    stack.append((j["child"], t @ j["origin"]))
+                else:
+                    pending.append((j, t))
+        if masses and all(m is not None and m > 0 for m in masses):
+            item.mass = float(sum(masses))
+        for j, t in pending:
+            spec = {
+                "name": j["name"],
+                "type": MOVABLE[j["utype"]],
+                "axis": j["axis"],
+                "pos": np.zeros(3),
+                "lower": j["lower"],
+                "upper": j["upper"],
+                "damping": j["damping"],
+                "frictionloss": j["frictionloss"],
+            }
+            add_part(j["child"], link, t @ j["origin"], spec)
+
+    add_part(roots[0], None, np.eye(4), None)
+    return assemble(
+        items,
+        category=category,
+        name=name or root.get("name") or "urdf_object",
+        labels=labels,
+        overrides=joint_range_override,
+        density=density,
+        recentre=recentre,
+        meta={"source": path, "format": "urdf"},
+    )
