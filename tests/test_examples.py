@@ -30,3 +30,9 @@ def test_render_objects_example(tmp_path):
     pngs = sorted(p.name for p in tmp_path.glob("*.png"))
     assert len(pngs) == 7, out
     assert all((tmp_path / p).stat().st_size > 1000 for p in pngs)
+
+
+def test_retarget_real_hand_example(tmp_path):
+    out = _run("retarget_real_hand.py", "--out", str(tmp_path))
+    assert "tips" in out
+    assert list(tmp_path.glob("*.npz"))

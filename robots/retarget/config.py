@@ -1,0 +1,186 @@
+"""Settings of the ShadowHand retargeter."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from haoi_envs.errors import InvalidArgumentError, check_choice
+
+INPUT_FRAMES: tuple[str, ...] = ("world", "camera", "wrist")
+"""Frames the input keypoints may be given in (see :mod:`robots.retarget.frames`)."""
+
+SCALE_METHODS: tuple[str, ...] = ("bones", "fit")
+"""How the human-to-robot scale is calibrated when it is not given (see
+:mod:`robots.retarget.scale`)."""
+
+KEYPOINT_TASKS: tuple[str, ...] = ("stacked", "frame_tasks")
+"""Formulations of the keypoint objective: one stacked task, or one mink FrameTask per keypoint."""
+
+SOLVERS: tuple[str, ...] = ("daqp", "quadprog", "osqp", "proxqp", "clarabel")
+"""QP solvers accepted (through qpsolvers); daqp is the default and the only one benchmarked."""
+
+
+@dataclass(frozen=True)
+class RetargetConfig:
+    """Settings of :class:`robots.retarget.Retargeter`. All lengths in metres, angles in radians.
+
+    Attributes:
+        input_frame: frame of the input keypoints: ``"world"`` (z up), ``"camera"`` (x right,
+            y down, z forward) or ``"wrist"`` (the MANO-like hand frame).
+        placement: world position (m) given to the mean wrist of a ``"camera"`` sequence, and to
+            the wrist of a ``"wrist"`` sequence.
+        scale: human-to-robot scale; ``None`` calibrates it per sequence (``scale_method``).
+        scale_method: ``"bones"`` (least-squares ratio of the 20 bone lengths to the Shadow's at
+            rest) or ``"fit"`` (the scale that minimises the mean keypoint error on a subsample
+            of frames, searched around the ``"bones"`` value).
+        weight_wrist: keypoint-task cost of the wrist keypoint (1/m).
+        weight_knuckles: cost of the thumb CMC and the four MCPs.
+        weight_middle: cost of the thumb MCP and the four PIPs.
+        weight_distal: cost of the thumb IP and the four DIPs.
+        weight_tips: cost of the five fingertips.
+        keypoint_task: ``"stacked"`` (one :class:`~robots.retarget.keypoint_task.KeypointTask`
+            for the 21 sites) or ``"frame_tasks"`` (21 position-only ``mink.FrameTask``: the
+            same optimum, slower; ``robust_delta`` does not apply).
+        orientation_weight: cost (1/rad) of matching the palm orientation to the wrist frame built
+            from keypoints 0, 5, 9 and 13.
+        posture_weight: cost (1/rad) pulling the 24 Shadow joints toward the neutral posture.
+        smoothing_weight: cost (1/rad) pulling the Shadow joints and wrist hinges toward the
+            previous frame's solution (temporal smoothing).
+        smoothing_weight_translation: the same for the wrist slides (1/m).
+        robust_delta: Huber threshold of the keypoint task (m): a keypoint farther than this from
+            its target (an outlier or an unreachable target) pulls no harder than one at this
+            distance; 0 gives plain least squares.
+        lm_damping: Levenberg-Marquardt damping of the keypoint task (unitless; scales with the
+            squared weighted error, bounding steps toward unreachable targets).
+        damping: global damping (all dofs) of the QP Hessian.
+        prediction: warm start by constant-velocity extrapolation of the last two solutions,
+            ``q0 = q[t-1] + prediction (q[t-1] - q[t-2])`` (0 = start from the last solution).
+        max_iters: most solver iterations per frame (warm-started from the previous frame).
+        init_iters: most iterations on the first valid frame (cold start from a wrist alignment).
+        step_tol: adaptive stop: a frame's iterations end once a step moved no keypoint site by
+            more than this (m, per coordinate).
+        limit_gain: gain of the joint and tendon limits (0, 1].
+        solver: QP solver (``"daqp"``).
+        collision_avoidance: keep hand collision geoms off the other collision geoms of the model
+            (objects, floor) when the retargeter is given a scene model.
+        collision_min_distance: clearance kept by collision avoidance (m).
+        collision_detection_distance: distance below which a pair is constrained (m).
+        fit_frames: frames subsampled by ``scale_method="fit"``.
+    """
+
+    input_frame: str = "world"
+    placement: tuple[float, float, float] = (0.0, 0.0, 0.3)
+    scale: float | None = None
+    scale_method: str = "bones"
+    weight_wrist: float = 1.0
+    weight_knuckles: float = 1.0
+    weight_middle: float = 1.0
+    weight_distal: float = 1.0
+    weight_tips: float = 1.0
+    keypoint_task: str = "stacked"
+    orientation_weight: float = 0.02
+    posture_weight: float = 1e-3
+    smoothing_weight: float = 2e-3
+    smoothing_weight_translation: float = 0.05
+    robust_delta: float = 0.03
+    lm_damping: float = 1.0
+    damping: float = 1e-4
+    prediction: float = 0.0
+    max_iters: int = 4
+    init_iters: int = 60
+    step_tol: float = 2e-3
+    limit_gain: float = 0.95
+    solver: str = "daqp"
+    collision_avoidance: bool = True
+    collision_min_distance: float = 0.002
+    collision_detection_distance: float = 0.02
+    fit_frames: int = 24
+
+    def __post_init__(self) -> None:
+        check_choice("input frame", self.input_frame, INPUT_FRAMES)
+        check_choice("scale method", self.scale_method, SCALE_METHODS)
+        check_choice("QP solver", self.solver, SOLVERS)
+        check_choice("keypoint task", self.keypoint_task, KEYPOINT_TASKS)
+        placement = tuple(float(v) for v in self.placement)
+        if len(placement) != 3 or not all(math.isfinite(v) for v in placement):
+            raise InvalidArgumentError(
+                f"placement must be 3 finite numbers (x, y, z in metres), got {self.placement!r}"
+            )
+        object.__setattr__(self, "placement", placement)
+        if self.scale is not None and not (math.isfinite(self.scale) and self.scale > 0):
+            raise InvalidArgumentError(
+                f"scale must be a positive number or None (calibrate), got {self.scale!r}"
+            )
+        for name in (
+            "weight_wrist", "weight_knuckles", "weight_middle", "weight_distal", "weight_tips",
+            "orientation_weight", "posture_weight", "smoothing_weight",
+            "smoothing_weight_translation", "prediction", "robust_delta", "lm_damping",
+            "damping", "step_tol", "collision_min_distance", "collision_detection_distance",
+        ):  # fmt: skip
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise InvalidArgumentError(f"{name} must be a finite number >= 0, got {value!r}")
+        for name in ("max_iters", "init_iters", "fit_frames"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise InvalidArgumentError(f"{name} must be an integer >= 1, got {value!r}")
+        if not 0.0 < self.limit_gain <= 1.0:
+            raise InvalidArgumentError(f"limit_gain must be in (0, 1], got {self.limit_gain!r}")
+
+    @property
+    def group_weights(self) -> dict[str, float]:
+        """Keypoint-task cost per keypoint group (keys of ``KEYPOINT_GROUPS``)."""
+        return {
+            "wrist": self.weight_wrist,
+            "knuckles": self.weight_knuckles,
+            "middle_joints": self.weight_middle,
+            "distal_joints": self.weight_distal,
+            "tips": self.weight_tips,
+        }
+
+    def replace(self, **changes: Any) -> RetargetConfig:
+        """A copy with some fields changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The settings as a JSON-compatible dict."""
+        out = dataclasses.asdict(self)
+        out["placement"] = list(self.placement)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RetargetConfig:
+        """Settings from :meth:`to_dict` output; unknown keys are refused.
+
+        Raises:
+            InvalidArgumentError: on an unknown key (the message lists the valid ones).
+        """
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(data) - set(names))
+        if unknown:
+            raise InvalidArgumentError(
+                f"unknown RetargetConfig field(s) {unknown}; valid fields: {', '.join(names)}"
+            )
+        kwargs = dict(data)
+        if "placement" in kwargs:
+            kwargs["placement"] = tuple(kwargs["placement"])
+        return cls(**kwargs)
+
+    def to_json(self) -> str:
+        """The settings as JSON text."""
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> RetargetConfig:
+        """Settings from :meth:`to_json` output."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InvalidArgumentError(f"RetargetConfig JSON is not valid JSON: {exc}") from exc
+        if not isinstance(data, dict):
+            raise InvalidArgumentError("RetargetConfig JSON must be an object of fields")
+        return cls.from_dict(data)
