@@ -1,0 +1,67 @@
+"""``haoi data build`` and ``haoi data stats`` through the command-line parser."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import pytest
+
+from haoi_envs.data.cli import register
+from haoi_envs.data.errors import CorruptShardError, OptionalDependencyError
+
+
+def _run(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="haoi")
+    register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def _build(out, *extra):
+    return _run(["data", "build", "--categories", "box", "stapler", "--instances-per-category",
+                 "3", "--grasps-per-instance", "4", "--frames", "5", "--seed", "1", "--out",
+                 str(out), "--generator", "test_data_fakes:fake_generator", "--no-progress",
+                 *extra])  # fmt: skip
+
+
+def test_build_prints_a_summary_table(tmp_path, capsys):
+    assert _build(tmp_path) == 0
+    out = capsys.readouterr().out
+    assert "box" in out and "stapler" in out and "total" in out
+    assert "6 shards" in out
+    assert _run(["data", "stats", str(tmp_path), "--verify"]) == 0
+    out = capsys.readouterr().out
+    assert "all 6 shards verified" in out and "instances per split: train 2, val 2, test 2" in out
+    assert _run(["data", "stats", str(tmp_path), "--json"]) == 0
+    stats = json.loads(capsys.readouterr().out)["stats"]
+    assert stats["total"]["sequences"] == 6 * 3 and stats["box"]["rejected"] == 3
+
+
+def test_stats_verify_names_a_damaged_shard(tmp_path):
+    _build(tmp_path)
+    p = tmp_path / "box" / "box-001.h5"
+    raw = bytearray(p.read_bytes())
+    raw[len(raw) // 2] ^= 0x10
+    p.write_bytes(bytes(raw))
+    with pytest.raises(CorruptShardError, match=r"box-001\.h5"):
+        _run(["data", "stats", str(tmp_path), "--verify"])
+
+
+def test_ray_backend_error_without_ray(tmp_path):
+    pytest.importorskip("haoi_envs.data.build")
+    try:
+        import ray  # noqa: F401
+
+        pytest.skip("ray is installed")
+    except ImportError:
+        pass
+    with pytest.raises(OptionalDependencyError, match="ray"):
+        _build(tmp_path, "--backend", "ray")
+
+
+def test_bad_arguments_exit_with_usage():
+    with pytest.raises(SystemExit):
+        _run(["data", "build", "--out", "x", "--backend", "slurm"])
+    with pytest.raises(SystemExit):
+        _run(["data"])
