@@ -312,6 +312,8 @@ THIN_PART = 0.0055
 """Regions at most this deep (half extent along the approach, m) hold a thin part whole."""
 VARIANTS = 3
 """Alternatives of each strategy that the grasp fitting tries when one collides."""
+PUSH_SIDESTEP = 0.07
+"""Sideways shift of the third push alternative, m."""
 PUSH_INSET = 0.035
 """How far inside the edge the pushing palm's centre lies, m."""
 HOOK_INSET = 0.010
@@ -369,7 +371,9 @@ def plan_grasp(obj, gp: GraspPoint, task: str, q: np.ndarray, rng: np.random.Gen
         # Flat palm on the outer face, fingers pointing inward; the target presses in.
         R = _frame(-a, n)
         out_a = part_extent(obj, pid, q, line, a)
-        spot = line + a * ((out_a[1] if out_a else he_a) - PUSH_INSET * (1.0 + k))
+        spot = line + a * ((out_a[1] if out_a else he_a) - PUSH_INSET * (1.0 + (k == 1)))
+        if k == 2:  # sideways, away from the region's middle (handles sit there)
+            spot = spot + e * np.copysign(PUSH_SIDESTEP, lateral if lateral else 1.0)
         thick = part_extent(obj, pid, q, spot, n)
         palm = spot + n * ((thick[1] if thick else he_n) + 0.001)
         pos = palm - R @ PALM_SITE

@@ -374,11 +374,14 @@ class SequenceSimulator:
             else:
                 if (step - n_move) % CORRECT_EVERY == 0:
                     # The part lags the hand a little: lead the reference by the remaining error.
-                    err = float(q_goal[j] - d.qpos[jadr])
-                    # Only ever further along the motion: pulling back would let go of pushes.
+                    # Only ever further along the motion (pulling back would let go of pushes),
+                    # and never behind the part (a pushed part that slid on is followed).
+                    now = float(d.qpos[jadr])
                     sgn = 1.0 if span >= 0 else -1.0
+                    err = float(q_goal[j]) - now
                     corr = sgn * float(np.clip(sgn * (corr + CORRECT_GAIN * err), 0.0, max_corr))
-                    last = self._path(plan, np.array([span + corr]))[0] + shift
+                    ref = sgn * max(sgn * (span + corr), sgn * (now - q0))
+                    last = self._path(plan, np.array([ref]))[0] + shift
                 ctrl[:6] = last
             d.ctrl[:] = ctrl
             mujoco.mj_step(m, d)
