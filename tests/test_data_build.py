@@ -207,3 +207,14 @@ def test_ray_backend_builds_the_same_dataset(tmp_path):
     ray_m = build_dataset(config(tmp_path / "b", categories=("box",), backend="ray", workers=2),
                           progress=False)  # fmt: skip
     assert [s.num_sequences for s in local.shards] == [s.num_sequences for s in ray_m.shards]
+
+
+def test_variants_build_one_shard_per_variant_of_categories_that_have_them():
+    from haoi_envs.data.build import plan_units
+
+    cfg = BuildConfig(out="x", categories=("cabinet", "laptop"), instances_per_category=2,
+                      variants=("door", "drawer"))  # fmt: skip
+    files = [u.shard_file for u in plan_units(cfg)]
+    assert files == ["cabinet/cabinet-000-door.h5", "cabinet/cabinet-000-drawer.h5",
+                     "cabinet/cabinet-001-door.h5", "cabinet/cabinet-001-drawer.h5",
+                     "laptop/laptop-000.h5", "laptop/laptop-001.h5"]  # fmt: skip

@@ -56,7 +56,8 @@ class BuildConfig:
         split_fractions: train, val, test fractions of each category's instances.
         generator: ``module:function`` generating one unit.
         variants: ``None``: each instance's own variant; else variants to build for every
-            instance (one shard each), e.g. ``("door", "drawer")``.
+            instance of the categories that have them (one shard each), e.g.
+            ``("door", "drawer")``.
         options: extra generator options (JSON-serialisable).
     """
 
@@ -193,14 +194,21 @@ def resolve_generator(spec: str) -> Callable[[Unit, BuildConfig], UnitResult]:
 
 
 def plan_units(config: BuildConfig) -> list[Unit]:
-    """Every unit of a build, in category then instance order."""
-    variants = config.variants or ("",)
-    return [
-        Unit(c, i, v)
-        for c in config.categories
-        for i in range(config.instances_per_category)
-        for v in variants
-    ]
+    """Every unit of a build, in category then instance order.
+
+    With ``config.variants``, each instance of a category is built once per listed variant that
+    the category has (categories with none of them are built with their own variants).
+    """
+    out = []
+    for c in config.categories:
+        vs: tuple[str, ...] = ("",)
+        if config.variants is not None:
+            from haoi_envs.objects import variants as category_variants
+
+            have = [v for v in config.variants if v in category_variants(c)]
+            vs = tuple(have) or ("",)
+        out += [Unit(c, i, v) for i in range(config.instances_per_category) for v in vs]
+    return out
 
 
 def sidecar_path(shard_path: str) -> str:

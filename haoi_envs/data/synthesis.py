@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from haoi_envs.data.captions import MotionFacts, describe
 from haoi_envs.data.grasps import (
@@ -203,26 +202,13 @@ class SequenceSimulator:
         self._obj_geom = s.geom_part >= 0
 
     # ------------------------------------------------------------------ kinematics
-    def wrist_target(self, pos: np.ndarray, rot: np.ndarray, delta: float) -> np.ndarray:
-        """Mounted wrist joint targets (6,) for a grasp wrist pose carried by a joint change.
-
-        Args:
-            pos: (3,) wrist position at the start, object frame, m.
-            rot: (3, 3) wrist orientation at the start.
-            delta: change of the joint value since the start, rad or m.
-        """
-        q = wrist_local(self.mount, pos, rot)
-        if self.joint_type == "revolute":
-            Rl = Rotation.from_rotvec(np.array([delta, 0.0, 0.0])).as_matrix()
-            o = self.mount.T @ self.origin
-            q[:3] = o + Rl @ (q[:3] - o)
-            q[3] += delta
-        else:
-            q[:3] += np.array([delta, 0.0, 0.0])
-        return q
-
     def _path(self, plan: GraspPlan, deltas: np.ndarray) -> np.ndarray:
-        """(N, 6) wrist targets along joint changes ``deltas`` (N,)."""
+        """Mounted wrist targets (N, 6) for the grasp wrist pose carried by joint changes.
+
+        Revolute: the wrist position turns about the joint axis (the mount's x) through the
+        joint origin and the first wrist hinge turns by the same angle; prismatic: the wrist
+        slides along the axis. ``deltas``: (N,) joint changes since the start, rad or m.
+        """
         base = wrist_local(self.mount, plan.wrist_pos + plan.press, plan.wrist_rot)
         out = np.repeat(base[None], len(deltas), axis=0)
         if self.joint_type == "revolute":
@@ -373,15 +359,13 @@ class SequenceSimulator:
                 ctrl[:6] = path[step]
             else:
                 if (step - n_move) % CORRECT_EVERY == 0:
-                    # The part lags the hand a little: lead the reference by the remaining error.
-                    # Only ever further along the motion (pulling back would let go of pushes),
-                    # and never behind the part (a pushed part that slid on is followed).
+                    # The part lags the hand a little: lead the reference by the remaining error,
+                    # only ever further along the motion (pulling back would let go of pushes).
                     now = float(d.qpos[jadr])
                     sgn = 1.0 if span >= 0 else -1.0
                     err = float(q_goal[j]) - now
                     corr = sgn * float(np.clip(sgn * (corr + CORRECT_GAIN * err), 0.0, max_corr))
-                    ref = sgn * max(sgn * (span + corr), sgn * (now - q0))
-                    last = self._path(plan, np.array([ref]))[0] + shift
+                    last = self._path(plan, np.array([span + corr]))[0] + shift
                 ctrl[:6] = last
             d.ctrl[:] = ctrl
             mujoco.mj_step(m, d)
