@@ -10,13 +10,11 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import mujoco
 import numpy as np
 
 from haoi_envs.constants import CATEGORIES
-from haoi_envs.mjcf import compose_scene
 from haoi_envs.objects import make_object
-from haoi_envs.render import SceneRenderer, look_at_camera, save_image
+from haoi_envs.render import render_object, save_image
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -30,15 +28,7 @@ def main(argv: list[str] | None = None) -> None:
         obj = make_object(category, args.instance)
         lo, hi = obj.joint_ranges.T
         q = lo + 0.5 * (hi - lo)
-        model = mujoco.MjModel.from_xml_string(compose_scene([obj.to_mjcf(prefix="obj/")]))
-        data = mujoco.MjData(model)
-        for j, spec in enumerate(obj.joints):
-            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "obj/" + spec.name)
-            data.qpos[model.jnt_qposadr[jid]] = q[j]
-        mujoco.mj_forward(model, data)
-        r = SceneRenderer(model, args.size, args.size)
-        img = r.render(data, look_at_camera(obj.bounds(q), zoom=1.5))
-        r.close()
+        img = render_object(obj, q, size=args.size)
         path = os.path.join(args.out, f"{category}.png")
         save_image(path, img)
         size_cm = np.round(100 * np.asarray(obj.size_m), 1).tolist()

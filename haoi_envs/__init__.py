@@ -4,15 +4,12 @@ Importing this package registers every environment id with Gymnasium, e.g.
 ``gymnasium.make("haoi_envs/Laptop-MANO-v0")``.
 """
 
-import os as _os
+from haoi_envs.gl_backend import ensure_gl_backend as _ensure_gl_backend
 
-# Offscreen rendering needs its GL backend chosen before MuJoCo is first imported: without a
-# display, use EGL (works on the CPU) unless the user chose one.
-if "MUJOCO_GL" not in _os.environ and not _os.environ.get("DISPLAY"):
-    _os.environ["MUJOCO_GL"] = "egl"
-    _os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+# The GL backend must be chosen before MuJoCo first renders: EGL when there is no display.
+_ensure_gl_backend()
 
-from haoi_envs.envs.registration import register_all as _register_all
+from haoi_envs.envs.registration import register_all as _register_all  # noqa: E402
 
 __version__ = "0.1.0"
 

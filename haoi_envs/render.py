@@ -6,18 +6,13 @@ Shadows and reflections are turned off: about 4x faster on the CPU, and the pict
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
 
 from haoi_envs.errors import HaoiError
-
-
-def ensure_gl_backend() -> None:
-    """Selects EGL for offscreen rendering unless the user chose a backend or has a display."""
-    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-        os.environ["MUJOCO_GL"] = "egl"
-        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+from haoi_envs.gl_backend import ensure_gl_backend
 
 
 def look_at_camera(
@@ -60,23 +55,30 @@ class SceneRenderer:
             raise HaoiError(
                 f"offscreen rendering failed ({e}); set MUJOCO_GL=egl (or osmesa) and retry"
             ) from e
-        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         self.width, self.height = width, height
 
-    def render(self, data: mujoco.MjData, camera: mujoco.MjvCamera | int | str = -1) -> np.ndarray:
+    def render(
+        self,
+        data: mujoco.MjData,
+        camera: mujoco.MjvCamera | int | str = -1,
+        decorate: Callable[[mujoco.MjvScene], None] | None = None,
+    ) -> np.ndarray:
         """Renders the current state.
 
         Args:
             data: the simulation state (kinematics must be current).
             camera: a free camera, or a model camera id or name (-1: the default free camera).
+            decorate: called with the scene before drawing, to add marker geoms.
 
         Returns:
             (H, W, 3) uint8 image.
         """
         self._renderer.update_scene(data, camera=camera)
-        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        scene = self._renderer.scene
+        scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        if decorate is not None:
+            decorate(scene)
         return self._renderer.render().copy()
 
     def close(self) -> None:
@@ -84,6 +86,33 @@ class SceneRenderer:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def render_object(obj, q=None, size: int = 480, zoom: float = 1.5) -> np.ndarray:
+    """Renders an articulated object alone at a joint state.
+
+    Args:
+        obj: the articulated object (``haoi_envs.objects.ArticulatedObject``).
+        q: (J,) joint values, rad or m (``None``: closed).
+        size: image width and height, pixels.
+        zoom: camera distance as a multiple of the object's diagonal.
+
+    Returns:
+        (size, size, 3) uint8 image.
+    """
+    from haoi_envs.mjcf import compose_scene
+    from haoi_envs.model_names import joint_qpos_adr
+
+    q = np.zeros(obj.num_joints) if q is None else np.asarray(q, dtype=np.float64)
+    model = mujoco.MjModel.from_xml_string(compose_scene([obj.to_mjcf(prefix="obj/")]))
+    data = mujoco.MjData(model)
+    data.qpos[joint_qpos_adr(model, [f"obj/{j.name}" for j in obj.joints])] = q
+    mujoco.mj_forward(model, data)
+    r = SceneRenderer(model, size, size)
+    try:
+        return r.render(data, look_at_camera(obj.bounds(q), zoom=zoom))
+    finally:
+        r.close()
 
 
 def save_image(path: str | os.PathLike, image: np.ndarray) -> None:

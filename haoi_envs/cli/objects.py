@@ -64,23 +64,12 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    import mujoco
-
-    from haoi_envs.mjcf import compose_scene
     from haoi_envs.objects import make_object
-    from haoi_envs.render import SceneRenderer, look_at_camera, save_image
+    from haoi_envs.render import render_object, save_image
 
     obj = make_object(args.category, args.instance, variant=args.variant)
     q = obj.joint_ranges[:, 0] + args.open * (obj.joint_ranges[:, 1] - obj.joint_ranges[:, 0])
-    model = mujoco.MjModel.from_xml_string(compose_scene([obj.to_mjcf(prefix="obj/")]))
-    data = mujoco.MjData(model)
-    for j, spec in enumerate(obj.joints):
-        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "obj/" + spec.name)
-        data.qpos[model.jnt_qposadr[jid]] = q[j]
-    mujoco.mj_forward(model, data)
-    r = SceneRenderer(model, args.size, args.size)
-    img = r.render(data, look_at_camera(obj.bounds(q), zoom=1.5))
-    r.close()
+    img = render_object(obj, q, size=args.size)
     out = args.out or f"out/{args.category}_{args.instance}.png"
     save_image(out, img)
     d = obj.describe()

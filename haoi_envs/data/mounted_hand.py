@@ -19,6 +19,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from haoi_envs.envs.embodiment import Embodiment, HandNames
+from haoi_envs.envs.mano_embodiment import hand_names
 from haoi_envs.mjcf import MjcfFragment, compose_scene
 
 MOUNT_BODY = "mount"
@@ -73,14 +74,7 @@ class MountedManoEmbodiment(Embodiment):
         )
         frag = dataclasses.replace(hand.fragment, worldbody=body)
         model = mujoco.MjModel.from_xml_string(compose_scene([object_fragment, frag]))
-        names = HandNames(
-            wrist_joint_names=tuple(hand.wrist_joint_names),
-            finger_joint_names=tuple(hand.finger_joint_names),
-            actuator_names=tuple(hand.actuator_names),
-            keypoint_site_names=tuple(hand.site_names),
-            palm_site=hand.palm_site,
-        )
-        return model, names
+        return model, hand_names(hand)
 
 
 def _quat_wxyz(R: np.ndarray) -> np.ndarray:

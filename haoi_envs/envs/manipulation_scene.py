@@ -11,33 +11,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from haoi_envs.envs.embodiment import Embodiment, HandNames
-from haoi_envs.errors import InvalidChoiceError
+from haoi_envs.model_names import name_ids as _ids
 
 OBJECT_PREFIX = "obj/"
-
-
-def _ids(
-    model: mujoco.MjModel, obj: mujoco.mjtObj, names: tuple[str, ...] | list[str]
-) -> np.ndarray:
-    out = []
-    for n in names:
-        i = mujoco.mj_name2id(model, obj, n)
-        if i < 0:
-            kind = str(obj).split(".")[-1].replace("mjOBJ_", "").lower()
-            valid = [mujoco.mj_id2name(model, obj, k) for k in range(_count(model, obj))]
-            raise InvalidChoiceError(f"{kind} name", n, [v for v in valid if v])
-        out.append(i)
-    return np.asarray(out, dtype=np.intp)
-
-
-def _count(model: mujoco.MjModel, obj: mujoco.mjtObj) -> int:
-    return {
-        mujoco.mjtObj.mjOBJ_JOINT: model.njnt,
-        mujoco.mjtObj.mjOBJ_SITE: model.nsite,
-        mujoco.mjtObj.mjOBJ_ACTUATOR: model.nu,
-        mujoco.mjtObj.mjOBJ_BODY: model.nbody,
-        mujoco.mjtObj.mjOBJ_GEOM: model.ngeom,
-    }[obj]
 
 
 class ManipulationScene:

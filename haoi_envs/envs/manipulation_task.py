@@ -56,9 +56,7 @@ class ManipulationTask:
         check_choice("joint index", joint, list(range(obj.num_joints)))
         lo, hi = (float(v) for v in obj.joint_ranges[joint])
         mid = lo + DEFAULT_OPEN_FRACTION * (hi - lo)
-        start = np.zeros(obj.num_joints)
-        for k, (a, _b) in enumerate(obj.joint_ranges):
-            start[k] = a
+        start = np.asarray(obj.joint_ranges, dtype=np.float64)[:, 0].copy()  # all closed
         if target is not None:
             target = float(target)
             if not (lo <= target <= hi) or not math.isfinite(target):

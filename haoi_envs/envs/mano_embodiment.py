@@ -28,11 +28,15 @@ class ManoEmbodiment(Embodiment):
 
         hand = build_hand_fragment(shape=self.shape, prefix=self.prefix)
         model = mujoco.MjModel.from_xml_string(compose_scene([object_fragment, hand.fragment]))
-        names = HandNames(
-            wrist_joint_names=tuple(hand.wrist_joint_names),
-            finger_joint_names=tuple(hand.finger_joint_names),
-            actuator_names=tuple(hand.actuator_names),
-            keypoint_site_names=tuple(hand.site_names),
-            palm_site=hand.palm_site,
-        )
-        return model, names
+        return model, hand_names(hand)
+
+
+def hand_names(hand) -> HandNames:
+    """The :class:`HandNames` of a MANO-like hand fragment (``haoi_envs.hand.HandMjcf``)."""
+    return HandNames(
+        wrist_joint_names=tuple(hand.wrist_joint_names),
+        finger_joint_names=tuple(hand.finger_joint_names),
+        actuator_names=tuple(hand.actuator_names),
+        keypoint_site_names=tuple(hand.site_names),
+        palm_site=hand.palm_site,
+    )

@@ -83,6 +83,7 @@ def _view(result, obj, object_q) -> None:
     import mujoco
 
     from haoi_envs.errors import HaoiError
+    from haoi_envs.model_names import joint_qpos_adr
     from robots.shadow.model import build_shadow_scene
 
     if not os.environ.get("DISPLAY"):
@@ -91,15 +92,13 @@ def _view(result, obj, object_q) -> None:
 
     model, _ = build_shadow_scene([obj.to_mjcf(prefix="obj/")] if obj is not None else [])
     data = mujoco.MjData(model)
-    adr = [model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)]
-           for n in result.joint_names]  # fmt: skip
+    adr = joint_qpos_adr(model, result.joint_names)
+    obj_adr = joint_qpos_adr(model, [f"obj/{j.name}" for j in obj.joints]) if obj else None
     with mujoco.viewer.launch_passive(model, data) as v:
         for t in range(result.num_frames):
             data.qpos[adr] = result.qpos[t]
-            if obj is not None and object_q is not None:
-                for j, spec in enumerate(obj.joints):
-                    jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "obj/" + spec.name)
-                    data.qpos[model.jnt_qposadr[jid]] = object_q[t, j]
+            if obj_adr is not None and object_q is not None:
+                data.qpos[obj_adr] = object_q[t]
             mujoco.mj_kinematics(model, data)
             v.sync()
             time.sleep(1 / 30)

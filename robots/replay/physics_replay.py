@@ -16,6 +16,7 @@ import numpy as np
 from haoi_envs.envs.manipulation_task import SUCCESS_TOLERANCE
 from haoi_envs.envs.registration import env_id
 from haoi_envs.errors import InvalidArgumentError
+from haoi_envs.model_names import joint_qpos_adr, name_ids
 
 
 @dataclass(frozen=True)
@@ -89,17 +90,8 @@ def physics_replay(
         raise InvalidArgumentError(
             f"source_q must have shape ({T}, {env.obj.num_joints}), got {source_q.shape}"
         )
-    jadr = []
-    for n in result.joint_names:
-        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, str(n))
-        if jid < 0:
-            raise InvalidArgumentError(f"joint {n!r} of the trajectory is not a ShadowHand joint")
-        jadr.append(m.jnt_qposadr[jid])
-    aid = np.array(
-        [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, str(n)) for n in result.actuator_names]
-    )
-    if (aid < 0).any():
-        raise InvalidArgumentError("the trajectory's actuators are not the ShadowHand's")
+    jadr = joint_qpos_adr(m, result.joint_names)
+    aid = name_ids(m, mujoco.mjtObj.mjOBJ_ACTUATOR, result.actuator_names)
     mujoco.mj_resetData(m, d)
     d.qpos[jadr] = result.qpos[0]
     s.set_object_q(d, source_q[0])

@@ -12,8 +12,10 @@ from tqdm import tqdm
 
 from haoi_envs.constants import FINGER_KEYPOINTS
 from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
+from haoi_envs.gl_backend import ensure_gl_backend
 from haoi_envs.mjcf import MjcfFragment, compose_scene
-from haoi_envs.render import SceneRenderer, ensure_gl_backend, look_at_camera
+from haoi_envs.model_names import joint_qpos_adr
+from haoi_envs.render import SceneRenderer, look_at_camera
 from robots.shadow.model import build_shadow_scene
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -77,16 +79,6 @@ def _draw_markers(scene: mujoco.MjvScene, points: np.ndarray, radius: float = 0.
             scene.ngeom += 1
 
 
-def _joint_qpos_adr(model: mujoco.MjModel, names: Sequence[str]) -> np.ndarray:
-    adr = []
-    for n in names:
-        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, str(n))
-        if j < 0:
-            raise InvalidArgumentError(f"joint {n!r} of the trajectory is not in the model")
-        adr.append(model.jnt_qposadr[j])
-    return np.asarray(adr)
-
-
 def render_retargeted(
     result,
     out: str | os.PathLike,
@@ -121,9 +113,9 @@ def render_retargeted(
     frags: list[MjcfFragment] = [obj.to_mjcf(prefix="obj/")] if obj is not None else []
     model, _ = build_shadow_scene(frags)
     data = mujoco.MjData(model)
-    hand_adr = _joint_qpos_adr(model, result.joint_names)
+    hand_adr = joint_qpos_adr(model, result.joint_names)
     obj_adr = (
-        _joint_qpos_adr(model, [f"obj/{j.name}" for j in obj.joints]) if obj is not None else None
+        joint_qpos_adr(model, [f"obj/{j.name}" for j in obj.joints]) if obj is not None else None
     )
     T = int(result.qpos.shape[0])
     if object_q is not None and (obj is None or np.shape(object_q)[0] != T):
@@ -145,9 +137,9 @@ def render_retargeted(
         hand = build_hand_fragment()
         smodel = mujoco.MjModel.from_xml_string(compose_scene([*frags, hand.fragment]))
         sdata = mujoco.MjData(smodel)
-        s_adr = _joint_qpos_adr(smodel, [*hand.wrist_joint_names, *hand.finger_joint_names])
+        s_adr = joint_qpos_adr(smodel, [*hand.wrist_joint_names, *hand.finger_joint_names])
         s_obj = (
-            _joint_qpos_adr(smodel, [f"obj/{j.name}" for j in obj.joints])
+            joint_qpos_adr(smodel, [f"obj/{j.name}" for j in obj.joints])
             if obj is not None
             else None
         )
@@ -158,13 +150,8 @@ def render_retargeted(
         if obj_adr is not None and object_q is not None:
             data.qpos[obj_adr] = object_q[t]
         mujoco.mj_kinematics(model, data)
-        r._renderer.update_scene(data, camera=cam)
-        scene = r._renderer.scene
-        scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-        scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-        if show_targets:
-            _draw_markers(scene, targets[t])
-        img = r._renderer.render().copy()
+        marks = (lambda scene, p=targets[t]: _draw_markers(scene, p)) if show_targets else None
+        img = r.render(data, cam, decorate=marks)
         if src is not None:
             sr, sm, sd, sa, so = src
             sd.qpos[sa] = source_qpos[t]

@@ -43,6 +43,8 @@ import mujoco
 import numpy as np
 
 from haoi_envs.constants import KEYPOINT_GROUPS
+from haoi_envs.errors import InvalidChoiceError
+from haoi_envs.model_names import name_ids
 from robots.retarget.config import RetargetConfig
 from robots.retarget.errors import RetargetInputError
 from robots.retarget.frame_task_set import FrameTaskSet
@@ -89,14 +91,12 @@ class FrameSolution:
 def _ids(
     model: mujoco.MjModel, obj: mujoco.mjtObj, names: tuple[str, ...], what: str
 ) -> np.ndarray:
-    ids = np.array([mujoco.mj_name2id(model, obj, n) for n in names], dtype=np.int64)
-    missing = [n for n, i in zip(names, ids, strict=True) if i < 0]
-    if missing:
+    try:
+        return name_ids(model, obj, names)
+    except InvalidChoiceError as e:
         raise RetargetInputError(
-            f"the model has no {what} {missing[:3]}{'...' if len(missing) > 3 else ''}: is it a "
-            f"ShadowHand model built with this prefix?"
-        )
-    return ids
+            f"the model has no {what} {e.value!r}: is it a ShadowHand model built with this prefix?"
+        ) from e
 
 
 class Retargeter:
