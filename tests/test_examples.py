@@ -36,3 +36,10 @@ def test_retarget_real_hand_example(tmp_path):
     out = _run("retarget_real_hand.py", "--out", str(tmp_path))
     assert "tips" in out
     assert list(tmp_path.glob("*.npz"))
+
+
+def test_shadow_opens_laptop_example(tmp_path):
+    out = _run("shadow_opens_laptop.py", "--out", str(tmp_path), "--grasps", "5", "--size", "64")
+    assert "FOLLOWED" in out, out
+    assert "the ShadowHand moved the lid as the source did in" in out
+    assert list(tmp_path.glob("*.gif")), out

@@ -69,6 +69,11 @@ def register(subparsers) -> None:
         help="rebuild shards that were made with other arguments",
     )
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.add_argument(
+        "--estimate",
+        action="store_true",
+        help="time a small sample build here and print the projected time and size; build nothing",
+    )
     b.set_defaults(func=cmd_build)
 
     s = sub.add_parser("stats", help="print a dataset's statistics per category")
@@ -108,6 +113,11 @@ def cmd_build(args: argparse.Namespace) -> int:
         generator=args.generator or DEFAULT_GENERATOR,
         variants=None if args.variants is None else tuple(args.variants),
     )
+    if args.estimate:
+        from haoi_envs.data.estimate import estimate_build, format_estimate
+
+        print(format_estimate(estimate_build(config), config.workers))
+        return 0
     manifest = build_dataset(config, progress=not args.no_progress, overwrite=args.overwrite)
     print(format_stats_table(manifest.stats))
     secs = manifest.build.get("seconds", 0.0)

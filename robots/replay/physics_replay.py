@@ -18,6 +18,9 @@ from haoi_envs.envs.registration import env_id
 from haoi_envs.errors import InvalidArgumentError
 from haoi_envs.model_names import joint_qpos_adr, name_ids
 
+FLEX_JOINTS = tuple(f"{f}J{k}" for f in ("FF", "MF", "RF", "LF") for k in (1, 2, 3))
+"""Suffixes (after ``A_``) of the ShadowHand's finger flexion actuators."""
+
 
 @dataclass(frozen=True)
 class PhysicsReplayReport:
@@ -65,6 +68,7 @@ def physics_replay(
     variant: str | None = None,
     frame_dt: float = 1.0 / 30.0,
     tolerance: float | None = None,
+    squeeze: float = 0.2,
 ) -> PhysicsReplayReport:
     """Replays a retargeted trajectory with the ShadowHand's actuators on the real object.
 
@@ -77,6 +81,8 @@ def physics_replay(
         variant: object variant.
         frame_dt: seconds between frames of the sequence.
         tolerance: success tolerance (default: the environments' task tolerance).
+        squeeze: extra flexion (rad) added to the finger flexion targets (``*FJ1..3``), so that
+            fingers retargeted to touch the surface press on it and hold.
 
     Returns:
         The report.
@@ -92,10 +98,19 @@ def physics_replay(
         )
     jadr = joint_qpos_adr(m, result.joint_names)
     aid = name_ids(m, mujoco.mjtObj.mjOBJ_ACTUATOR, result.actuator_names)
+    ctrl = np.array(result.ctrl, dtype=np.float64)
+    if squeeze:
+        flex = [
+            k
+            for k, n in enumerate(result.actuator_names)
+            if str(n).rsplit("A_", 1)[-1] in FLEX_JOINTS
+        ]
+        lo, hi = m.actuator_ctrlrange[aid[flex]].T
+        ctrl[:, flex] = np.clip(ctrl[:, flex] + squeeze, lo, hi)
     mujoco.mj_resetData(m, d)
     d.qpos[jadr] = result.qpos[0]
     s.set_object_q(d, source_q[0])
-    d.ctrl[aid] = result.ctrl[0]
+    d.ctrl[aid] = ctrl[0]
     mujoco.mj_forward(m, d)
     moved = int(np.argmax(np.abs(source_q[-1] - source_q[0])))
     moved_part = [p.name for p in env.obj.parts].index(env.obj.joints[moved].part)
@@ -104,7 +119,7 @@ def physics_replay(
     contacts = np.zeros(T, dtype=np.int64)
     q_out[0] = s.object_q(d)
     for t in range(1, T):
-        c0, c1 = result.ctrl[t - 1], result.ctrl[t]
+        c0, c1 = ctrl[t - 1], ctrl[t]
         for k in range(nsub):
             d.ctrl[aid] = c0 + (c1 - c0) * ((k + 1) / nsub)
             mujoco.mj_step(m, d)

@@ -1,0 +1,165 @@
+"""The tokenizer's configuration: codebooks, token variant, network sizes and loss weights."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, fields
+
+from haoi_envs.errors import check_choice
+from policies.tokenizer.errors import TokenizerInputError
+
+VARIANTS: dict[str, tuple[int, bool]] = {
+    "gl": (0, False),
+    "glr": (1, False),
+    "glrj": (1, True),
+    "glr2j": (2, True),
+    "glr3j": (3, True),
+}
+"""Token variants: name -> (refinement tokens per frame, whether the joint token is present).
+
+``"glrj"`` is the paper's <g, l, r, j>; ``"gl"`` is <g, l>, ``"glr"`` <g, l, r>, ``"glr2j"``
+<g, l, r x2, j> and ``"glr3j"`` <g, l, r x3, j> (residual quantisation of the refinement latent).
+"""
+DEFAULT_VARIANT = "glrj"
+PAPER_CODEBOOK_SIZES: tuple[int, ...] = (512, 1024, 2048)
+"""Codebook sizes of the paper's ablation (1024 is the default); any size >= 2 is accepted."""
+PAPER_CODEBOOK_DIMS: tuple[int, ...] = (256, 512, 1024)
+"""Codebook dimensions of the paper's ablation (512 is the default)."""
+CONFIG_FILE = "tokenizer_config.json"
+
+
+@dataclass(frozen=True)
+class TokenizerConfig:
+    """Architecture and objective of the hierarchical VQ-VAE tokenizer <g, l, r, j>.
+
+    Defaults follow the paper (four codebooks of 1024 x 512, 2048 object points, every loss
+    weight 1.0). The paper trains with lr 2e-5 at batch 128 (see ``TrainConfig``); the short CPU
+    runs of this repository use lr 1e-3, because 2e-5 barely moves the model in a few thousand
+    steps.
+
+    Mesh-space losses are mean squared vertex distances measured in ``length_unit_m`` (default
+    centimetres, so a 1 cm error costs 1.0 and the reconstruction terms are on the scale of the
+    commitment terms); the paper does not state its unit.
+
+    Attributes:
+        variant: token variant, one of :data:`VARIANTS`.
+        codebook_size: entries K per codebook.
+        codebook_dim: entry dimension d.
+        shared_codebook: one codebook for every branch (token ids share one vocabulary).
+        ema: codebooks updated by exponential moving averages instead of gradients.
+        ema_decay: EMA decay of the codebook statistics and of the usage counts.
+        dead_code_threshold: an entry whose EMA usage (assignments per step) is below this is
+            re-initialised from the current batch's encoder outputs (0 disables the reset).
+        dead_code_every: steps between dead-code checks (the first training step always
+            checks, which initialises the codebook from data).
+        beta: commitment weight beta (the encoder term of each codebook's loss).
+        hidden_dim: width of the encoder and decoder MLPs.
+        num_layers: hidden layers of each encoder and decoder MLP.
+        num_points: object points fed to the point encoder.
+        point_feature_dim: object feature width from the point encoder.
+        weight_global: lambda_g of M(R, 0, T).
+        weight_local: lambda_l of M(R, P, T) from the coarse and local branches.
+        weight_refine: lambda_r of the residual-composed hand.
+        weight_penetration: lambda_pen.
+        weight_joint: lambda_joint.
+        weight_commit: weight of the summed commitment losses.
+        length_unit_m: unit of the mesh-space losses, metres.
+    """
+
+    variant: str = DEFAULT_VARIANT
+    codebook_size: int = 1024
+    codebook_dim: int = 512
+    shared_codebook: bool = False
+    ema: bool = False
+    ema_decay: float = 0.99
+    dead_code_threshold: float = 1e-3
+    dead_code_every: int = 100
+    beta: float = 0.25
+    hidden_dim: int = 512
+    num_layers: int = 2
+    num_points: int = 2048
+    point_feature_dim: int = 256
+    weight_global: float = 1.0
+    weight_local: float = 1.0
+    weight_refine: float = 1.0
+    weight_penetration: float = 1.0
+    weight_joint: float = 1.0
+    weight_commit: float = 1.0
+    length_unit_m: float = 0.01
+
+    def __post_init__(self) -> None:
+        check_choice("token variant", self.variant, VARIANTS)
+        for name in ("codebook_size", "codebook_dim", "hidden_dim", "num_points",
+                     "point_feature_dim", "dead_code_every"):  # fmt: skip
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise TokenizerInputError(name, f"must be a positive integer, got {v!r}")
+        if self.codebook_size < 2:
+            raise TokenizerInputError("codebook_size", f"must be >= 2, got {self.codebook_size}")
+        if isinstance(self.num_layers, bool) or not isinstance(self.num_layers, int):
+            raise TokenizerInputError("num_layers", f"must be an integer, got {self.num_layers!r}")
+        if self.num_layers < 0:
+            raise TokenizerInputError("num_layers", f"must be >= 0, got {self.num_layers}")
+        if not 0.0 < self.ema_decay < 1.0:
+            raise TokenizerInputError("ema_decay", f"must be in (0, 1), got {self.ema_decay}")
+        for f in fields(self):
+            if f.name.startswith("weight_") or f.name in ("beta", "dead_code_threshold"):
+                v = getattr(self, f.name)
+                if not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+                    raise TokenizerInputError(f.name, f"must be a finite number >= 0, got {v!r}")
+        if not self.length_unit_m > 0:
+            raise TokenizerInputError("length_unit_m", f"must be > 0, got {self.length_unit_m}")
+
+    @property
+    def num_refine(self) -> int:
+        """Refinement tokens per frame (0 for ``"gl"``)."""
+        return VARIANTS[self.variant][0]
+
+    @property
+    def has_joint(self) -> bool:
+        """Whether the joint token <j> is present (and J is reconstructed)."""
+        return VARIANTS[self.variant][1]
+
+    @property
+    def token_names(self) -> tuple[str, ...]:
+        """Names of the tokens of one frame in order, e.g. ``("g", "l", "r1", "j")``."""
+        names = ["g", "l", *[f"r{k + 1}" for k in range(self.num_refine)]]
+        return (*names, "j") if self.has_joint else tuple(names)
+
+    @property
+    def codebook_names(self) -> tuple[str, ...]:
+        """Names of the distinct codebooks (``("shared",)`` with a shared codebook)."""
+        return ("shared",) if self.shared_codebook else self.token_names
+
+    def to_json(self) -> str:
+        """The configuration as a JSON object (sorted keys)."""
+        return json.dumps(asdict(self), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TokenizerConfig:
+        """Rebuilds a configuration, refusing unknown keys.
+
+        Raises:
+            TokenizerInputError: not a dict, unknown keys or invalid values.
+        """
+        if not isinstance(d, dict):
+            raise TokenizerInputError("config", f"must be a JSON object, got {type(d).__name__}")
+        known = {f.name for f in fields(cls)}
+        extra = sorted(set(d) - known)
+        if extra:
+            raise TokenizerInputError("config", f"unknown keys {extra}; valid: {sorted(known)}")
+        return cls(**d)
+
+    @classmethod
+    def from_json(cls, text: str) -> TokenizerConfig:
+        """Parses :meth:`to_json` output.
+
+        Raises:
+            TokenizerInputError: not JSON, unknown keys or invalid values.
+        """
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise TokenizerInputError("config", f"is not valid JSON ({e})") from None
+        return cls.from_dict(d)

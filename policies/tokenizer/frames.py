@@ -1,0 +1,257 @@
+"""Per-frame training data: a table of every frame of a split, its objects, and batches.
+
+The tokenizer works on single frames. :class:`FrameTable` flattens the sequences of a
+:class:`~haoi_envs.data.HaoiLangDataset` into per-frame tensors; :class:`ObjectBank` holds the
+articulated objects they refer to (their canonical point clouds for conditioning, their
+differentiable part poses and SDF for the penetration loss); :class:`FrameBatch` is what the
+model's ``forward`` takes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+
+from haoi_envs.data.schema import (
+    CATEGORY,
+    HAND_POSE,
+    HAND_ROT,
+    HAND_SHAPE,
+    HAND_TRANS,
+    INSTANCE,
+    JOINT,
+    OBJECT_J,
+    OBJECT_Q,
+    VARIANT,
+)
+from policies.tokenizer.errors import TokenizerInputError
+
+POINT_CLOUD_SEED = 0
+"""Seed of the object point clouds used for conditioning (fixed: the conditioning is part of
+the model's input, so it must not change between training and use)."""
+REVOLUTE = "revolute"
+
+ObjectKey = tuple[str, int, str]
+"""(category, instance, variant) of an object."""
+
+
+class ObjectBank:
+    """The articulated objects of a dataset, each with its canonical conditioning cloud.
+
+    Args:
+        num_points: points per conditioning cloud.
+    """
+
+    def __init__(self, num_points: int):
+        self.num_points = num_points
+        self.keys: list[ObjectKey] = []
+        self.objects: list = []
+        self._index: dict[ObjectKey, int] = {}
+        self._clouds: list[torch.Tensor] = []
+
+    def __len__(self) -> int:
+        return len(self.objects)
+
+    def add(self, obj, key: ObjectKey | None = None) -> int:
+        """Adds an :class:`~haoi_envs.objects.ArticulatedObject` (once); returns its index."""
+        if key is None:
+            key = (obj.category, int(obj.instance or 0), obj.variant or "")
+        if key in self._index:
+            return self._index[key]
+        self._index[key] = len(self.objects)
+        self.keys.append(key)
+        self.objects.append(obj)
+        pc = obj.sample_point_cloud(n=self.num_points, q=None, seed=POINT_CLOUD_SEED)
+        self._clouds.append(torch.as_tensor(pc.points, dtype=torch.float32))
+        return self._index[key]
+
+    def add_key(self, key: ObjectKey) -> int:
+        """Adds the object ``make_object(category, instance, variant)`` (once)."""
+        if key in self._index:
+            return self._index[key]
+        from haoi_envs.objects import make_object
+
+        return self.add(make_object(key[0], key[1], variant=key[2] or None), key)
+
+    def clouds(self, indices: torch.Tensor | Sequence[int]) -> torch.Tensor:
+        """(M, num_points, 3) canonical (closed) point clouds of objects, object frame, m."""
+        return torch.stack([self._clouds[int(i)] for i in indices])
+
+
+@dataclass(frozen=True)
+class FrameBatch:
+    """A batch of N frames (what :meth:`TokenizerModel.forward` takes).
+
+    Attributes:
+        rot: (N, 3) wrist rotation, axis-angle, rad.
+        pose: (N, 45) finger pose, axis-angle, rad.
+        trans: (N, 3) wrist translation, object frame, m.
+        shape: (N, 10) hand shape parameters.
+        joint_vec: (N, 3) the paper's J: moved joint axis * value (rad or m).
+        q: (N, J_max) object joint values, zero-padded.
+        object_index: (N,) int64 index into ``objects``.
+        objects: the :class:`ObjectBank` the indices refer to.
+    """
+
+    rot: torch.Tensor
+    pose: torch.Tensor
+    trans: torch.Tensor
+    shape: torch.Tensor
+    joint_vec: torch.Tensor
+    q: torch.Tensor
+    object_index: torch.Tensor
+    objects: ObjectBank
+
+    def __post_init__(self) -> None:
+        n = self.rot.shape[0] if self.rot.ndim >= 1 else -1
+        expected = {"rot": (3,), "pose": (45,), "trans": (3,), "shape": (10,), "joint_vec": (3,)}
+        for name, tail in expected.items():
+            t = getattr(self, name)
+            if not isinstance(t, torch.Tensor) or tuple(t.shape) != (n, *tail):
+                got = tuple(t.shape) if isinstance(t, torch.Tensor) else type(t).__name__
+                raise TokenizerInputError(name, f"expected shape ({n}, {tail[0]}), got {got}")
+            if not t.dtype.is_floating_point:
+                raise TokenizerInputError(name, f"must be floating point, got {t.dtype}")
+        if self.q.ndim != 2 or self.q.shape[0] != n:
+            raise TokenizerInputError("q", f"expected ({n}, J), got {tuple(self.q.shape)}")
+        if tuple(self.object_index.shape) != (n,) or self.object_index.dtype.is_floating_point:
+            raise TokenizerInputError("object_index", f"expected ({n},) integers")
+        if n and (int(self.object_index.min()) < 0 or int(self.object_index.max()) >= len(
+            self.objects
+        )):
+            raise TokenizerInputError("object_index", f"must index {len(self.objects)} objects")
+
+    def __len__(self) -> int:
+        return int(self.rot.shape[0])
+
+    def to(self, device: torch.device | str) -> FrameBatch:
+        """The batch with its tensors on ``device``."""
+        return replace(self, **{k: getattr(self, k).to(device) for k in _TENSORS})
+
+
+_TENSORS = ("rot", "pose", "trans", "shape", "joint_vec", "q", "object_index")
+
+
+def frames_from_sequence(frames: Mapping, obj, bank: ObjectBank | None = None) -> FrameBatch:
+    """A :class:`FrameBatch` of the T frames of one sequence of one object.
+
+    Args:
+        frames: a dataset item or any mapping with ``hand_rot`` (T, 3), ``hand_pose`` (T, 45),
+            ``hand_trans`` (T, 3); optional ``object_J`` (T, 3) (zeros if absent),
+            ``object_q`` (T, J) (zeros), ``hand_shape`` (10,) or (T, 10) (zeros).
+        obj: the :class:`~haoi_envs.objects.ArticulatedObject`.
+        bank: the bank to add the object to (a new one of 2048 points if ``None``).
+
+    Raises:
+        TokenizerInputError: a missing key or mismatched shapes.
+    """
+    if not isinstance(frames, Mapping):
+        raise TokenizerInputError("frames", f"must be a mapping of arrays, got {type(frames)}")
+    for key in (HAND_ROT, HAND_POSE, HAND_TRANS):
+        if key not in frames:
+            raise TokenizerInputError(key, "missing from the frames")
+
+    def arr(key: str) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(frames[key]), dtype=torch.float32)
+
+    rot = arr(HAND_ROT)
+    if rot.ndim != 2 or rot.shape[1] != 3:
+        raise TokenizerInputError(HAND_ROT, f"expected (T, 3), got {tuple(rot.shape)}")
+    T = rot.shape[0]
+    pose, trans = arr(HAND_POSE), arr(HAND_TRANS)
+    for key, t, w in ((HAND_POSE, pose, 45), (HAND_TRANS, trans, 3)):
+        if tuple(t.shape) != (T, w):
+            raise TokenizerInputError(key, f"expected ({T}, {w}), got {tuple(t.shape)}")
+    jv = arr(OBJECT_J) if OBJECT_J in frames else torch.zeros(T, 3)
+    if tuple(jv.shape) != (T, 3):
+        raise TokenizerInputError(OBJECT_J, f"expected ({T}, 3), got {tuple(jv.shape)}")
+    nj = obj.num_joints
+    q = arr(OBJECT_Q) if OBJECT_Q in frames else torch.zeros(T, nj)
+    if q.ndim != 2 or q.shape[0] != T or q.shape[1] < nj:
+        raise TokenizerInputError(OBJECT_Q, f"expected ({T}, {nj}), got {tuple(q.shape)}")
+    shape = arr(HAND_SHAPE) if HAND_SHAPE in frames else torch.zeros(10)
+    if shape.ndim == 1:
+        shape = shape[None].expand(T, -1)
+    if tuple(shape.shape) != (T, 10):
+        raise TokenizerInputError(HAND_SHAPE, f"expected (10,) or ({T}, 10)")
+    bank = bank if bank is not None else ObjectBank(2048)
+    k = bank.add(obj)
+    idx = torch.full((T,), k, dtype=torch.int64)
+    return FrameBatch(rot, pose, trans, shape.contiguous(), jv, q, idx, bank)
+
+
+class FrameTable:
+    """Every frame of a dataset split as tensors, with the bank of its objects.
+
+    Args:
+        dataset: a :class:`~haoi_envs.data.HaoiLangDataset`.
+        num_points: points per conditioning cloud.
+        max_frames: keep at most this many frames (evenly spaced), ``None`` for all.
+    """
+
+    def __init__(self, dataset, num_points: int, max_frames: int | None = None):
+        self.objects = ObjectBank(num_points)
+        cols: dict[str, list] = {k: [] for k in ("rot", "pose", "trans", "shape", "jv", "q")}
+        obj_idx, revolute = [], []
+        jmax = 1
+        for i in range(len(dataset)):
+            d = dataset.raw(i)
+            key = (str(d[CATEGORY]), int(d[INSTANCE]), str(d[VARIANT] or ""))
+            k = self.objects.add_key(key)
+            obj = self.objects.objects[k]
+            T = d[HAND_ROT].shape[0]
+            cols["rot"].append(d[HAND_ROT])
+            cols["pose"].append(d[HAND_POSE])
+            cols["trans"].append(d[HAND_TRANS])
+            cols["shape"].append(np.broadcast_to(d[HAND_SHAPE], (T, 10)))
+            cols["jv"].append(d[OBJECT_J])
+            cols["q"].append(d[OBJECT_Q])
+            jmax = max(jmax, d[OBJECT_Q].shape[1])
+            obj_idx.append(np.full(T, k))
+            jt = obj.joints[int(d[JOINT])].type if obj.num_joints else REVOLUTE
+            revolute.append(np.full(T, jt == REVOLUTE))
+        if not obj_idx:
+            self.n = 0
+            z = torch.zeros(0, 3)
+            self.rot = self.trans = self.joint_vec = z
+            self.pose, self.shape, self.q = torch.zeros(0, 45), torch.zeros(0, 10), torch.zeros(0, 1)
+            self.object_index = torch.zeros(0, dtype=torch.int64)
+            self.revolute = torch.zeros(0, dtype=torch.bool)
+            return
+
+        def cat(name: str) -> torch.Tensor:
+            return torch.as_tensor(np.concatenate(cols[name]).astype(np.float32))
+
+        self.rot, self.pose, self.trans = cat("rot"), cat("pose"), cat("trans")
+        self.shape, self.joint_vec = cat("shape"), cat("jv")
+        qs = [np.pad(q, ((0, 0), (0, jmax - q.shape[1]))) for q in cols["q"]]
+        self.q = torch.as_tensor(np.concatenate(qs).astype(np.float32))
+        self.object_index = torch.as_tensor(np.concatenate(obj_idx), dtype=torch.int64)
+        self.revolute = torch.as_tensor(np.concatenate(revolute))
+        if max_frames is not None and len(self.rot) > max_frames:
+            keep = torch.linspace(0, len(self.rot) - 1, max_frames).round().long()
+            for name in (*_TABLE_TENSORS, "revolute"):
+                setattr(self, name, getattr(self, name)[keep])
+        self.n = int(self.rot.shape[0])
+
+    def __len__(self) -> int:
+        return self.n
+
+    def batch(self, indices: torch.Tensor) -> FrameBatch:
+        """The frames at (N,) int64 ``indices`` as a :class:`FrameBatch`."""
+        return FrameBatch(
+            self.rot[indices],
+            self.pose[indices],
+            self.trans[indices],
+            self.shape[indices],
+            self.joint_vec[indices],
+            self.q[indices],
+            self.object_index[indices],
+            self.objects,
+        )
+
+
+_TABLE_TENSORS = ("rot", "pose", "trans", "shape", "joint_vec", "q", "object_index")

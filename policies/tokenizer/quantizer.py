@@ -1,0 +1,150 @@
+"""One VQ-VAE codebook: nearest-entry quantisation, commitment loss, EMA updates, dead codes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from policies.tokenizer.errors import TokenizerInputError
+
+DEAD_CODE_NOISE = 0.01
+"""Relative noise added to encoder outputs copied into re-initialised entries."""
+EMA_EPS = 1e-5
+"""Laplace smoothing of the EMA cluster sizes."""
+
+
+@dataclass(frozen=True)
+class Quantized:
+    """The result of quantising a batch of latents.
+
+    Attributes:
+        quantized: (N, d) the chosen entries, with straight-through gradients to the input.
+        indices: (N,) int64 entry indices.
+        loss: scalar commitment loss ``||sg[z] - e||^2 + beta ||z - sg[e]||^2`` (only the beta
+            term with EMA updates, whose codebook is not trained by gradients).
+    """
+
+    quantized: torch.Tensor
+    indices: torch.Tensor
+    loss: torch.Tensor
+
+
+class VectorQuantizer(nn.Module):
+    """A codebook of K entries of dimension d.
+
+    Buffers ``usage`` (K,) track an exponential moving average of assignments per training
+    step; entries with usage below ``dead_threshold`` are re-initialised from encoder outputs
+    every ``dead_every`` steps (and at the first step, which initialises the codebook from data).
+
+    Args:
+        num_codes: K.
+        dim: d.
+        beta: commitment weight.
+        ema: update entries by EMA of assigned latents instead of by gradients.
+        decay: EMA decay.
+        dead_threshold: usage below which an entry is dead (0: never reset).
+        dead_every: steps between dead-code checks.
+    """
+
+    def __init__(
+        self,
+        num_codes: int,
+        dim: int,
+        beta: float = 0.25,
+        ema: bool = False,
+        decay: float = 0.99,
+        dead_threshold: float = 1e-3,
+        dead_every: int = 100,
+    ):
+        super().__init__()
+        self.num_codes, self.dim, self.beta = num_codes, dim, beta
+        self.ema, self.decay = ema, decay
+        self.dead_threshold, self.dead_every = dead_threshold, dead_every
+        self.embedding = nn.Parameter(torch.randn(num_codes, dim) / dim**0.5, requires_grad=not ema)
+        self.register_buffer("usage", torch.zeros(num_codes))
+        self.register_buffer("steps", torch.zeros((), dtype=torch.int64))
+        self.register_buffer("ema_count", torch.zeros(num_codes))
+        self.register_buffer("ema_sum", self.embedding.detach().clone())
+
+    def nearest(self, z: torch.Tensor) -> torch.Tensor:
+        """(N,) index of the nearest entry (squared Euclidean) of each (N, d) latent."""
+        if z.ndim != 2 or z.shape[1] != self.dim:
+            raise TokenizerInputError("latent", f"expected (N, {self.dim}), got {tuple(z.shape)}")
+        e = self.embedding.detach()
+        d = (z.detach() ** 2).sum(1, keepdim=True) - 2 * z.detach() @ e.T + (e**2).sum(1)[None]
+        return d.argmin(1)
+
+    def lookup(self, indices: torch.Tensor) -> torch.Tensor:
+        """(..., d) entries of (...,) int indices.
+
+        Raises:
+            TokenizerInputError: non-integer indices or indices outside [0, K).
+        """
+        if indices.dtype.is_floating_point or indices.dtype == torch.bool:
+            raise TokenizerInputError("tokens", f"must be integers, got {indices.dtype}")
+        if indices.numel() and (int(indices.min()) < 0 or int(indices.max()) >= self.num_codes):
+            raise TokenizerInputError(
+                "tokens",
+                f"values must be in [0, {self.num_codes}), got [{int(indices.min())}, "
+                f"{int(indices.max())}]",
+            )
+        return F.embedding(indices.long(), self.embedding)
+
+    def forward(self, z: torch.Tensor) -> Quantized:
+        """Quantises (N, d) latents; in training mode also updates usage, EMA and dead codes."""
+        if self.training:
+            self._maybe_reset(z)
+        idx = self.nearest(z)
+        e = F.embedding(idx, self.embedding)
+        commit = F.mse_loss(z, e.detach())
+        if self.ema:
+            loss = self.beta * commit
+        else:
+            loss = F.mse_loss(e, z.detach()) + self.beta * commit
+        if self.training:
+            self._update(z, idx)
+        return Quantized(z + (e - z).detach(), idx, loss)
+
+    @torch.no_grad()
+    def _update(self, z: torch.Tensor, idx: torch.Tensor) -> None:
+        counts = torch.bincount(idx, minlength=self.num_codes).to(self.usage.dtype)
+        self.usage.mul_(self.decay).add_(counts, alpha=1 - self.decay)
+        self.steps.add_(1)
+        if not self.ema:
+            return
+        sums = torch.zeros_like(self.ema_sum).index_add_(0, idx, z.detach().to(self.ema_sum.dtype))
+        self.ema_count.mul_(self.decay).add_(counts, alpha=1 - self.decay)
+        self.ema_sum.mul_(self.decay).add_(sums, alpha=1 - self.decay)
+        n = self.ema_count.sum()
+        size = (self.ema_count + EMA_EPS) / (n + self.num_codes * EMA_EPS) * n
+        self.embedding.data.copy_(self.ema_sum / size[:, None])
+
+    @torch.no_grad()
+    def dead_codes(self) -> torch.Tensor:
+        """(K,) bool, entries whose usage is below the threshold."""
+        return self.usage < self.dead_threshold
+
+    @torch.no_grad()
+    def _maybe_reset(self, z: torch.Tensor) -> None:
+        if self.dead_threshold <= 0 or z.shape[0] == 0:
+            return
+        if int(self.steps) % self.dead_every != 0:
+            return
+        dead = self.dead_codes().nonzero().flatten()
+        if dead.numel() == 0:
+            return
+        pick = torch.randint(0, z.shape[0], (dead.numel(),), device=z.device)
+        src = z.detach()[pick]
+        scale = src.std() if z.shape[0] > 1 else src.abs().mean()
+        new = src + DEAD_CODE_NOISE * scale * torch.randn_like(src)
+        self.embedding.data[dead] = new.to(self.embedding.dtype)
+        self.ema_sum[dead] = new.to(self.ema_sum.dtype)
+        self.ema_count[dead] = 1.0
+        # A fresh entry gets one step of credit so that it is not reset again at once.
+        self.usage[dead] = max(self.dead_threshold, 1.0 - self.decay)
+
+    def extra_repr(self) -> str:
+        return f"K={self.num_codes}, d={self.dim}, ema={self.ema}, beta={self.beta}"
