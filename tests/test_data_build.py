@@ -192,8 +192,10 @@ def _has_ray() -> bool:
     return True
 
 
-@pytest.mark.skipif(_has_ray(), reason="ray is installed; the missing-ray error cannot occur")
-def test_ray_backend_without_ray_is_a_clear_error(tmp_path):
+def test_ray_backend_without_ray_is_a_clear_error(tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # makes `import ray` fail, as when absent
     with pytest.raises(OptionalDependencyError, match=r"pip install 'haoi\[ray\]'"):
         require_ray()
     with pytest.raises(OptionalDependencyError, match="--backend ray"):
@@ -204,8 +206,14 @@ def test_ray_backend_without_ray_is_a_clear_error(tmp_path):
 @pytest.mark.skipif(not _has_ray(), reason="ray is not installed")
 def test_ray_backend_builds_the_same_dataset(tmp_path):
     local = build_dataset(config(tmp_path / "a", categories=("box",)), progress=False)
-    ray_m = build_dataset(config(tmp_path / "b", categories=("box",), backend="ray", workers=2),
-                          progress=False)  # fmt: skip
+    import ray
+
+    try:
+        ray_m = build_dataset(config(tmp_path / "b", categories=("box",), backend="ray",
+                                     workers=2), progress=False)  # fmt: skip
+    finally:
+        ray.shutdown()
+    assert [s.sha256 for s in local.shards] == [s.sha256 for s in ray_m.shards]
     assert [s.num_sequences for s in local.shards] == [s.num_sequences for s in ray_m.shards]
 
 

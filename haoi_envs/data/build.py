@@ -337,7 +337,11 @@ def _run_ray(units: Sequence[Unit], config: BuildConfig) -> Iterator[UnitOutcome
         try:
             ray.init(address="auto")
         except (ConnectionError, RuntimeError, ValueError):
-            ray.init(num_cpus=config.workers)
+            # A local instance: its workers see the driver's import path, so a generator
+            # defined outside the installed packages (``--generator mymod:fn``) imports there
+            # too. On a real cluster, generator modules must be installed on the nodes.
+            path = os.pathsep.join(p for p in sys.path if p)
+            ray.init(num_cpus=config.workers, runtime_env={"env_vars": {"PYTHONPATH": path}})
     remote = ray.remote(num_cpus=1)(build_unit)
     pending = {remote.remote(u, config): u for u in units}
     while pending:
