@@ -1,18 +1,27 @@
-"""Gymnasium environments of articulated-object manipulation."""
+"""Gymnasium environments of articulated-object manipulation.
 
-from haoi_envs.envs.embodiment import Embodiment, HandNames
-from haoi_envs.envs.manipulation_env import ManipulationEnv
-from haoi_envs.envs.manipulation_scene import ManipulationScene
-from haoi_envs.envs.manipulation_task import ManipulationTask
-from haoi_envs.envs.registration import env_id, register_all, registered_ids
+The names below load on first use, so ``import haoi_envs`` (which registers the ids) stays light.
+"""
 
-__all__ = [
-    "Embodiment",
-    "HandNames",
-    "ManipulationEnv",
-    "ManipulationScene",
-    "ManipulationTask",
-    "env_id",
-    "register_all",
-    "registered_ids",
-]
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "Embodiment": "haoi_envs.envs.embodiment",
+    "HandNames": "haoi_envs.envs.embodiment",
+    "ManipulationEnv": "haoi_envs.envs.manipulation_env",
+    "ManipulationScene": "haoi_envs.envs.manipulation_scene",
+    "ManipulationTask": "haoi_envs.envs.manipulation_task",
+    "env_id": "haoi_envs.envs.registration",
+    "register_all": "haoi_envs.envs.registration",
+    "registered_ids": "haoi_envs.envs.registration",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'haoi_envs.envs' has no attribute {name!r}")
