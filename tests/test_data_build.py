@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 
 import pytest
 
@@ -11,6 +12,7 @@ from haoi_envs.data.build import (
     BuildConfig,
     Unit,
     build_dataset,
+    init_local_ray,
     plan_units,
     require_ray,
     sidecar_path,
@@ -206,13 +208,20 @@ def test_ray_backend_without_ray_is_a_clear_error(tmp_path, monkeypatch):
 @pytest.mark.skipif(not _has_ray(), reason="ray is not installed")
 def test_ray_backend_builds_the_same_dataset(tmp_path):
     local = build_dataset(config(tmp_path / "a", categories=("box",)), progress=False)
+    import tempfile
+
     import ray
 
+    # A private, short session directory: no clash with another Ray on this machine, and the
+    # socket paths stay under the Unix limit.
+    ray_tmp = tempfile.mkdtemp(prefix="ray", dir="/tmp")
+    init_local_ray(2, temp_dir=ray_tmp)
     try:
         ray_m = build_dataset(config(tmp_path / "b", categories=("box",), backend="ray",
                                      workers=2), progress=False)  # fmt: skip
     finally:
         ray.shutdown()
+        shutil.rmtree(ray_tmp, ignore_errors=True)
     assert [s.sha256 for s in local.shards] == [s.sha256 for s in ray_m.shards]
     assert [s.num_sequences for s in local.shards] == [s.num_sequences for s in ray_m.shards]
 

@@ -331,17 +331,30 @@ def require_ray():
     return ray
 
 
+def init_local_ray(num_cpus: int, temp_dir: str | None = None) -> None:
+    """Starts a local Ray instance whose workers see this process's import path.
+
+    So a generator defined outside the installed packages (``--generator mymod:fn``) imports in
+    the workers too. On a real cluster, generator modules must be installed on the nodes.
+
+    Args:
+        num_cpus: CPUs Ray may use.
+        temp_dir: Ray's session directory (keep it short: Unix socket paths are limited).
+    """
+    ray = require_ray()
+    path = os.pathsep.join(p for p in sys.path if p)
+    kw = {"_temp_dir": temp_dir} if temp_dir else {}
+    ray.init(num_cpus=num_cpus, include_dashboard=False,
+             runtime_env={"env_vars": {"PYTHONPATH": path}}, **kw)  # fmt: skip
+
+
 def _run_ray(units: Sequence[Unit], config: BuildConfig) -> Iterator[UnitOutcome | tuple]:
     ray = require_ray()
     if not ray.is_initialized():
         try:
             ray.init(address="auto")
         except (ConnectionError, RuntimeError, ValueError):
-            # A local instance: its workers see the driver's import path, so a generator
-            # defined outside the installed packages (``--generator mymod:fn``) imports there
-            # too. On a real cluster, generator modules must be installed on the nodes.
-            path = os.pathsep.join(p for p in sys.path if p)
-            ray.init(num_cpus=config.workers, runtime_env={"env_vars": {"PYTHONPATH": path}})
+            init_local_ray(config.workers)
     remote = ray.remote(num_cpus=1)(build_unit)
     pending = {remote.remote(u, config): u for u in units}
     while pending:
