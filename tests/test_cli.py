@@ -10,7 +10,7 @@ from haoi_envs.cli.main import build_parser, main
 def test_subcommands_from_every_package_are_assembled():
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
-    assert {"objects", "demo", "retarget", "replay"} <= set(sub.choices)
+    assert {"objects", "demo", "data", "retarget", "replay", "train"} <= set(sub.choices)
 
 
 def test_objects_list(capsys):

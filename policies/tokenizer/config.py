@@ -53,6 +53,9 @@ class TokenizerConfig:
             re-initialised from the current batch's encoder outputs (0 disables the reset).
         dead_code_every: steps between dead-code checks (the first training step always
             checks, which initialises the codebook from data).
+        latent_norm: end every encoder with a LayerNorm without affine parameters, so the
+            latents keep a fixed scale and cannot drift away from the codebook (without it the
+            codebooks collapse to a handful of entries in short runs).
         beta: commitment weight beta (the encoder term of each codebook's loss).
         hidden_dim: width of the encoder and decoder MLPs.
         num_layers: hidden layers of each encoder and decoder MLP.
@@ -73,8 +76,9 @@ class TokenizerConfig:
     shared_codebook: bool = False
     ema: bool = False
     ema_decay: float = 0.99
-    dead_code_threshold: float = 1e-3
-    dead_code_every: int = 100
+    dead_code_threshold: float = 0.01
+    dead_code_every: int = 20
+    latent_norm: bool = True
     beta: float = 0.25
     hidden_dim: int = 512
     num_layers: int = 2

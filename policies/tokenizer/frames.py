@@ -119,9 +119,9 @@ class FrameBatch:
             raise TokenizerInputError("q", f"expected ({n}, J), got {tuple(self.q.shape)}")
         if tuple(self.object_index.shape) != (n,) or self.object_index.dtype.is_floating_point:
             raise TokenizerInputError("object_index", f"expected ({n},) integers")
-        if n and (int(self.object_index.min()) < 0 or int(self.object_index.max()) >= len(
-            self.objects
-        )):
+        if n and (
+            int(self.object_index.min()) < 0 or int(self.object_index.max()) >= len(self.objects)
+        ):
             raise TokenizerInputError("object_index", f"must index {len(self.objects)} objects")
 
     def __len__(self) -> int:
@@ -217,7 +217,11 @@ class FrameTable:
             self.n = 0
             z = torch.zeros(0, 3)
             self.rot = self.trans = self.joint_vec = z
-            self.pose, self.shape, self.q = torch.zeros(0, 45), torch.zeros(0, 10), torch.zeros(0, 1)
+            self.pose, self.shape, self.q = (
+                torch.zeros(0, 45),
+                torch.zeros(0, 10),
+                torch.zeros(0, 1),
+            )
             self.object_index = torch.zeros(0, dtype=torch.int64)
             self.revolute = torch.zeros(0, dtype=torch.bool)
             return

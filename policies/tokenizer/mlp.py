@@ -5,7 +5,14 @@ from __future__ import annotations
 from torch import nn
 
 
-def mlp(in_dim: int, hidden: int, out_dim: int, layers: int, zero_last: bool = False) -> nn.Module:
+def mlp(
+    in_dim: int,
+    hidden: int,
+    out_dim: int,
+    layers: int,
+    zero_last: bool = False,
+    out_norm: bool = False,
+) -> nn.Module:
     """Linear-SiLU stack ``in_dim -> hidden x layers -> out_dim``.
 
     Args:
@@ -14,6 +21,7 @@ def mlp(in_dim: int, hidden: int, out_dim: int, layers: int, zero_last: bool = F
         out_dim: output width.
         layers: hidden layers (0: a single linear map).
         zero_last: initialise the last layer to zero (residual heads start at the identity).
+        out_norm: end with a LayerNorm without affine parameters (fixed-scale latents).
     """
     mods: list[nn.Module] = []
     d = in_dim
@@ -25,4 +33,6 @@ def mlp(in_dim: int, hidden: int, out_dim: int, layers: int, zero_last: bool = F
         nn.init.zeros_(last.weight)
         nn.init.zeros_(last.bias)
     mods.append(last)
+    if out_norm:
+        mods.append(nn.LayerNorm(out_dim, elementwise_affine=False))
     return nn.Sequential(*mods)

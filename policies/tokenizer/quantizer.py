@@ -74,7 +74,8 @@ class VectorQuantizer(nn.Module):
         if z.ndim != 2 or z.shape[1] != self.dim:
             raise TokenizerInputError("latent", f"expected (N, {self.dim}), got {tuple(z.shape)}")
         e = self.embedding.detach()
-        d = (z.detach() ** 2).sum(1, keepdim=True) - 2 * z.detach() @ e.T + (e**2).sum(1)[None]
+        # ||z||^2 is the same for every entry of a row, so it does not change the argmin.
+        d = torch.addmm((e**2).sum(1)[None], z.detach(), e.T, beta=1.0, alpha=-2.0)
         return d.argmin(1)
 
     def lookup(self, indices: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,85 @@
+"""``haoi train ...``: training the policies' models (for now ``haoi train tokenizer``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict
+
+from policies.tokenizer.config import VARIANTS, TokenizerConfig
+
+
+def register(subparsers) -> None:
+    """Adds ``train tokenizer``."""
+    p = subparsers.add_parser("train", help="train the policies' models")
+    sub = p.add_subparsers(dest="train_command", metavar="MODEL", required=True)
+    t = sub.add_parser("tokenizer", help="train the hierarchical VQ-VAE tokenizer <g, l, r, j>")
+    t.add_argument("--data", required=True, metavar="DIR", help="HAOI-Lang dataset directory")
+    t.add_argument(
+        "--out", required=True, metavar="RUN", help="run directory (resumed if it exists)"
+    )
+    t.add_argument("--steps", type=int, default=2000, help="optimisation steps (default 2000)")
+    t.add_argument("--batch-size", type=int, default=128, help="frames per step (default 128)")
+    t.add_argument("--lr", type=float, default=1e-3,
+                   help="Adam learning rate (default 1e-3; the paper's is 2e-5)")  # fmt: skip
+    t.add_argument("--val-every", type=int, default=250, metavar="N",
+                   help="steps between validations and checkpoints (default 250)")  # fmt: skip
+    t.add_argument("--val-frames", type=int, default=2048, metavar="N")
+    t.add_argument(
+        "--volume-frames",
+        type=int,
+        default=16,
+        metavar="N",
+        help="validation frames for the approximate penetration volume (0: skip)",
+    )
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+    t.add_argument("--categories", nargs="+", default=None, metavar="CATEGORY")
+    t.add_argument("--variant", choices=sorted(VARIANTS), default=None,
+                   help="token variant (default glrj = <g,l,r,j>)")  # fmt: skip
+    t.add_argument("--codebook-size", type=int, default=None, metavar="K")
+    t.add_argument("--codebook-dim", type=int, default=None, metavar="D")
+    t.add_argument("--hidden-dim", type=int, default=None, metavar="H")
+    t.add_argument("--num-points", type=int, default=None, metavar="N")
+    t.add_argument("--ema", action="store_true", default=None, help="EMA codebook updates")
+    t.add_argument("--shared-codebook", action="store_true", default=None)
+    t.add_argument("--config", default=None, metavar="JSON",
+                   help="a tokenizer_config.json to start from (flags override it)")  # fmt: skip
+    t.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=run_train_tokenizer)
+
+
+_FLAG_FIELDS = ("variant", "codebook_size", "codebook_dim", "hidden_dim", "num_points", "ema",
+                "shared_codebook")  # fmt: skip
+"""Command-line flags that override TokenizerConfig fields of the same name."""
+
+
+def tokenizer_config_from_args(args: argparse.Namespace) -> TokenizerConfig | None:
+    """The TokenizerConfig the flags ask for, or ``None`` if none was given (resume's own)."""
+    base: dict = {}
+    if args.config:
+        with open(args.config) as f:
+            base = asdict(TokenizerConfig.from_json(f.read()))
+    over = {f: getattr(args, f) for f in _FLAG_FIELDS if getattr(args, f) is not None}
+    if not base and not over:
+        return None
+    return TokenizerConfig.from_dict({**base, **over})
+
+
+def run_train_tokenizer(args: argparse.Namespace) -> int:
+    """Runs ``haoi train tokenizer``; prints the last validation metrics as JSON."""
+    from policies.tokenizer.trainer import TrainConfig, train_tokenizer
+
+    cfg = TrainConfig(
+        data=args.data, out=args.out, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
+        val_every=args.val_every, val_frames=args.val_frames, volume_frames=args.volume_frames,
+        seed=args.seed, device=args.device,
+        categories=tuple(args.categories) if args.categories else None,
+        progress=not args.quiet, resume=not args.no_resume,
+    )  # fmt: skip
+    res = train_tokenizer(cfg, tokenizer_config_from_args(args))
+    print(json.dumps({"checkpoint": res.checkpoint, "step": res.step,
+                      "frames_per_second": round(res.frames_per_second, 1),
+                      "metrics": res.metrics}, indent=2))  # fmt: skip
+    return 0

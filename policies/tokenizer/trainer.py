@@ -1,0 +1,230 @@
+"""Training the tokenizer: batches of frames, Adam, validation, logs, checkpoints, resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, fields
+
+import torch
+
+from haoi_envs.data import HaoiLangDataset
+from policies.tokenizer.checkpoint import (
+    flatten_optimizer,
+    load_checkpoint,
+    load_model_state,
+    resolve_checkpoint,
+    save_checkpoint,
+    unflatten_optimizer,
+)
+from policies.tokenizer.config import TokenizerConfig
+from policies.tokenizer.errors import CheckpointError, TokenizerInputError
+from policies.tokenizer.frames import FrameTable
+from policies.tokenizer.metrics import evaluate
+from policies.tokenizer.model import TokenizerModel
+from policies.tokenizer.scalar_log import ScalarLog
+
+DEVICES = ("auto", "cpu", "cuda")
+TRAIN_CONFIG_FILE = "train_config.json"
+RNG_KEY = "rng.torch"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Arguments of one training run.
+
+    The paper trains with lr 2e-5 at batch 128; the default here is lr 1e-3, which the short CPU
+    runs need (2e-5 is far too slow for a few thousand steps). Pass ``lr=2e-5`` for the paper's.
+
+    Attributes:
+        data: HAOI-Lang dataset directory.
+        out: run directory (checkpoints, logs, curves).
+        steps: total optimisation steps.
+        batch_size: frames per step.
+        lr: Adam learning rate.
+        val_every: steps between validations (on the dataset's ``val`` split, held-out
+            instances) and checkpoints; the last step always validates and checkpoints.
+        val_frames: at most this many validation frames (evenly spaced).
+        volume_frames: validation frames on which the (slow) penetration volume is estimated
+            (0: not measured).
+        seed: seed of the initialisation, the batch order and the dead-code resets.
+        device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``.
+        categories: categories to train on (``None``: all in the dataset).
+        grad_clip: gradient norm clip (0: none).
+        progress: show a progress bar.
+        resume: continue from the run's latest checkpoint if there is one.
+    """
+
+    data: str
+    out: str
+    steps: int = 2000
+    batch_size: int = 128
+    lr: float = 1e-3
+    val_every: int = 250
+    val_frames: int = 2048
+    volume_frames: int = 16
+    seed: int = 0
+    device: str = "auto"
+    categories: tuple[str, ...] | None = None
+    grad_clip: float = 1.0
+    progress: bool = True
+    resume: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "data", os.fspath(self.data))
+        object.__setattr__(self, "out", os.fspath(self.out))
+        if self.categories is not None:
+            object.__setattr__(self, "categories", tuple(self.categories))
+        for name in ("steps", "batch_size", "val_every", "val_frames"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise TokenizerInputError(name, f"must be a positive integer, got {v!r}")
+        if (
+            isinstance(self.volume_frames, bool)
+            or not isinstance(self.volume_frames, int)
+            or (self.volume_frames < 0)
+        ):
+            raise TokenizerInputError(
+                "volume_frames", f"must be an integer >= 0, got {self.volume_frames!r}"
+            )
+        if not self.lr > 0:
+            raise TokenizerInputError("lr", f"must be > 0, got {self.lr}")
+        if self.device not in DEVICES:
+            from haoi_envs.errors import check_choice
+
+            check_choice("device", self.device, DEVICES)
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a run ended with.
+
+    Attributes:
+        checkpoint: the last checkpoint directory.
+        step: steps done.
+        metrics: the last validation metrics (empty without a val split).
+        frames_per_second: training throughput of this invocation.
+    """
+
+    checkpoint: str
+    step: int
+    metrics: dict[str, float]
+    frames_per_second: float
+
+
+def pick_device(name: str) -> torch.device:
+    """``"auto"``: CUDA when available, else CPU."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise TokenizerInputError("device", "'cuda' was asked for but no CUDA device is present")
+    return torch.device(name)
+
+
+def batch_indices(step: int, n: int, batch_size: int, seed: int) -> torch.Tensor:
+    """Frame indices of one step: epoch-wise permutations seeded by (seed, epoch).
+
+    A pure function of its arguments, so a resumed run sees exactly the batches it would have.
+    """
+    per_epoch = max(1, n // batch_size)
+    epoch, k = divmod(step, per_epoch)
+    g = torch.Generator().manual_seed(seed * 1_000_003 + epoch)
+    perm = torch.randperm(n, generator=g)
+    return perm[k * batch_size : (k + 1) * batch_size]
+
+
+def _load_tables(cfg: TrainConfig, num_points: int) -> tuple[FrameTable, FrameTable | None]:
+    train = HaoiLangDataset(cfg.data, split="train", categories=cfg.categories)
+    table = FrameTable(train, num_points)
+    if len(table) == 0:
+        raise TokenizerInputError("data", f"the train split of {cfg.data!r} has no frames")
+    val_ds = HaoiLangDataset(cfg.data, split="val", categories=cfg.categories)
+    val = FrameTable(val_ds, num_points, max_frames=cfg.val_frames) if len(val_ds) else None
+    return table, val
+
+
+def train_tokenizer(cfg: TrainConfig, config: TokenizerConfig | None = None) -> TrainResult:
+    """Trains (or resumes training) a tokenizer.
+
+    Args:
+        cfg: the run's arguments.
+        config: the tokenizer configuration (default: the paper's); on resume it must match the
+            checkpoint's, or be ``None`` to take the checkpoint's.
+
+    Returns:
+        The :class:`TrainResult`.
+
+    Raises:
+        SchemaVersionError, DatasetError: an unusable dataset.
+        CheckpointError: a damaged checkpoint, or a configuration other than the checkpoint's.
+    """
+    os.makedirs(cfg.out, exist_ok=True)
+    ck = load_checkpoint(cfg.out) if cfg.resume and resolve_checkpoint(cfg.out) else None
+    if ck is not None:
+        if config is not None and config != ck.config:
+            raise CheckpointError(ck.path, "the run was started with another TokenizerConfig; "
+                                  "pass the same one (or none), or use a new --out")  # fmt: skip
+        config = ck.config
+    config = config or TokenizerConfig()
+    device = pick_device(cfg.device)
+    torch.manual_seed(cfg.seed)
+    model = TokenizerModel(config).to(device)
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.Adam(params, lr=cfg.lr)
+    step = 0
+    history: list = []
+    if ck is not None:
+        load_model_state(model, ck.model_state, ck.path)
+        rng = ck.optimizer_state.pop(RNG_KEY, None)
+        unflatten_optimizer(opt, ck.optimizer_state, ck.state["optimizer"])
+        if rng is not None:
+            torch.set_rng_state(rng)
+        step = ck.step
+        history = list(ck.state.get("history", []))
+    with open(os.path.join(cfg.out, TRAIN_CONFIG_FILE), "w") as f:
+        json.dump(asdict(cfg), f, indent=2)
+    table, val = _load_tables(cfg, config.num_points)
+    log = ScalarLog(cfg.out, after_step=step if ck is not None else 0)
+    metrics: dict[str, float] = dict(history[-1]["metrics"]) if history else {}
+    last_ck = ck.path if ck is not None else ""
+    bar = None
+    if cfg.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.steps, initial=step, desc="tokenizer", unit="step")
+    t0, frames_done = time.perf_counter(), 0
+    model.train()
+    while step < cfg.steps:
+        idx = batch_indices(step, len(table), cfg.batch_size, cfg.seed)
+        batch = table.batch(idx)
+        _, loss = model(batch)
+        opt.zero_grad(set_to_none=True)
+        loss.total.backward()
+        if cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+        opt.step()
+        step += 1
+        frames_done += len(idx)
+        scalars = {"train/total": float(loss.total.detach())}
+        scalars.update({f"train/{k}": float(v.detach()) for k, v in loss.terms.items()})
+        log.add(step, scalars)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(loss=f"{scalars['train/total']:.3g}")
+        if step % cfg.val_every == 0 or step == cfg.steps:
+            if val is not None:
+                metrics = evaluate(model, val, volume_frames=cfg.volume_frames)
+                log.add(step, {f"val/{k}": v for k, v in metrics.items() if k != "frames"})
+                model.train()
+            history.append({"step": step, "metrics": metrics})
+            tensors, groups = flatten_optimizer(opt)
+            tensors[RNG_KEY] = torch.get_rng_state()
+            train_args = {f.name: getattr(cfg, f.name) for f in fields(cfg)}
+            state = {"optimizer": groups, "history": history, "train_config": train_args}
+            last_ck = save_checkpoint(cfg.out, config, model.state_dict(), step, tensors, state)
+            log.plot()
+    if bar is not None:
+        bar.close()
+    dt = time.perf_counter() - t0
+    return TrainResult(last_ck, step, metrics, frames_done / dt if frames_done else 0.0)

@@ -1,0 +1,279 @@
+"""The tokenizer model: config, quantizer, decoding factorisation, losses, encode/decode."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+from test_tokenizer_fixtures import build_fake_dataset, tiny_config
+
+from haoi_envs.data import HaoiLangDataset
+from haoi_envs.errors import HaoiError, InvalidChoiceError
+from haoi_envs.geometry.rotations import rot6d_to_matrix
+from haoi_envs.objects import make_object
+from policies.tokenizer import (
+    VARIANTS,
+    FrameTable,
+    Tokenizer,
+    TokenizerConfig,
+    TokenizerInputError,
+    TokenizerModel,
+    VectorQuantizer,
+    codebook_stats,
+    frames_from_sequence,
+)
+from policies.tokenizer.losses import (
+    joint_loss,
+    mesh_loss,
+    object_signed_distances,
+    penetration_loss,
+)
+from policies.tokenizer.model import TRANS_SCALE_M
+
+
+@pytest.fixture(scope="session")
+def data_root(tmp_path_factory):
+    return build_fake_dataset(tmp_path_factory.mktemp("tok_data"))
+
+
+@pytest.fixture(scope="session")
+def table(data_root):
+    return FrameTable(HaoiLangDataset(data_root, "train"), num_points=64)
+
+
+def _model(seed=0, **kw) -> TokenizerModel:
+    torch.manual_seed(seed)
+    return TokenizerModel(tiny_config(**kw))
+
+
+# ---------------------------------------------------------------- config
+def test_config_defaults_follow_the_paper_and_round_trip_json():
+    c = TokenizerConfig()
+    assert (c.codebook_size, c.codebook_dim, c.num_points) == (1024, 512, 2048)
+    assert c.token_names == ("g", "l", "r1", "j") and not c.shared_codebook
+    weights = [c.weight_global, c.weight_local, c.weight_refine, c.weight_penetration,
+               c.weight_joint, c.weight_commit]  # fmt: skip
+    assert weights == [1.0] * 6
+    c2 = TokenizerConfig(variant="glr3j", codebook_size=2048, codebook_dim=256, ema=True)
+    assert TokenizerConfig.from_json(c2.to_json()) == c2
+    assert json.loads(c2.to_json())["codebook_size"] == 2048
+
+
+def test_config_errors_name_the_field_and_choices():
+    with pytest.raises(InvalidChoiceError, match="glrj"):
+        TokenizerConfig(variant="glrx")
+    with pytest.raises(TokenizerInputError, match="codebook_size"):
+        TokenizerConfig(codebook_size=0)
+    with pytest.raises(TokenizerInputError, match="unknown keys"):
+        TokenizerConfig.from_dict({"codebook_sise": 3})
+    with pytest.raises(TokenizerInputError, match="JSON"):
+        TokenizerConfig.from_json("{not json")
+
+
+@pytest.mark.parametrize(
+    ("variant", "names"),
+    [("gl", ("g", "l")), ("glr", ("g", "l", "r1")), ("glrj", ("g", "l", "r1", "j")),
+     ("glr2j", ("g", "l", "r1", "r2", "j")), ("glr3j", ("g", "l", "r1", "r2", "r3", "j"))],
+)  # fmt: skip
+def test_variants_have_their_tokens_and_loss_terms(table, variant, names):
+    m = _model(variant=variant)
+    assert tiny_config(variant=variant).token_names == names
+    out, loss = m(table.batch(torch.arange(8)))
+    assert out.indices.shape == (8, len(names)) and out.indices.dtype == torch.int64
+    assert ("refine" in loss.terms) == (variant != "gl")
+    assert ("joint" in loss.terms) == variant.endswith("j")
+    assert (out.joint_vec is not None) == variant.endswith("j")
+    assert set(m.codebooks) == set(names)
+    assert torch.isfinite(loss.total)
+
+
+# ---------------------------------------------------------------- quantizer
+def test_quantizer_picks_the_nearest_entry_with_straight_through_gradient():
+    torch.manual_seed(0)
+    vq = VectorQuantizer(16, 4, beta=0.25, dead_threshold=0.0).eval()
+    z = torch.randn(10, 4, requires_grad=True)
+    q = vq(z)
+    brute = torch.cdist(z.detach(), vq.embedding.detach()).argmin(1)
+    assert torch.equal(q.indices, brute)
+    assert torch.allclose(q.quantized, vq.embedding[brute])
+    q.quantized.sum().backward()
+    assert torch.allclose(z.grad, torch.ones_like(z))  # straight-through
+    e = vq.embedding[brute].detach()
+    expected = (1 + 0.25) * ((z.detach() - e) ** 2).mean()
+    assert torch.allclose(q.loss, expected)
+
+
+def test_commitment_trains_the_codebook_only_without_ema():
+    torch.manual_seed(0)
+    vq = VectorQuantizer(8, 4, dead_threshold=0.0).eval()
+    z = torch.randn(6, 4, requires_grad=True)
+    vq(z).loss.backward()
+    assert vq.embedding.grad is not None and vq.embedding.grad.abs().sum() > 0
+    ema = VectorQuantizer(8, 4, ema=True, dead_threshold=0.0).eval()
+    assert not ema.embedding.requires_grad
+    q = ema(z)
+    e = ema.embedding[q.indices].detach()
+    assert torch.allclose(q.loss, 0.25 * ((z.detach() - e) ** 2).mean())
+
+
+def test_ema_moves_entries_toward_their_assigned_latents():
+    torch.manual_seed(0)
+    vq = VectorQuantizer(4, 2, ema=True, decay=0.5, dead_threshold=0.0).train()
+    target = torch.tensor([[3.0, 3.0]]).repeat(8, 1)
+    k = int(vq.nearest(target)[0])
+    before = (vq.embedding[k] - target[0]).norm()
+    for _ in range(10):
+        vq(target)
+    after = (vq.embedding[k] - target[0]).norm()
+    assert after < 0.05 * before
+    assert vq.usage[k] > 0.9 * 8
+
+
+def test_dead_codes_are_reset_from_the_batch():
+    torch.manual_seed(0)
+    vq = VectorQuantizer(32, 4, decay=0.5, dead_threshold=0.5, dead_every=3).train()
+    z = torch.randn(64, 4) * 0.1 + 5.0  # far from the random initial entries
+    vq(z)  # first step: every entry is dead and is re-initialised from z
+    d = torch.cdist(vq.embedding.detach(), z).amin(1)
+    assert d.max() < 0.1
+    # An entry that is never chosen again decays below the threshold and is reset.
+    vq.embedding.data[0] = torch.tensor([100.0, 100.0, 100.0, 100.0])
+    for _ in range(6):
+        vq(z)
+    assert torch.cdist(vq.embedding.detach()[:1], z).amin() < 0.1
+
+
+def test_shared_codebook_is_one_table_for_every_token(table):
+    m = _model(shared_codebook=True, variant="glr2j")
+    assert list(m.codebooks) == ["shared"]
+    assert all(m.codebook(n) is m.codebooks["shared"] for n in m.config.token_names)
+    out, loss = m(table.batch(torch.arange(8)))
+    assert "commit_shared" in loss.terms and out.indices.max() < 32
+
+
+# ---------------------------------------------------------------- decoding factorisation
+def test_refinement_starts_at_identity_and_composes_residuals(table):
+    m = _model().eval()
+    b = table.batch(torch.arange(6))
+    out, _ = m(b)
+    # Zero-initialised refinement head: the final grasp equals the coarse/local one.
+    assert torch.allclose(rot6d_to_matrix(out.rot6d), rot6d_to_matrix(out.coarse_rot6d), atol=1e-6)
+    assert torch.allclose(out.pose6d, out.local_pose6d)
+    assert torch.allclose(out.trans, out.coarse_trans)
+    # A fixed residual: rotation composed dR . R, pose and translation added.
+    last = m.dec_r[-1]
+    d_rot6 = torch.tensor([1.0, 0.3, 0.0, -0.2, 1.0, 0.1])
+    d_pose, d_trans = torch.full((90,), 0.05), torch.tensor([0.1, -0.2, 0.3])
+    with torch.no_grad():
+        last.bias.copy_(torch.cat([d_rot6 - m.eye6, d_pose, d_trans]))
+    out2, _ = m(b)
+    dR = rot6d_to_matrix(d_rot6)
+    expected = dR @ rot6d_to_matrix(out.coarse_rot6d)
+    assert torch.allclose(rot6d_to_matrix(out2.rot6d), expected, atol=1e-5)
+    assert torch.allclose(out2.pose6d, out.local_pose6d + d_pose, atol=1e-6)
+    assert torch.allclose(out2.trans, out.coarse_trans + d_trans * TRANS_SCALE_M, atol=1e-6)
+
+
+def test_forward_backward_reaches_every_branch(table):
+    m = _model()
+    _, loss = m(table.batch(torch.arange(16)))
+    loss.total.backward()
+    for name in ("point_encoder", "enc_g", "enc_l", "enc_r", "enc_j", "dec_g", "dec_l", "dec_r",
+                 "dec_j"):  # fmt: skip
+        grads = [p.grad for p in getattr(m, name).parameters()]
+        assert all(g is not None for g in grads), name
+        assert sum(float(g.abs().sum()) for g in grads) > 0, name
+
+
+# ---------------------------------------------------------------- losses
+def test_mesh_and_joint_losses_measure_squared_error_in_their_units():
+    a = torch.zeros(2, 5, 3)
+    b = a.clone()
+    b[..., 0] = 0.02  # 2 cm everywhere
+    assert mesh_loss(b, a, 0.01).item() == pytest.approx(4.0)
+    assert mesh_loss(a, a, 0.01).item() == 0.0
+    j = torch.tensor([[0.0, 0.5, 0.0]])
+    assert joint_loss(j, j).item() == 0.0
+    assert joint_loss(j, torch.zeros(1, 3)).item() == pytest.approx(0.25)
+
+
+def test_penetration_loss_is_zero_far_away_and_positive_inside():
+    obj = make_object("box", 0)
+    from policies.tokenizer import ObjectBank
+
+    bank = ObjectBank(16)
+    k = bank.add(obj)
+    q = torch.zeros(2, obj.num_joints)
+    idx = torch.full((2,), k)
+    centre = torch.as_tensor(obj.bounds().mean(0), dtype=torch.float32)
+    far = centre + torch.tensor([5.0, 0.0, 0.0]) + 0.01 * torch.randn(2, 30, 3)
+    sd_far = object_signed_distances(far, q, idx, bank)
+    assert (sd_far > 0).all() and penetration_loss(sd_far, 0.01).item() == 0.0
+    pc = obj.sample_point_cloud(30, seed=3)  # surface points, outward normals
+    inner = torch.as_tensor(pc.points - 0.001 * pc.normals, dtype=torch.float32)
+    inside = inner[None].repeat(2, 1, 1).requires_grad_(True)
+    sd_in = object_signed_distances(inside, q, idx, bank)
+    assert (sd_in < 0).all()
+    loss = penetration_loss(sd_in, 0.01)
+    assert loss.item() > 0
+    assert loss.item() == pytest.approx(float((sd_in.detach() / 0.01).pow(2).mean()), rel=1e-5)
+    loss.backward()
+    assert inside.grad.abs().sum() > 0
+    # The same as the object's own differentiable SDF.
+    direct = obj.signed_distance_torch(inside.detach(), obj.part_poses_torch(q))
+    assert torch.allclose(sd_in.detach(), direct.float(), atol=1e-6)
+
+
+# ---------------------------------------------------------------- encode / decode
+def test_encode_decode_round_trip(data_root):
+    ds = HaoiLangDataset(data_root, "val")
+    item, obj = ds[0], ds.object(0)
+    tok = Tokenizer.from_config(tiny_config(), seed=1)
+    tokens = tok.encode(item, obj)
+    T = item["num_frames"]
+    assert tokens.shape == (T, 4) and tokens.dtype == torch.int64
+    assert int(tokens.min()) >= 0 and int(tokens.max()) < 32
+    out = tok.decode(tokens, obj)
+    assert out.rot.shape == (T, 3) and out.pose.shape == (T, 45) and out.trans.shape == (T, 3)
+    assert out.keypoints.shape == (T, 21, 3) and out.vertices.shape == (T, 778, 3)
+    assert out.joint_vec.shape == (T, 3) and out.vertices.dtype == torch.float32
+    # Decoding is what the model's forward pass reconstructs, and re-encoding the decoded hand
+    # is deterministic.
+    fwd, _ = tok.model.eval()(frames_from_sequence(item, obj, tok.objects))
+    assert torch.equal(fwd.indices, tokens)
+    assert torch.allclose(fwd.vertices, out.vertices, atol=1e-6)
+    assert torch.equal(tok.encode(item, obj), tokens)
+    # Keypoints come from the decoded parameters through the hand model.
+    kp = tok.model.hand(out.rot, out.pose, out.trans).keypoints
+    assert torch.allclose(kp, out.keypoints, atol=1e-4)
+
+
+def test_bad_inputs_are_clear_errors(data_root):
+    ds = HaoiLangDataset(data_root, "val")
+    item, obj = dict(ds[0]), ds.object(0)
+    tok = Tokenizer.from_config(tiny_config())
+    bad = dict(item, hand_pose=item["hand_pose"][:, :40])
+    with pytest.raises(TokenizerInputError, match="hand_pose"):
+        tok.encode(bad, obj)
+    with pytest.raises(TokenizerInputError, match="hand_trans"):
+        tok.encode(dict(item, hand_trans=item["hand_trans"][:-1]), obj)
+    with pytest.raises(TokenizerInputError, match="missing"):
+        tok.encode({"hand_rot": item["hand_rot"]}, obj)
+    tokens = tok.encode(item, obj)
+    with pytest.raises(TokenizerInputError, match=r"\(N, 4\)"):
+        tok.decode(tokens[:, :3], obj)
+    with pytest.raises(TokenizerInputError, match=r"\[0, 32\)"):
+        tok.decode(tokens + 100, obj)
+    with pytest.raises(TokenizerInputError, match="integers"):
+        tok.decode(tokens.float(), obj)
+    with pytest.raises(HaoiError):
+        tok.model("not a batch")
+
+
+def test_codebook_stats_coverage_and_perplexity():
+    cuc, ppl = codebook_stats(torch.tensor([0, 1, 2, 3]), 8)
+    assert cuc == 0.5 and ppl == pytest.approx(4.0)
+    cuc, ppl = codebook_stats(torch.tensor([5, 5, 5]), 8)
+    assert cuc == 0.125 and ppl == pytest.approx(1.0)
+    assert set(VARIANTS) == {"gl", "glr", "glrj", "glr2j", "glr3j"}

@@ -1,0 +1,220 @@
+"""Training the tokenizer: learning, checkpoints, resume, determinism, CLI, errors, metrics."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+
+import pytest
+import torch
+from test_tokenizer_fixtures import build_fake_dataset, tiny_config
+
+from haoi_envs.data import HaoiLangDataset, SchemaVersionError
+from policies.cli import register
+from policies.tokenizer import (
+    CheckpointError,
+    FrameTable,
+    Tokenizer,
+    TokenizerModel,
+    TrainConfig,
+    evaluate,
+    load_checkpoint,
+    train_tokenizer,
+)
+from policies.tokenizer.checkpoint import LATEST_FILE, META_FILE, MODEL_FILE
+from policies.tokenizer.trainer import batch_indices
+
+
+@pytest.fixture(scope="session")
+def data_root(tmp_path_factory):
+    return build_fake_dataset(tmp_path_factory.mktemp("tok_train_data"))
+
+
+def _cfg(data, out, **kw) -> TrainConfig:
+    args = dict(data=data, out=str(out), steps=4, batch_size=16, lr=1e-3, val_every=2,
+                val_frames=12, volume_frames=0, seed=3, device="cpu", progress=False)  # fmt: skip
+    args.update(kw)
+    return TrainConfig(**args)
+
+
+def _weights(run) -> dict[str, torch.Tensor]:
+    return load_checkpoint(run).model_state
+
+
+def test_training_lowers_the_loss_on_a_fixed_batch(data_root):
+    torch.manual_seed(0)
+    m = TokenizerModel(tiny_config())
+    table = FrameTable(HaoiLangDataset(data_root, "train"), 64)
+    b = table.batch(torch.arange(32))
+    opt = torch.optim.Adam(m.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(40):
+        _, loss = m(b)
+        opt.zero_grad()
+        loss.total.backward()
+        opt.step()
+        losses.append(float(loss.terms["refine"].detach()))
+    assert losses[-1] < 0.3 * losses[0]
+
+
+def test_run_writes_checkpoints_logs_and_curves(data_root, tmp_path):
+    res = train_tokenizer(_cfg(data_root, tmp_path / "run", volume_frames=2), tiny_config())
+    run = tmp_path / "run"
+    assert res.step == 4 and os.path.isdir(res.checkpoint)
+    for f in (LATEST_FILE, "tokenizer_config.json", "train_config.json", "scalars.jsonl",
+              "scalars.csv", "loss_curves.png"):  # fmt: skip
+        assert (run / f).is_file(), f
+    assert open(run / "loss_curves.png", "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    ck = load_checkpoint(run)
+    assert ck.step == 4 and ck.config == tiny_config()
+    assert sorted(os.listdir(run / "checkpoints")) == ["step-00000002", "step-00000004"]
+    rows = [json.loads(x) for x in open(run / "scalars.jsonl")]
+    tags = {r["tag"] for r in rows}
+    assert {"train/total", "train/refine", "train/penetration", "val/mpjpe_mm"} <= tags
+    assert sorted({r["step"] for r in rows if r["tag"] == "train/total"}) == [1, 2, 3, 4]
+    m = res.metrics
+    for k in ("mpjpe_mm", "vertex_error_mm", "joint_error", "penetration_depth_mm",
+              "penetration_volume_cm3", "cuc_g", "perplexity_j"):  # fmt: skip
+        assert k in m and m[k] >= 0, k
+    assert 0 < m["cuc_g"] <= 1 and m["perplexity_g"] >= 1
+
+
+def test_same_seed_same_weights_and_resume_matches_an_uninterrupted_run(data_root, tmp_path):
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    train_tokenizer(_cfg(data_root, a), tiny_config())
+    train_tokenizer(_cfg(data_root, b), tiny_config())
+    wa, wb = _weights(a), _weights(b)
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    # Two steps, stop, then resume to four: the same weights as four straight steps.
+    train_tokenizer(_cfg(data_root, c, steps=2), tiny_config())
+    res = train_tokenizer(_cfg(data_root, c, steps=4), None)
+    assert res.step == 4
+    wc = _weights(c)
+    assert all(torch.equal(wa[k], wc[k]) for k in wa)
+    steps = [json.loads(x)["step"] for x in open(c / "scalars.jsonl")
+             if json.loads(x)["tag"] == "train/total"]  # fmt: skip
+    assert steps == [1, 2, 3, 4]
+    # Another seed gives other weights.
+    train_tokenizer(_cfg(data_root, tmp_path / "d", seed=4, steps=2), tiny_config())
+    wd = _weights(tmp_path / "d")
+    assert not all(torch.equal(wa[k], wd[k]) for k in wa)
+
+
+def test_resume_refuses_another_config(data_root, tmp_path):
+    train_tokenizer(_cfg(data_root, tmp_path, steps=2), tiny_config())
+    with pytest.raises(CheckpointError, match="another TokenizerConfig"):
+        train_tokenizer(_cfg(data_root, tmp_path, steps=3), tiny_config(codebook_size=64))
+
+
+def test_batches_are_a_pure_function_of_the_step():
+    a = batch_indices(7, 100, 16, seed=1)
+    assert torch.equal(a, batch_indices(7, 100, 16, seed=1)) and len(a) == 16
+    epoch = torch.cat([batch_indices(s, 100, 16, 1) for s in range(6)])
+    assert len(set(epoch.tolist())) == 96  # one epoch: no frame twice
+
+
+def test_save_load_round_trip(data_root, tmp_path):
+    ds = HaoiLangDataset(data_root, "val")
+    tok = Tokenizer.from_config(tiny_config(variant="glr2j", ema=True), seed=2)
+    path = tok.save(tmp_path)
+    back = Tokenizer.load(tmp_path)
+    assert back.config == tok.config
+    sa, sb = tok.model.state_dict(), back.model.state_dict()
+    assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+    assert torch.equal(back.encode(ds[1], ds.object(1)), tok.encode(ds[1], ds.object(1)))
+    assert Tokenizer.load(path).config == tok.config  # a checkpoint directory works too
+
+
+def test_damaged_and_foreign_checkpoints_are_refused(tmp_path):
+    tok = Tokenizer.from_config(tiny_config())
+    ck = tok.save(tmp_path / "run")
+    with pytest.raises(CheckpointError, match="not a tokenizer run"):
+        Tokenizer.load(tmp_path)
+    with pytest.raises(CheckpointError, match="no such directory"):
+        Tokenizer.load(tmp_path / "missing")
+    # Damaged weights: the checksum no longer matches.
+    bad = tmp_path / "bad"
+    shutil.copytree(ck, bad)
+    with open(bad / MODEL_FILE, "r+b") as f:
+        f.seek(200)
+        f.write(b"\x00\x01\x02\x03")
+    with pytest.raises(CheckpointError, match="SHA-256"):
+        Tokenizer.load(bad)
+    # A foreign file (a pickle, not safetensors) even with a matching checksum is never run.
+    foreign = tmp_path / "foreign"
+    shutil.copytree(ck, foreign)
+    import hashlib
+    import pickle
+
+    (foreign / MODEL_FILE).write_bytes(pickle.dumps({"x": 1}))
+    meta = json.loads((foreign / META_FILE).read_text())
+    meta["files"][MODEL_FILE] = hashlib.sha256((foreign / MODEL_FILE).read_bytes()).hexdigest()
+    (foreign / META_FILE).write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="safetensors"):
+        Tokenizer.load(foreign)
+    # Another format tag.
+    meta["format"] = "something-else"
+    (foreign / META_FILE).write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="format"):
+        Tokenizer.load(foreign)
+    # Weights of another architecture.
+    other = Tokenizer.from_config(tiny_config(codebook_dim=8)).save(tmp_path / "other")
+    shutil.copy(
+        os.path.join(ck, "tokenizer_config.json"), os.path.join(other, "tokenizer_config.json")
+    )
+    with pytest.raises(CheckpointError, match="shape"):
+        Tokenizer.load(other)
+
+
+def test_dataset_of_another_schema_version_is_refused(data_root, tmp_path):
+    root = tmp_path / "old"
+    shutil.copytree(data_root, root)
+    m = json.loads((root / "manifest.json").read_text())
+    m["schema_version"] = 999
+    (root / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(SchemaVersionError, match="999"):
+        train_tokenizer(_cfg(str(root), tmp_path / "run"), tiny_config())
+
+
+def test_cli_trains_through_register(data_root, tmp_path, capsys):
+    p = argparse.ArgumentParser(prog="haoi")
+    register(p.add_subparsers(dest="command"))
+    out = tmp_path / "run"
+    args = p.parse_args(["train", "tokenizer", "--data", data_root, "--out", str(out),
+                         "--steps", "2", "--batch-size", "8", "--val-every", "2",
+                         "--val-frames", "8", "--volume-frames", "0", "--codebook-size", "16",
+                         "--codebook-dim", "8",
+                         "--hidden-dim", "16", "--num-points", "32", "--variant", "glr",
+                         "--ema", "--device", "cpu", "--quiet"])  # fmt: skip
+    assert args.func(args) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["step"] == 2 and "mpjpe_mm" in printed["metrics"]
+    ck = load_checkpoint(out)
+    assert ck.config.variant == "glr" and ck.config.ema and ck.config.codebook_size == 16
+    with pytest.raises(SystemExit):
+        p.parse_args(["train", "tokenizer", "--data", data_root])  # --out is required
+
+
+def test_evaluate_reports_every_codebook(data_root):
+    torch.manual_seed(0)
+    m = TokenizerModel(tiny_config(shared_codebook=True))
+    val = FrameTable(HaoiLangDataset(data_root, "val"), 64)
+    r = evaluate(m, val, batch_size=7, volume_frames=2)
+    assert r["frames"] == len(val)
+    assert "cuc_shared" in r and "cuc_g" not in r
+    assert r["mpjpe_mm"] > 0 and r["penetration_frac"] <= 1
+
+
+@pytest.mark.slow
+def test_train_tokenizer_example_runs(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "examples" / "train_tokenizer.py"
+    res = subprocess.run([sys.executable, str(script), "--out", str(tmp_path), "--steps", "4"],
+                         capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "tokens (20, 4)" in res.stdout and "MPJPE" in res.stdout
