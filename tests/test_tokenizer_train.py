@@ -74,6 +74,13 @@ def test_run_writes_checkpoints_logs_and_curves(data_root, tmp_path):
     tags = {r["tag"] for r in rows}
     assert {"train/total", "train/refine", "train/penetration", "val/mpjpe_mm"} <= tags
     assert sorted({r["step"] for r in rows if r["tag"] == "train/total"}) == [1, 2, 3, 4]
+    # TensorBoard reads the same scalars.
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run / "tb"))
+    acc.Reload()
+    assert [e.step for e in acc.Scalars("train/total")] == [1, 2, 3, 4]
+    assert "val/mpjpe_mm" in acc.Tags()["scalars"]
     m = res.metrics
     for k in ("mpjpe_mm", "vertex_error_mm", "joint_error", "penetration_depth_mm",
               "penetration_volume_cm3", "cuc_g", "perplexity_j"):  # fmt: skip

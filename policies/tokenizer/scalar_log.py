@@ -1,8 +1,9 @@
-"""Training scalars: a JSON-lines file, a CSV twin, and a PNG of the loss curves.
+"""Training scalars: TensorBoard event files, a JSON-lines file, a CSV twin, and a PNG of curves.
 
-``tensorboard`` is not installed in this environment, so scalars are written as
-``scalars.jsonl`` (one ``{"step", "tag", "value"}`` object a line) and ``scalars.csv``; both are
-appended to across resumes.
+Scalars go to ``<run>/tb/`` (``tensorboard --logdir <run>/tb``; written when the ``tensorboard``
+package is installed, as it is with haoi), ``scalars.jsonl`` (one ``{"step", "tag", "value"}``
+object a line) and ``scalars.csv``; all are appended to across resumes (TensorBoard purges the
+steps of an interrupted run that are about to be redone).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 
+TENSORBOARD_DIR = "tb"
 SCALARS_JSONL = "scalars.jsonl"
 SCALARS_CSV = "scalars.csv"
 CURVES_PNG = "loss_curves.png"
@@ -34,6 +36,13 @@ class ScalarLog:
         with open(self.csv, "w") as f:
             f.write("step,tag,value\n")
             f.writelines(f"{r['step']},{r['tag']},{r['value']}\n" for r in rows)
+        self._tb = None
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError:  # tensorboard is optional: the JSONL/CSV logs stay
+            return
+        purge = None if after_step is None else after_step + 1
+        self._tb = SummaryWriter(os.path.join(run_dir, TENSORBOARD_DIR), purge_step=purge)
 
     def read(self) -> list[dict]:
         """Every logged row (empty when none)."""
@@ -48,9 +57,17 @@ class ScalarLog:
             for tag, value in scalars.items():
                 fj.write(json.dumps({"step": int(step), "tag": tag, "value": float(value)}) + "\n")
                 fc.write(f"{int(step)},{tag},{float(value)}\n")
+                if self._tb is not None:
+                    self._tb.add_scalar(tag, float(value), int(step))
+
+    def flush(self) -> None:
+        """Writes pending TensorBoard events to disk."""
+        if self._tb is not None:
+            self._tb.flush()
 
     def plot(self, path: str | None = None) -> str:
         """Draws every ``train/`` and ``val/`` loss curve into a PNG (matplotlib Agg)."""
+        self.flush()
         import matplotlib
 
         matplotlib.use("Agg")
