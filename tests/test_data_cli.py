@@ -48,14 +48,10 @@ def test_stats_verify_names_a_damaged_shard(tmp_path):
         _run(["data", "stats", str(tmp_path), "--verify"])
 
 
-def test_ray_backend_error_without_ray(tmp_path):
-    pytest.importorskip("haoi_envs.data.build")
-    try:
-        import ray  # noqa: F401
+def test_ray_backend_error_without_ray(tmp_path, monkeypatch):
+    import sys
 
-        pytest.skip("ray is installed")
-    except ImportError:
-        pass
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` fails, as when it is absent
     with pytest.raises(OptionalDependencyError, match="ray"):
         _build(tmp_path, "--backend", "ray")
 
