@@ -100,19 +100,19 @@ def codec_throughput(table: FrameTable, frames: int, single: int) -> dict[str, f
 
     def batched() -> None:
         tok = model.encode(b)
-        model.decode(tok, b.object_index, b.objects)
+        model.decode(tok, b.object_index, b.objects, None, b.joint)
 
     t_batched = _timeit(batched, 3)
     singles = [table.batch(idx[i : i + 1]) for i in range(min(single, len(idx)))]
 
     def one_by_one() -> None:
         for s in singles:
-            model.decode(model.encode(s), s.object_index, s.objects)
+            model.decode(model.encode(s), s.object_index, s.objects, None, s.joint)
 
     t_single = _timeit(one_by_one, 1)
     enc = _timeit(lambda: model.encode(b), 3)
     tok = model.encode(b)
-    dec = _timeit(lambda: model.decode(tok, b.object_index, b.objects), 3)
+    dec = _timeit(lambda: model.decode(tok, b.object_index, b.objects, None, b.joint), 3)
     return {
         "codec_fps": len(idx) / t_batched,
         "encode_fps": len(idx) / enc,

@@ -50,7 +50,7 @@ def main() -> None:
     tokens = tok.encode(item, obj)
     print(f"tokens {tuple(tokens.shape)} {list(tok.config.token_names)}; first frames:")
     print(tokens[:4].tolist())
-    out = tok.decode(tokens, obj, item["hand_shape"])
+    out = tok.decode(tokens, obj, item["hand_shape"], joint=item["joint"])
     gt = tok.model.hand(item["hand_rot"], item["hand_pose"], item["hand_trans"], item["hand_shape"])
     mpjpe = 1000 * (out.keypoints - gt.keypoints).norm(dim=-1).mean()
     jerr = torch.rad2deg((out.joint_vec - item["object_J"]).norm(dim=-1).mean())

@@ -18,17 +18,26 @@ def register(subparsers) -> None:
     t.add_argument(
         "--out", required=True, metavar="RUN", help="run directory (resumed if it exists)"
     )
-    t.add_argument("--steps", type=int, default=2000, help="optimisation steps (default 2000)")
-    t.add_argument("--batch-size", type=int, default=128, help="frames per step (default 128)")
-    t.add_argument("--lr", type=float, default=1e-3,
-                   help="Adam learning rate (default 1e-3; the paper's is 2e-5)")  # fmt: skip
-    t.add_argument("--val-every", type=int, default=250, metavar="N",
-                   help="steps between validations and checkpoints (default 250)")  # fmt: skip
-    t.add_argument("--val-frames", type=int, default=2048, metavar="N")
+    d = _train_defaults()
+    t.add_argument("--steps", type=int, default=d["steps"],
+                   help=f"optimisation steps (default {d['steps']})")  # fmt: skip
+    t.add_argument("--batch-size", type=int, default=d["batch_size"],
+                   help=f"frames per step (default {d['batch_size']})")  # fmt: skip
+    t.add_argument("--lr", type=float, default=d["lr"],
+                   help=f"Adam learning rate (default {d['lr']}; the paper's is 2e-5)")  # fmt: skip
+    t.add_argument("--lr-schedule", choices=("constant", "cosine"), default=d["lr_schedule"],
+                   help=f"learning-rate schedule (default {d['lr_schedule']})")  # fmt: skip
+    t.add_argument("--frames-per-object", type=int, default=d["frames_per_object"], metavar="N",
+                   help="frames drawn per object in a batch (0: uniform; default "
+                   f"{d['frames_per_object']})")  # fmt: skip
+    t.add_argument("--val-every", type=int, default=d["val_every"], metavar="N",
+                   help="steps between validations and checkpoints (default "
+                   f"{d['val_every']})")  # fmt: skip
+    t.add_argument("--val-frames", type=int, default=d["val_frames"], metavar="N")
     t.add_argument(
         "--volume-frames",
         type=int,
-        default=16,
+        default=d["volume_frames"],
         metavar="N",
         help="validation frames for the approximate penetration volume (0: skip)",
     )
@@ -48,6 +57,14 @@ def register(subparsers) -> None:
     t.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=run_train_tokenizer)
+
+
+def _train_defaults() -> dict:
+    from dataclasses import MISSING, fields
+
+    from policies.tokenizer.trainer import TrainConfig
+
+    return {f.name: f.default for f in fields(TrainConfig) if f.default is not MISSING}
 
 
 _FLAG_FIELDS = ("variant", "codebook_size", "codebook_dim", "hidden_dim", "num_points", "ema",
@@ -74,7 +91,8 @@ def run_train_tokenizer(args: argparse.Namespace) -> int:
     cfg = TrainConfig(
         data=args.data, out=args.out, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
         val_every=args.val_every, val_frames=args.val_frames, volume_frames=args.volume_frames,
-        seed=args.seed, device=args.device,
+        seed=args.seed, device=args.device, lr_schedule=args.lr_schedule,
+        frames_per_object=args.frames_per_object,
         categories=tuple(args.categories) if args.categories else None,
         progress=not args.quiet, resume=not args.no_resume,
     )  # fmt: skip

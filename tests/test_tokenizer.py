@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import pytest
 import torch
@@ -10,7 +11,12 @@ from test_tokenizer_fixtures import build_fake_dataset, tiny_config
 
 from haoi_envs.data import HaoiLangDataset
 from haoi_envs.errors import HaoiError, InvalidChoiceError
-from haoi_envs.geometry.rotations import rot6d_to_matrix
+from haoi_envs.geometry.rotations import (
+    axis_angle_to_matrix,
+    matrix_to_axis_angle,
+    matrix_to_rot6d,
+    rot6d_to_matrix,
+)
 from haoi_envs.objects import make_object
 from policies.tokenizer import (
     VARIANTS,
@@ -29,7 +35,7 @@ from policies.tokenizer.losses import (
     object_signed_distances,
     penetration_loss,
 )
-from policies.tokenizer.model import TRANS_SCALE_M
+from policies.tokenizer.model import TRANS_SCALE_M, _Context, joint_motion
 
 
 @pytest.fixture(scope="session")
@@ -154,7 +160,8 @@ def test_shared_codebook_is_one_table_for_every_token(table):
 
 # ---------------------------------------------------------------- decoding factorisation
 def test_refinement_starts_at_identity_and_composes_residuals(table):
-    m = _model().eval()
+    # In the object frame (the articulated frame conjugates the residual by the joint motion).
+    m = _model(articulated_frame=False).eval()
     b = table.batch(torch.arange(6))
     out, _ = m(b)
     # Zero-initialised refinement head: the final grasp equals the coarse/local one.
@@ -173,6 +180,56 @@ def test_refinement_starts_at_identity_and_composes_residuals(table):
     assert torch.allclose(rot6d_to_matrix(out2.rot6d), expected, atol=1e-5)
     assert torch.allclose(out2.pose6d, out.local_pose6d + d_pose, atol=1e-6)
     assert torch.allclose(out2.trans, out.coarse_trans + d_trans * TRANS_SCALE_M, atol=1e-6)
+
+
+def test_joint_motion_is_the_moved_parts_motion_and_inverts():
+    for category in ("laptop", "cabinet"):  # revolute, prismatic
+        obj = make_object(category, 1)
+        j = 0
+        part = obj.part_index(obj.joints[j].part)
+        hi = obj.joint_ranges[j, 1]
+        q = torch.zeros(3, obj.num_joints, dtype=torch.float64)
+        q[:, j] = torch.tensor([0.0, 0.4 * hi, 0.9 * hi])
+        axis = torch.as_tensor(obj.joint_axis_world(j, None)).expand(3, 3)
+        origin = torch.as_tensor(obj.joint_origin_world(j, None)).expand(3, 3)
+        rev = torch.full((3,), obj.joints[j].type == "revolute")
+        motion = joint_motion(axis * q[:, j : j + 1], axis, origin, rev)
+        p0 = torch.as_tensor(obj.part_pose(part, None))
+        for k in range(3):
+            pk = torch.as_tensor(obj.part_pose(part, q[k].numpy()))
+            assert torch.allclose(motion.rot[k] @ p0[:3, :3], pk[:3, :3], atol=1e-9)
+            assert torch.allclose(motion.rot[k] @ p0[:3, 3] + motion.trans[k], pk[:3, 3], atol=1e-9)
+        rot6 = torch.randn(3, 6, dtype=torch.float64)
+        rot6 = matrix_to_rot6d(rot6d_to_matrix(rot6))
+        trans = torch.randn(3, 3, dtype=torch.float64)
+        back = motion.from_rest(*motion.to_rest(rot6, trans))
+        assert torch.allclose(back[0], rot6, atol=1e-9) and torch.allclose(back[1], trans)
+
+
+def test_a_hand_moving_with_the_part_keeps_its_global_and_local_tokens(table):
+    m = _model().eval()
+    b = table.batch(torch.arange(4))
+    axis, origin, rev = b.objects.joint_frames(b.object_index, b.joint)
+    # Move every hand with its part by a further 0.3 rad (or 3 cm) of joint travel.
+    extra = torch.where(rev, 0.3, 0.03)[:, None] * axis
+    motion = joint_motion(b.joint_vec + extra, axis, origin, rev)
+    back = joint_motion(b.joint_vec, axis, origin, rev)
+    rot6, trans = back.to_rest(matrix_to_rot6d(axis_angle_to_matrix(b.rot)), b.trans)
+    rot6, trans = motion.from_rest(rot6, trans)
+    moved = replace(b, rot=matrix_to_axis_angle(rot6d_to_matrix(rot6)), trans=trans,
+                    joint_vec=b.joint_vec + extra)  # fmt: skip
+    t0, t1 = m.encode(b), m.encode(moved)
+    assert torch.equal(t0[:, :2], t1[:, :2])
+
+    def z_g(model, batch):
+        feat = model.object_features(batch.object_index, batch.objects)
+        ctx = _Context.of(batch.objects, batch.object_index, batch.joint)
+        return model._encode_hand(batch, feat, ctx)["z"]["g"]
+
+    assert torch.allclose(z_g(m, b), z_g(m, moved), atol=1e-4)
+    # Without the articulated frame the global latent follows the hand.
+    m2 = _model(articulated_frame=False).eval()
+    assert (z_g(m2, b) - z_g(m2, moved)).abs().max() > 0.05
 
 
 def test_forward_backward_reaches_every_branch(table):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import shutil
@@ -12,6 +13,7 @@ import torch
 from test_tokenizer_fixtures import build_fake_dataset, tiny_config
 
 from haoi_envs.data import HaoiLangDataset, SchemaVersionError
+from haoi_envs.errors import HaoiError
 from policies.cli import register
 from policies.tokenizer import (
     CheckpointError,
@@ -24,7 +26,11 @@ from policies.tokenizer import (
     train_tokenizer,
 )
 from policies.tokenizer.checkpoint import LATEST_FILE, META_FILE, MODEL_FILE
-from policies.tokenizer.trainer import batch_indices
+from policies.tokenizer.trainer import (
+    ObjectGroupedSampler,
+    batch_indices,
+    learning_rate,
+)
 
 
 @pytest.fixture(scope="session")
@@ -120,6 +126,35 @@ def test_batches_are_a_pure_function_of_the_step():
     assert torch.equal(a, batch_indices(7, 100, 16, seed=1)) and len(a) == 16
     epoch = torch.cat([batch_indices(s, 100, 16, 1) for s in range(6)])
     assert len(set(epoch.tolist())) == 96  # one epoch: no frame twice
+
+
+def test_grouped_batches_hold_few_objects_and_repeat_under_a_seed():
+    object_index = torch.repeat_interleave(torch.arange(10), torch.arange(5, 15))
+    s = ObjectGroupedSampler(object_index, batch_size=16, frames_per_object=4, seed=3)
+    a = s.indices(11)
+    assert torch.equal(a, ObjectGroupedSampler(object_index, 16, 4, 3).indices(11))
+    assert not torch.equal(a, s.indices(12)) and len(a) == 16
+    objs = object_index[a].view(4, 4)
+    assert (objs == objs[:, :1]).all() and len(torch.unique(objs[:, 0])) == 4
+    # Over many steps every frame is drawn and objects in proportion to their frames.
+    seen = torch.cat([s.indices(k) for k in range(400)])
+    assert len(torch.unique(seen)) == len(object_index)
+    freq = torch.bincount(object_index[seen], minlength=10).double()
+    assert freq[9] > freq[0]
+
+
+def test_cosine_schedule_warms_up_then_decays(tmp_path):
+    cfg = TrainConfig(data=tmp_path, out=tmp_path, steps=1000, lr=1e-3, warmup_steps=100)
+    lrs = [learning_rate(k, cfg) for k in range(1000)]
+    assert lrs[0] == pytest.approx(1e-5) and lrs[99] == pytest.approx(1e-3)
+    assert all(a >= b for a, b in itertools.pairwise(lrs[100:]))
+    assert lrs[-1] == pytest.approx(5e-5, rel=0.01)
+    flat = TrainConfig(data=tmp_path, out=tmp_path, lr_schedule="constant")
+    assert learning_rate(5, flat) == 1e-3
+    with pytest.raises(HaoiError, match="lr_schedule"):
+        TrainConfig(data=tmp_path, out=tmp_path, lr_schedule="cosin")
+    with pytest.raises(HaoiError, match="frames_per_object"):
+        TrainConfig(data=tmp_path, out=tmp_path, frames_per_object=-1)
 
 
 def test_save_load_round_trip(data_root, tmp_path):

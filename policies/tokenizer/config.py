@@ -53,6 +53,11 @@ class TokenizerConfig:
             re-initialised from the current batch's encoder outputs (0 disables the reset).
         dead_code_every: steps between dead-code checks (the first training step always
             checks, which initialises the codebook from data).
+        articulated_frame: with <j>, tokenise the hand in the moved part's rest frame (the joint
+            motion of the true J undone before encoding, that of the decoded J applied after
+            decoding), so a hand holding a moving part keeps one global configuration.
+        residual_encoder: the refinement encoder E_r also sees the coarse hand decoded from
+            <g, l, j> (detached), so its tokens encode what the coarse tokens missed.
         latent_norm: end every encoder with a LayerNorm without affine parameters, so the
             latents keep a fixed scale and cannot drift away from the codebook (without it the
             codebooks collapse to a handful of entries in short runs).
@@ -68,6 +73,9 @@ class TokenizerConfig:
         weight_joint: lambda_joint.
         weight_commit: weight of the summed commitment losses.
         length_unit_m: unit of the mesh-space losses, metres.
+        joint_unit_rad: unit of revolute J errors in the joint loss, rad (default 3 degrees).
+        joint_unit_m: unit of prismatic J errors in the joint loss, m (default 6 mm: with the
+            3 degrees, three times the benchmark's tolerances, so both joint types weigh alike).
     """
 
     variant: str = DEFAULT_VARIANT
@@ -78,6 +86,8 @@ class TokenizerConfig:
     ema_decay: float = 0.99
     dead_code_threshold: float = 0.01
     dead_code_every: int = 20
+    articulated_frame: bool = True
+    residual_encoder: bool = True
     latent_norm: bool = True
     beta: float = 0.25
     hidden_dim: int = 512
@@ -91,6 +101,8 @@ class TokenizerConfig:
     weight_joint: float = 1.0
     weight_commit: float = 1.0
     length_unit_m: float = 0.01
+    joint_unit_rad: float = 0.05236
+    joint_unit_m: float = 0.006
 
     def __post_init__(self) -> None:
         check_choice("token variant", self.variant, VARIANTS)
@@ -112,8 +124,10 @@ class TokenizerConfig:
                 v = getattr(self, f.name)
                 if not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
                     raise TokenizerInputError(f.name, f"must be a finite number >= 0, got {v!r}")
-        if not self.length_unit_m > 0:
-            raise TokenizerInputError("length_unit_m", f"must be > 0, got {self.length_unit_m}")
+        for name in ("length_unit_m", "joint_unit_rad", "joint_unit_m"):
+            v = getattr(self, name)
+            if not isinstance(v, int | float) or not math.isfinite(v) or not v > 0:
+                raise TokenizerInputError(name, f"must be a finite number > 0, got {v!r}")
 
     @property
     def num_refine(self) -> int:

@@ -51,6 +51,12 @@ class ObjectBank:
         self.objects: list = []
         self._index: dict[ObjectKey, int] = {}
         self._clouds: list[torch.Tensor] = []
+        self._joint_rows: list[int] = []  # first row of each object in the joint table
+        self._axes: list[np.ndarray] = []
+        self._origins: list[np.ndarray] = []
+        self._revolute: list[bool] = []
+        self._num_joints: list[int] = []
+        self._joint_table: tuple[torch.Tensor, ...] | None = None
 
     def __len__(self) -> int:
         return len(self.objects)
@@ -66,6 +72,17 @@ class ObjectBank:
         self.objects.append(obj)
         pc = obj.sample_point_cloud(n=self.num_points, q=None, seed=POINT_CLOUD_SEED)
         self._clouds.append(torch.as_tensor(pc.points, dtype=torch.float32))
+        self._joint_rows.append(len(self._axes))
+        self._num_joints.append(obj.num_joints)
+        for j, spec in enumerate(obj.joints):
+            self._axes.append(obj.joint_axis_world(j, None))
+            self._origins.append(obj.joint_origin_world(j, None))
+            self._revolute.append(spec.type == REVOLUTE)
+        if not obj.joints:  # a static object: a zero axis, so the joint motion is the identity
+            self._axes.append(np.zeros(3))
+            self._origins.append(np.zeros(3))
+            self._revolute.append(True)
+        self._joint_table = None
         return self._index[key]
 
     def add_key(self, key: ObjectKey) -> int:
@@ -79,6 +96,51 @@ class ObjectBank:
     def clouds(self, indices: torch.Tensor | Sequence[int]) -> torch.Tensor:
         """(M, num_points, 3) canonical (closed) point clouds of objects, object frame, m."""
         return torch.stack([self._clouds[int(i)] for i in indices])
+
+    def num_joints(self, index: int) -> int:
+        """Number of joints of object ``index``."""
+        return self._num_joints[index]
+
+    def check_joints(self, object_index: torch.Tensor, joint: torch.Tensor) -> None:
+        """Checks that each frame's ``joint`` is a joint of its object.
+
+        Raises:
+            TokenizerInputError: a joint index outside its object's joints.
+        """
+        counts = torch.as_tensor(self._num_joints, dtype=torch.int64)[object_index.cpu()]
+        bad = (joint.cpu() < 0) | (joint.cpu() >= counts.clamp(min=1))
+        if bool(bad.any()):
+            i = int(bad.nonzero()[0, 0])
+            obj = self.objects[int(object_index[i])]
+            names = [j.name for j in obj.joints]
+            raise TokenizerInputError(
+                "joint", f"{int(joint[i])} is not a joint of {obj.name!r}; valid: "
+                f"{list(range(len(names)))} ({names})"
+            )  # fmt: skip
+
+    def joint_frames(
+        self, object_index: torch.Tensor, joint: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The moved joint of each frame, at rest (q = 0), in the object frame.
+
+        Args:
+            object_index: (N,) int64 object of each frame.
+            joint: (N,) int64 joint index of each frame within its object.
+
+        Returns:
+            axis (N, 3) unit axes, origin (N, 3) points on the axes (m), revolute (N,) bool.
+        """
+        if self._joint_table is None:
+            self._joint_table = (
+                torch.as_tensor(np.asarray(self._axes, dtype=np.float32).reshape(-1, 3)),
+                torch.as_tensor(np.asarray(self._origins, dtype=np.float32).reshape(-1, 3)),
+                torch.as_tensor(self._revolute, dtype=torch.bool),
+                torch.as_tensor(self._joint_rows, dtype=torch.int64),
+            )
+        axes, origins, revolute, rows = self._joint_table
+        dev = object_index.device
+        row = rows.to(dev)[object_index] + joint
+        return axes.to(dev)[row], origins.to(dev)[row], revolute.to(dev)[row]
 
 
 @dataclass(frozen=True)
@@ -94,6 +156,8 @@ class FrameBatch:
         q: (N, J_max) object joint values, zero-padded.
         object_index: (N,) int64 index into ``objects``.
         objects: the :class:`ObjectBank` the indices refer to.
+        joint: (N,) int64 index of the moved joint within each frame's object (``None``:
+            joint 0 everywhere).
     """
 
     rot: torch.Tensor
@@ -104,6 +168,7 @@ class FrameBatch:
     q: torch.Tensor
     object_index: torch.Tensor
     objects: ObjectBank
+    joint: torch.Tensor | None = None
 
     def __post_init__(self) -> None:
         n = self.rot.shape[0] if self.rot.ndim >= 1 else -1
@@ -123,6 +188,12 @@ class FrameBatch:
             int(self.object_index.min()) < 0 or int(self.object_index.max()) >= len(self.objects)
         ):
             raise TokenizerInputError("object_index", f"must index {len(self.objects)} objects")
+        if self.joint is None:
+            object.__setattr__(self, "joint", torch.zeros_like(self.object_index))
+        elif tuple(self.joint.shape) != (n,) or self.joint.dtype.is_floating_point:
+            raise TokenizerInputError("joint", f"expected ({n},) integers")
+        elif n:
+            self.objects.check_joints(self.object_index, self.joint)
 
     def __len__(self) -> int:
         return int(self.rot.shape[0])
@@ -132,18 +203,22 @@ class FrameBatch:
         return replace(self, **{k: getattr(self, k).to(device) for k in _TENSORS})
 
 
-_TENSORS = ("rot", "pose", "trans", "shape", "joint_vec", "q", "object_index")
+_TENSORS = ("rot", "pose", "trans", "shape", "joint_vec", "q", "object_index", "joint")
 
 
-def frames_from_sequence(frames: Mapping, obj, bank: ObjectBank | None = None) -> FrameBatch:
+def frames_from_sequence(
+    frames: Mapping, obj, bank: ObjectBank | None = None, joint: int | None = None
+) -> FrameBatch:
     """A :class:`FrameBatch` of the T frames of one sequence of one object.
 
     Args:
         frames: a dataset item or any mapping with ``hand_rot`` (T, 3), ``hand_pose`` (T, 45),
             ``hand_trans`` (T, 3); optional ``object_J`` (T, 3) (zeros if absent),
-            ``object_q`` (T, J) (zeros), ``hand_shape`` (10,) or (T, 10) (zeros).
+            ``object_q`` (T, J) (zeros), ``hand_shape`` (10,) or (T, 10) (zeros), ``joint``
+            (the moved joint's index).
         obj: the :class:`~haoi_envs.objects.ArticulatedObject`.
         bank: the bank to add the object to (a new one of 2048 points if ``None``).
+        joint: the moved joint's index, overriding ``frames["joint"]``; with neither, 0.
 
     Raises:
         TokenizerInputError: a missing key or mismatched shapes.
@@ -180,7 +255,10 @@ def frames_from_sequence(frames: Mapping, obj, bank: ObjectBank | None = None) -
     bank = bank if bank is not None else ObjectBank(2048)
     k = bank.add(obj)
     idx = torch.full((T,), k, dtype=torch.int64)
-    return FrameBatch(rot, pose, trans, shape.contiguous(), jv, q, idx, bank)
+    if joint is None:
+        joint = int(np.asarray(frames[JOINT])) if JOINT in frames else 0
+    jidx = torch.full((T,), int(joint), dtype=torch.int64)
+    return FrameBatch(rot, pose, trans, shape.contiguous(), jv, q, idx, bank, jidx)
 
 
 class FrameTable:
@@ -195,7 +273,7 @@ class FrameTable:
     def __init__(self, dataset, num_points: int, max_frames: int | None = None):
         self.objects = ObjectBank(num_points)
         cols: dict[str, list] = {k: [] for k in ("rot", "pose", "trans", "shape", "jv", "q")}
-        obj_idx, revolute = [], []
+        obj_idx, revolute, joints = [], [], []
         jmax = 1
         for i in range(len(dataset)):
             d = dataset.raw(i)
@@ -211,6 +289,7 @@ class FrameTable:
             cols["q"].append(d[OBJECT_Q])
             jmax = max(jmax, d[OBJECT_Q].shape[1])
             obj_idx.append(np.full(T, k))
+            joints.append(np.full(T, int(d[JOINT])))
             jt = obj.joints[int(d[JOINT])].type if obj.num_joints else REVOLUTE
             revolute.append(np.full(T, jt == REVOLUTE))
         if not obj_idx:
@@ -223,6 +302,7 @@ class FrameTable:
                 torch.zeros(0, 1),
             )
             self.object_index = torch.zeros(0, dtype=torch.int64)
+            self.joint = torch.zeros(0, dtype=torch.int64)
             self.revolute = torch.zeros(0, dtype=torch.bool)
             return
 
@@ -234,6 +314,7 @@ class FrameTable:
         qs = [np.pad(q, ((0, 0), (0, jmax - q.shape[1]))) for q in cols["q"]]
         self.q = torch.as_tensor(np.concatenate(qs).astype(np.float32))
         self.object_index = torch.as_tensor(np.concatenate(obj_idx), dtype=torch.int64)
+        self.joint = torch.as_tensor(np.concatenate(joints), dtype=torch.int64)
         self.revolute = torch.as_tensor(np.concatenate(revolute))
         if max_frames is not None and len(self.rot) > max_frames:
             keep = torch.linspace(0, len(self.rot) - 1, max_frames).round().long()
@@ -255,7 +336,8 @@ class FrameTable:
             self.q[indices],
             self.object_index[indices],
             self.objects,
+            self.joint[indices],
         )
 
 
-_TABLE_TENSORS = ("rot", "pose", "trans", "shape", "joint_vec", "q", "object_index")
+_TABLE_TENSORS = ("rot", "pose", "trans", "shape", "joint_vec", "q", "object_index", "joint")

@@ -56,6 +56,15 @@ def penetration_loss(signed_distance: torch.Tensor, unit_m: float) -> torch.Tens
     return depth.sum() / inside.sum().clamp(min=1)
 
 
-def joint_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """The paper's L_joint: squared error of J, summed over its 3 components, batch mean."""
-    return (pred - target).pow(2).sum(-1).mean()
+def joint_loss(
+    pred: torch.Tensor, target: torch.Tensor, unit: torch.Tensor | float = 1.0
+) -> torch.Tensor:
+    """The paper's L_joint: squared error of J, summed over its 3 components, batch mean.
+
+    Args:
+        pred: (N, 3) decoded J, rad or m.
+        target: (N, 3) true J.
+        unit: (N, 1) or scalar unit of each frame's error (rad or m), so revolute and
+            prismatic joints weigh alike.
+    """
+    return ((pred - target) / unit).pow(2).sum(-1).mean()

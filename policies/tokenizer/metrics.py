@@ -109,7 +109,7 @@ def evaluate(
         idx = torch.arange(s, min(n, s + batch_size))
         b = table.batch(idx).to(dev)
         tokens = model.encode(b)
-        out = model.decode(tokens, b.object_index, b.objects, b.shape)
+        out = model.decode(tokens, b.object_index, b.objects, b.shape, b.joint)
         shape = None if not bool(b.shape.any()) else b.shape
         gt = model.hand(b.rot, b.pose, b.trans, shape)
         kp_err = (out.keypoints - gt.keypoints).norm(dim=-1).mean(-1)  # (B,) m

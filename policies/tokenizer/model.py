@@ -17,6 +17,7 @@ Rotations are decoded in the 6D form (the hand's P is 15 x 6 = 90 numbers, as in
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import torch
 from torch import nn
@@ -106,6 +107,51 @@ def _aa_to_6d(aa: torch.Tensor) -> torch.Tensor:
     return matrix_to_rot6d(axis_angle_to_matrix(aa))
 
 
+class JointMotion(NamedTuple):
+    """The rigid motion of the moved part from rest (q = 0): ``x = rot @ x_rest + trans``.
+
+    Attributes:
+        rot: (N, 3, 3) rotation.
+        trans: (N, 3) translation, m.
+    """
+
+    rot: torch.Tensor
+    trans: torch.Tensor
+
+    def to_rest(self, rot6: torch.Tensor, trans: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """A hand (6D rotation (N, 6), wrist (N, 3)) from the object frame into the rest frame."""
+        rt = self.rot.transpose(-1, -2)
+        r = matrix_to_rot6d(rt @ rot6d_to_matrix(rot6))
+        return r, (rt @ (trans - self.trans)[..., None])[..., 0]
+
+    def from_rest(self, rot6: torch.Tensor, trans: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """A hand from the rest frame back into the object frame (inverse of :meth:`to_rest`)."""
+        r = matrix_to_rot6d(self.rot @ rot6d_to_matrix(rot6))
+        return r, (self.rot @ trans[..., None])[..., 0] + self.trans
+
+
+def joint_motion(
+    joint_vec: torch.Tensor, axis: torch.Tensor, origin: torch.Tensor, revolute: torch.Tensor
+) -> JointMotion:
+    """The motion of the moved part given its J.
+
+    The joint value is the projection of J on the joint's axis (J = axis * value), so a J that
+    is off the axis (a decoded one) still gives a motion about the true axis.
+
+    Args:
+        joint_vec: (N, 3) J, rad (revolute) or m (prismatic).
+        axis: (N, 3) unit joint axes at rest, object frame.
+        origin: (N, 3) a point on each axis, m.
+        revolute: (N,) bool joint types.
+    """
+    value = (joint_vec * axis).sum(-1, keepdim=True)  # (N, 1) rad or m
+    rev = revolute[:, None]
+    rot = axis_angle_to_matrix(axis * torch.where(rev, value, torch.zeros_like(value)))
+    slide = axis * torch.where(rev, torch.zeros_like(value), value)
+    trans = origin - (rot @ origin[..., None])[..., 0] + slide
+    return JointMotion(rot, trans)
+
+
 class TokenizerModel(nn.Module):
     """The tokenizer network.
 
@@ -126,8 +172,10 @@ class TokenizerModel(nn.Module):
         self.dec_g = mlp(d + j_dim + F, h, ROT6D + 3, L)
         self.dec_l = mlp(2 * d + j_dim + F, h, POSE6D, L)
         if c.num_refine:
-            self.enc_r = mlp(ROT6D + POSE6D + 3 + F, h, d, L, out_norm=ln)
-            self.dec_r = mlp(3 * d + j_dim + F, h, ROT6D + POSE6D + 3, L, zero_last=True)
+            hand_dim = ROT6D + POSE6D + 3
+            r_in = 2 * hand_dim if c.residual_encoder else hand_dim
+            self.enc_r = mlp(r_in + F, h, d, L, out_norm=ln)
+            self.dec_r = mlp(3 * d + j_dim + F, h, hand_dim, L, zero_last=True)
         if c.has_joint:
             self.enc_j = mlp(3, h, d, 1, out_norm=ln)
             self.dec_j = mlp(d, h, 3, 1)
@@ -142,6 +190,11 @@ class TokenizerModel(nn.Module):
         self.register_buffer("eye_pose6", eye6.repeat(15), persistent=False)
 
     # ------------------------------------------------------------------ pieces
+    @property
+    def articulated(self) -> bool:
+        """Whether the hand is tokenised in the moved part's rest frame (needs <j>)."""
+        return self.config.has_joint and self.config.articulated_frame
+
     def codebook(self, token: str) -> VectorQuantizer:
         """The codebook of one token name (``"g"``, ``"l"``, ``"r1"`` ..., ``"j"``)."""
         return self.codebooks["shared" if self.config.shared_codebook else token]
@@ -152,80 +205,130 @@ class TokenizerModel(nn.Module):
         pts = objects.clouds(uniq.tolist()).to(self.eye6.device)
         return self.point_encoder(pts)[inverse]
 
-    def _latents(self, b: FrameBatch, feat: torch.Tensor) -> dict[str, torch.Tensor]:
-        rot6, pose6, tr = _aa_to_6d(b.rot), _aa_to_6d(b.pose.view(-1, 15, 3)), b.trans
-        pose6 = pose6.reshape(-1, POSE6D)
-        tr = tr / TRANS_SCALE_M
+    def _joint_scale(self, revolute: torch.Tensor) -> torch.Tensor:
+        """(N, 1) unit of each frame's J in the joint loss and the <j> branch's input."""
+        c = self.config
+        one = torch.ones(revolute.shape[0], 1, device=revolute.device)
+        return torch.where(revolute[:, None], one * c.joint_unit_rad, one * c.joint_unit_m)
+
+    def _joint_input(self, joint_vec: torch.Tensor, revolute: torch.Tensor) -> torch.Tensor:
+        # Prismatic J rescaled to the revolute range, so both joint types fill the branch alike.
+        return joint_vec * (self.config.joint_unit_rad / self._joint_scale(revolute))
+
+    def _encode_hand(self, b: FrameBatch, feat: torch.Tensor, ctx: _Context) -> dict:
+        """Latents of g, l, j and the encoder targets (hand in the tokenised frame)."""
+        rot6, pose6 = _aa_to_6d(b.rot), _aa_to_6d(b.pose.view(-1, 15, 3)).reshape(-1, POSE6D)
+        trans = b.trans
+        if self.articulated:
+            rot6, trans = ctx.motion(b.joint_vec).to_rest(rot6, trans)
+        tr = trans / TRANS_SCALE_M
         z = {
             "g": self.enc_g(torch.cat([rot6, tr, feat], -1)),
             "l": self.enc_l(torch.cat([pose6, feat], -1)),
         }
-        if self.config.num_refine:
-            z["r"] = self.enc_r(torch.cat([rot6, pose6, tr, feat], -1))
         if self.config.has_joint:
-            z["j"] = self.enc_j(b.joint_vec)
-        return z
+            z["j"] = self.enc_j(self._joint_input(b.joint_vec, ctx.revolute))
+        return {"z": z, "hand": torch.cat([rot6, pose6, tr], -1)}
 
     def _quantize(
-        self, z: dict[str, torch.Tensor]
-    ) -> tuple[dict[str, torch.Tensor], torch.Tensor, dict[str, torch.Tensor]]:
-        """Quantised latents (``"r"`` summed over stages), (N, n_tokens) indices, losses."""
-        zq: dict[str, torch.Tensor] = {}
-        idx: dict[str, torch.Tensor] = {}
-        losses: dict[str, torch.Tensor] = {}
+        self, z: torch.Tensor, names: tuple[str, ...], losses: dict[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """Quantises one latent with the codebooks ``names`` in turn (residual stages).
 
-        def add_loss(name: str, value: torch.Tensor) -> None:
+        Returns the summed quantised latent and each stage's (N,) indices; adds the commitment
+        losses to ``losses`` (per codebook).
+        """
+        res, total, idx = z, 0.0, []
+        for k, name in enumerate(names):
+            q = self.codebook(name)(res)
+            idx.append(q.indices)
             book = "shared" if self.config.shared_codebook else name
-            losses[book] = losses.get(book, 0.0) + value
-
-        for name in ("g", "l"):
-            q = self.codebook(name)(z[name])
-            zq[name], idx[name] = q.quantized, q.indices
-            add_loss(name, q.loss)
-        if self.config.num_refine:
-            res, total = z["r"], 0.0
-            for k in range(self.config.num_refine):
-                name = f"r{k + 1}"
-                q = self.codebook(name)(res)
-                idx[name] = q.indices
-                add_loss(name, q.loss)
-                total = total + q.quantized
+            losses[book] = losses.get(book, 0.0) + q.loss
+            total = total + q.quantized
+            if k + 1 < len(names):
                 res = res - q.quantized.detach()
-            zq["r"] = total
-        if self.config.has_joint:
-            q = self.codebook("j")(z["j"])
-            zq["j"], idx["j"] = q.quantized, q.indices
-            add_loss("j", q.loss)
-        indices = torch.stack([idx[n] for n in self.config.token_names], -1)
-        return zq, indices, losses
+        return total, idx
 
-    def _hand(self, rot, pose, trans, shape):
-        return self.hand(rot, pose, trans, shape)
-
-    def _decode(
-        self, zq: dict[str, torch.Tensor], feat: torch.Tensor, shape: torch.Tensor | None
-    ) -> tuple[dict[str, torch.Tensor], TokenizerOutput]:
-        c = self.config
-        jz = [zq["j"]] if c.has_joint else []
+    def _coarse(self, zq: dict[str, torch.Tensor], feat: torch.Tensor) -> dict[str, torch.Tensor]:
+        """D_g and D_l: coarse rotation (N, 6), translation (N, 3) / TRANS_SCALE_M, pose (N, 90)."""
+        jz = [zq["j"]] if self.config.has_joint else []
         g = self.dec_g(torch.cat([zq["g"], *jz, feat], -1))
-        c_rot6, c_trans = g[:, :ROT6D] + self.eye6, g[:, ROT6D:] * TRANS_SCALE_M
         p_loc = self.dec_l(torch.cat([zq["g"], zq["l"], *jz, feat], -1)) + self.eye_pose6
-        if c.num_refine:
-            r = self.dec_r(torch.cat([zq["g"], zq["l"], zq["r"], *jz, feat], -1))
-            d_rot = rot6d_to_matrix(r[:, :ROT6D] + self.eye6)
-            rot6 = matrix_to_rot6d(d_rot @ rot6d_to_matrix(c_rot6))
-            pose6 = p_loc + r[:, ROT6D : ROT6D + POSE6D]
-            trans = c_trans + r[:, ROT6D + POSE6D :] * TRANS_SCALE_M
-        else:
-            rot6, pose6, trans = c_rot6, p_loc, c_trans
-        jv = self.dec_j(zq["j"]) if c.has_joint else None
-        final = self._hand(rot6, pose6, trans, shape)
-        parts = {"c_rot6": c_rot6, "c_trans": c_trans, "p_loc": p_loc}
-        out = TokenizerOutput(
-            torch.empty(0), c_rot6, c_trans, p_loc, rot6, pose6, trans, jv,
+        return {"rot6": g[:, :ROT6D] + self.eye6, "tr": g[:, ROT6D:], "pose6": p_loc}
+
+    def _refine_input(self, hand: torch.Tensor, coarse: dict[str, torch.Tensor]) -> torch.Tensor:
+        if not self.config.residual_encoder:
+            return hand
+        c = torch.cat([coarse["rot6"], coarse["pose6"], coarse["tr"]], -1).detach()
+        return torch.cat([hand, c], -1)
+
+    def _refine(
+        self, zq: dict[str, torch.Tensor], feat: torch.Tensor, coarse: dict[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """D_r composed with the coarse hand: final rotation (N, 6), pose (N, 90), tr (N, 3)."""
+        if not self.config.num_refine:
+            return coarse["rot6"], coarse["pose6"], coarse["tr"]
+        jz = [zq["j"]] if self.config.has_joint else []
+        r = self.dec_r(torch.cat([zq["g"], zq["l"], zq["r"], *jz, feat], -1))
+        d_rot = rot6d_to_matrix(r[:, :ROT6D] + self.eye6)
+        rot6 = matrix_to_rot6d(d_rot @ rot6d_to_matrix(coarse["rot6"]))
+        return rot6, coarse["pose6"] + r[:, ROT6D : ROT6D + POSE6D], coarse["tr"] + r[:, -3:]
+
+    def _finish(
+        self,
+        zq: dict[str, torch.Tensor],
+        feat: torch.Tensor,
+        coarse: dict[str, torch.Tensor],
+        ctx: _Context,
+        shape: torch.Tensor | None,
+    ) -> TokenizerOutput:
+        """Refines, decodes J, and returns the hand in the object frame."""
+        rot6, pose6, tr = self._refine(zq, feat, coarse)
+        c_rot6, c_trans = coarse["rot6"], coarse["tr"] * TRANS_SCALE_M
+        trans = tr * TRANS_SCALE_M
+        jv = None
+        if self.config.has_joint:
+            jv = self.dec_j(zq["j"]) / (
+                self.config.joint_unit_rad / self._joint_scale(ctx.revolute)
+            )
+        if self.articulated:
+            motion = ctx.motion(jv)
+            c_rot6, c_trans = motion.from_rest(c_rot6, c_trans)
+            rot6, trans = motion.from_rest(rot6, trans)
+        final = self.hand(rot6, pose6, trans, shape)
+        return TokenizerOutput(
+            torch.empty(0), c_rot6, c_trans, coarse["pose6"], rot6, pose6, trans, jv,
             final.vertices, final.keypoints,
         )  # fmt: skip
-        return parts, out
+
+    def _tokens(self, b: FrameBatch) -> dict:
+        """Encode and quantise: quantised latents, indices, coarse hand, context, commitments."""
+        feat = self.object_features(b.object_index, b.objects)
+        ctx = _Context.of(b.objects, b.object_index, b.joint)
+        enc = self._encode_hand(b, feat, ctx)
+        commits: dict[str, torch.Tensor] = {}
+        zq: dict[str, torch.Tensor] = {}
+        idx: dict[str, torch.Tensor] = {}
+        for name in ("g", "l", "j"):
+            if name in enc["z"]:
+                zq[name], (idx[name],) = self._quantize(enc["z"][name], (name,), commits)
+        coarse = self._coarse(zq, feat)
+        if self.config.num_refine:
+            names = self.config.token_names[2 : 2 + self.config.num_refine]
+            z_r = self.enc_r(torch.cat([self._refine_input(enc["hand"], coarse), feat], -1))
+            zq["r"], r_idx = self._quantize(z_r, names, commits)
+            idx.update(zip(names, r_idx, strict=True))
+        indices = torch.stack([idx[n] for n in self.config.token_names], -1)
+        return {"zq": zq, "indices": indices, "coarse": coarse, "ctx": ctx, "feat": feat,
+                "commits": commits}  # fmt: skip
+
+    def _run(
+        self, b: FrameBatch, shape: torch.Tensor | None
+    ) -> tuple[TokenizerOutput, dict[str, torch.Tensor]]:
+        """Encode, quantise, decode: the reconstruction (with its tokens) and commitments."""
+        t = self._tokens(b)
+        out = self._finish(t["zq"], t["feat"], t["coarse"], t["ctx"], shape)
+        return _with_indices(out, t["indices"]), t["commits"]
 
     @staticmethod
     def _shape(b: FrameBatch) -> torch.Tensor | None:
@@ -245,11 +348,8 @@ class TokenizerModel(nn.Module):
             raise TokenizerInputError("batch", f"must be a FrameBatch, got {type(batch).__name__}")
         c = self.config
         b = batch.to(self.eye6.device)
-        feat = self.object_features(b.object_index, b.objects)
-        zq, indices, commits = self._quantize(self._latents(b, feat))
         shape = self._shape(b)
-        parts, out = self._decode(zq, feat, shape)
-        out = _with_indices(out, indices)
+        out, commits = self._run(b, shape)
         zero45 = torch.zeros(len(b), NUM_POSE_AA, device=b.rot.device)
         with torch.no_grad():
             gt_rigid = self.hand(b.rot, zero45, b.trans, shape).vertices
@@ -257,16 +357,17 @@ class TokenizerModel(nn.Module):
         u = c.length_unit_m
         terms: dict[str, torch.Tensor] = {}
         terms["global"] = mesh_loss(
-            self._hand(parts["c_rot6"], zero45, parts["c_trans"], shape).vertices, gt_rigid, u
+            self.hand(out.coarse_rot6d, zero45, out.coarse_trans, shape).vertices, gt_rigid, u
         )
-        lv = self._hand(parts["c_rot6"], parts["p_loc"], parts["c_trans"], shape).vertices
+        lv = self.hand(out.coarse_rot6d, out.local_pose6d, out.coarse_trans, shape).vertices
         terms["local"] = mesh_loss(lv, gt_full, u)
         if c.num_refine:
             terms["refine"] = mesh_loss(out.vertices, gt_full, u)
         sd = object_signed_distances(out.vertices, b.q, b.object_index, b.objects)
         terms["penetration"] = penetration_loss(sd, u)
         if c.has_joint:
-            terms["joint"] = joint_loss(out.joint_vec, b.joint_vec)
+            _, _, revolute = b.objects.joint_frames(b.object_index, b.joint)
+            terms["joint"] = joint_loss(out.joint_vec, b.joint_vec, self._joint_scale(revolute))
         for book, value in commits.items():
             terms[f"commit_{book}"] = value
         terms["commit"] = sum(commits.values())
@@ -282,10 +383,7 @@ class TokenizerModel(nn.Module):
         was = self.training
         self.eval()
         try:
-            b = batch.to(self.eye6.device)
-            feat = self.object_features(b.object_index, b.objects)
-            z = self._latents(b, feat)
-            return self._quantize(z)[1]
+            return self._tokens(batch.to(self.eye6.device))["indices"]
         finally:
             self.train(was)
 
@@ -296,6 +394,7 @@ class TokenizerModel(nn.Module):
         object_index: torch.Tensor,
         objects: ObjectBank,
         shape: torch.Tensor | None = None,
+        joint: torch.Tensor | None = None,
     ) -> TokenizerOutput:
         """Reconstructs N frames from their tokens.
 
@@ -304,9 +403,11 @@ class TokenizerModel(nn.Module):
             object_index: (N,) index into ``objects``.
             objects: the object bank.
             shape: (N, 10) or (10,) hand shape, or ``None`` (mean shape).
+            joint: (N,) int64 moved joint of each frame within its object (``None``: joint 0).
 
         Raises:
-            TokenizerInputError: wrong token shape, dtype or range.
+            TokenizerInputError: wrong token shape, dtype or range, or a joint index that is
+                not one of its object's.
         """
         c = self.config
         n_tok = len(c.token_names)
@@ -318,6 +419,14 @@ class TokenizerModel(nn.Module):
             )  # fmt: skip
         dev = self.eye6.device
         tokens = tokens.to(dev)
+        object_index = object_index.to(dev)
+        if joint is None:
+            joint = torch.zeros_like(object_index)
+        else:
+            joint = joint.to(dev)
+            if tuple(joint.shape) != tuple(object_index.shape) or joint.dtype.is_floating_point:
+                raise TokenizerInputError("joint", f"expected ({len(object_index)},) integers")
+            objects.check_joints(object_index, joint)
         cols = dict(zip(c.token_names, tokens.unbind(-1), strict=True))
         zq = {n: self.codebook(n).lookup(cols[n]) for n in ("g", "l")}
         if c.num_refine:
@@ -325,11 +434,29 @@ class TokenizerModel(nn.Module):
                           for k in range(c.num_refine))  # fmt: skip
         if c.has_joint:
             zq["j"] = self.codebook("j").lookup(cols["j"])
-        feat = self.object_features(object_index.to(dev), objects)
+        feat = self.object_features(object_index, objects)
         if shape is not None and not bool(shape.any()):
             shape = None
-        _, out = self._decode(zq, feat, None if shape is None else shape.to(dev))
+        ctx = _Context.of(objects, object_index, joint)
+        coarse = self._coarse(zq, feat)
+        out = self._finish(zq, feat, coarse, ctx, None if shape is None else shape.to(dev))
         return _with_indices(out, tokens.long())
+
+
+@dataclass(frozen=True)
+class _Context:
+    """Per-frame moved joint (rest frame) of a batch."""
+
+    axis: torch.Tensor
+    origin: torch.Tensor
+    revolute: torch.Tensor
+
+    @classmethod
+    def of(cls, objects: ObjectBank, object_index: torch.Tensor, joint: torch.Tensor) -> _Context:
+        return cls(*objects.joint_frames(object_index, joint))
+
+    def motion(self, joint_vec: torch.Tensor) -> JointMotion:
+        return joint_motion(joint_vec, self.axis, self.origin, self.revolute)
 
 
 def _with_indices(out: TokenizerOutput, indices: torch.Tensor) -> TokenizerOutput:

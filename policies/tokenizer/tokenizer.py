@@ -6,8 +6,10 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
+from haoi_envs.data.schema import JOINT
 from policies.tokenizer.checkpoint import load_checkpoint, load_model_state, save_checkpoint
 from policies.tokenizer.config import TokenizerConfig
 from policies.tokenizer.errors import TokenizerInputError
@@ -34,6 +36,34 @@ class DecodedFrames:
     keypoints: torch.Tensor
     vertices: torch.Tensor
     joint_vec: torch.Tensor | None
+
+
+def moved_joint(obj, joint: int | str | None) -> int:
+    """Index of the moved joint of ``obj`` given by index or name.
+
+    Raises:
+        TokenizerInputError: ``None`` for an object with several joints, or an unknown joint.
+    """
+    names = [j.name for j in obj.joints]
+    if joint is None:
+        if len(names) > 1:
+            raise TokenizerInputError(
+                "joint", f"{obj.name!r} has {len(names)} joints; pass joint= one of "
+                f"{list(range(len(names)))} or {names}"
+            )  # fmt: skip
+        return 0
+    if isinstance(joint, str):
+        from haoi_envs.errors import check_choice
+
+        check_choice("joint", joint, names)
+        return names.index(joint)
+    j = int(np.asarray(joint))
+    if not 0 <= j < max(len(names), 1):
+        raise TokenizerInputError(
+            "joint", f"{j} is not a joint of {obj.name!r}; valid: {list(range(len(names)))} "
+            f"or {names}"
+        )  # fmt: skip
+    return j
 
 
 class Tokenizer:
@@ -84,7 +114,7 @@ class Tokenizer:
         """Writes the weights as a checkpoint of ``run_dir``; returns its directory."""
         return save_checkpoint(run_dir, self.config, self.model.state_dict(), step)
 
-    def encode(self, frames: Mapping, obj) -> torch.Tensor:
+    def encode(self, frames: Mapping, obj, joint: int | str | None = None) -> torch.Tensor:
         """Tokens of the frames of one sequence.
 
         Args:
@@ -92,6 +122,8 @@ class Tokenizer:
                 (T, 45), ``hand_trans`` (T, 3) and (for the <j> token) ``object_J`` (T, 3);
                 optional ``hand_shape`` (10,).
             obj: the :class:`~haoi_envs.objects.ArticulatedObject` manipulated.
+            joint: the moved joint (index or name); by default ``frames["joint"]``, or the
+                object's only joint.
 
         Returns:
             (T, n_tokens) int64 tokens, columns ``config.token_names`` (``g, l, r, j`` by
@@ -100,19 +132,30 @@ class Tokenizer:
         Raises:
             TokenizerInputError: missing keys or mismatched shapes.
         """
-        batch = frames_from_sequence(frames, obj, self.objects)
+        if joint is None and JOINT in frames:
+            joint = int(np.asarray(frames[JOINT]))
+        batch = frames_from_sequence(frames, obj, self.objects, moved_joint(obj, joint))
         return self.model.encode(batch).cpu()
 
-    def decode(self, tokens: torch.Tensor, obj, shape: torch.Tensor | None = None) -> DecodedFrames:
+    def decode(
+        self,
+        tokens: torch.Tensor,
+        obj,
+        shape: torch.Tensor | None = None,
+        joint: int | str | None = None,
+    ) -> DecodedFrames:
         """Reconstructs frames from tokens.
 
         Args:
             tokens: (T, n_tokens) integer tokens.
             obj: the articulated object (conditions the decoders).
             shape: (10,) hand shape or ``None`` (the mean hand).
+            joint: the moved joint (index or name; a dataset item's ``joint``). May be left
+                out for an object with one joint.
 
         Raises:
-            TokenizerInputError: wrong shape, dtype or out-of-range tokens.
+            TokenizerInputError: wrong shape, dtype or out-of-range tokens; no ``joint`` for an
+                object with several.
         """
         if not isinstance(tokens, torch.Tensor):
             raise TokenizerInputError("tokens", f"must be a tensor, got {type(tokens).__name__}")
@@ -120,7 +163,8 @@ class Tokenizer:
         idx = torch.full((tokens.shape[0] if tokens.ndim else 0,), k, dtype=torch.int64)
         if shape is not None:
             shape = torch.as_tensor(shape, dtype=torch.float32).reshape(-1, 10).expand(len(idx), 10)
-        out = self.model.decode(tokens, idx, self.objects, shape)
+        j = torch.full_like(idx, moved_joint(obj, joint))
+        out = self.model.decode(tokens, idx, self.objects, shape, j)
         return DecodedFrames(out.rot.cpu(), out.pose.cpu(), out.trans.cpu(), out.keypoints.cpu(),
                              out.vertices.cpu(),
                              None if out.joint_vec is None else out.joint_vec.cpu())  # fmt: skip

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from dataclasses import asdict, dataclass, fields
@@ -26,6 +27,9 @@ from policies.tokenizer.model import TokenizerModel
 from policies.tokenizer.scalar_log import ScalarLog
 
 DEVICES = ("auto", "cpu", "cuda")
+LR_SCHEDULES = ("constant", "cosine")
+MIN_LR_FACTOR = 0.05
+"""The cosine schedule decays to this fraction of ``lr``."""
 TRAIN_CONFIG_FILE = "train_config.json"
 RNG_KEY = "rng.torch"
 
@@ -52,6 +56,13 @@ class TrainConfig:
         device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``.
         categories: categories to train on (``None``: all in the dataset).
         grad_clip: gradient norm clip (0: none).
+        frames_per_object: each batch holds ``batch_size // frames_per_object`` objects (drawn
+            in proportion to their frames) with this many random frames each, so the point
+            encoder and the penetration loss run on few objects per step (0: frames drawn
+            uniformly, each epoch a permutation). At most ``batch_size`` is used.
+        lr_schedule: ``"cosine"`` (linear warm-up, then cosine decay to 5% of ``lr`` at
+            ``steps``) or ``"constant"``.
+        warmup_steps: linear warm-up steps of the cosine schedule.
         progress: show a progress bar.
         resume: continue from the run's latest checkpoint if there is one.
     """
@@ -68,6 +79,9 @@ class TrainConfig:
     device: str = "auto"
     categories: tuple[str, ...] | None = None
     grad_clip: float = 1.0
+    frames_per_object: int = 16
+    lr_schedule: str = "cosine"
+    warmup_steps: int = 100
     progress: bool = True
     resume: bool = True
 
@@ -88,12 +102,16 @@ class TrainConfig:
             raise TokenizerInputError(
                 "volume_frames", f"must be an integer >= 0, got {self.volume_frames!r}"
             )
+        for name in ("frames_per_object", "warmup_steps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise TokenizerInputError(name, f"must be an integer >= 0, got {v!r}")
+        from haoi_envs.errors import check_choice
+
+        check_choice("lr_schedule", self.lr_schedule, LR_SCHEDULES)
         if not self.lr > 0:
             raise TokenizerInputError("lr", f"must be > 0, got {self.lr}")
-        if self.device not in DEVICES:
-            from haoi_envs.errors import check_choice
-
-            check_choice("device", self.device, DEVICES)
+        check_choice("device", self.device, DEVICES)
 
 
 @dataclass(frozen=True)
@@ -132,6 +150,48 @@ def batch_indices(step: int, n: int, batch_size: int, seed: int) -> torch.Tensor
     g = torch.Generator().manual_seed(seed * 1_000_003 + epoch)
     perm = torch.randperm(n, generator=g)
     return perm[k * batch_size : (k + 1) * batch_size]
+
+
+def learning_rate(step: int, cfg: TrainConfig) -> float:
+    """Learning rate of optimisation step ``step`` (0-based) under ``cfg``'s schedule."""
+    if cfg.lr_schedule == "constant":
+        return cfg.lr
+    if step < cfg.warmup_steps:
+        return cfg.lr * (step + 1) / cfg.warmup_steps
+    span = max(1, cfg.steps - cfg.warmup_steps)
+    t = min(1.0, (step - cfg.warmup_steps) / span)
+    return cfg.lr * (MIN_LR_FACTOR + (1 - MIN_LR_FACTOR) * 0.5 * (1 + math.cos(math.pi * t)))
+
+
+class ObjectGroupedSampler:
+    """Batches of a few objects with several random frames each (a pure function of the step).
+
+    Args:
+        object_index: (N,) int64 object of each frame.
+        batch_size: frames per batch.
+        frames_per_object: frames drawn from each chosen object.
+        seed: seed (with the step) of every draw.
+    """
+
+    def __init__(
+        self, object_index: torch.Tensor, batch_size: int, frames_per_object: int, seed: int
+    ):
+        self.order = torch.argsort(object_index, stable=True)
+        counts = torch.bincount(object_index)
+        self.objects = counts.nonzero().flatten()
+        self.sizes = counts[self.objects]
+        self.starts = torch.cumsum(counts, 0)[self.objects] - self.sizes
+        self.per = frames_per_object
+        self.groups = min(len(self.objects), max(1, batch_size // frames_per_object))
+        self.seed = seed
+
+    def indices(self, step: int) -> torch.Tensor:
+        """(groups * frames_per_object,) frame indices of step ``step``."""
+        g = torch.Generator().manual_seed(self.seed * 1_000_003 + 7919 * step + 1)
+        pick = torch.multinomial(self.sizes.double(), self.groups, replacement=False, generator=g)
+        u = torch.rand(self.groups, self.per, generator=g, dtype=torch.float64)
+        offs = (u * self.sizes[pick, None]).long().clamp(max=self.sizes[pick, None] - 1)
+        return self.order[(self.starts[pick, None] + offs).flatten()]
 
 
 def _load_tables(cfg: TrainConfig, num_points: int) -> tuple[FrameTable, FrameTable | None]:
@@ -194,10 +254,20 @@ def train_tokenizer(cfg: TrainConfig, config: TokenizerConfig | None = None) -> 
 
         bar = tqdm(total=cfg.steps, initial=step, desc="tokenizer", unit="step")
     t0, frames_done = time.perf_counter(), 0
+    sampler = None
+    if cfg.frames_per_object:
+        sampler = ObjectGroupedSampler(
+            table.object_index, cfg.batch_size, min(cfg.frames_per_object, cfg.batch_size), cfg.seed
+        )
     model.train()
     while step < cfg.steps:
-        idx = batch_indices(step, len(table), cfg.batch_size, cfg.seed)
+        if sampler is not None:
+            idx = sampler.indices(step)
+        else:
+            idx = batch_indices(step, len(table), cfg.batch_size, cfg.seed)
         batch = table.batch(idx)
+        for group in opt.param_groups:
+            group["lr"] = learning_rate(step, cfg)
         _, loss = model(batch)
         opt.zero_grad(set_to_none=True)
         loss.total.backward()
