@@ -8,16 +8,17 @@ Numbers:
   says how much the networks, codebooks and SDF add;
 * encode + decode throughput, frames/s (decode includes the 778-vertex mesh), batched; baseline:
   the same calls one frame at a time. Target: >= 10,000 frames/s;
-* reconstruction on held-out instances (the dataset's ``val`` split) after a short training run:
+* reconstruction on held-out instances (the dataset's ``val`` split, every frame by default):
   MPJPE and vertex error (mm), joint-state error (deg for revolute, mm for prismatic), penetration
-  depth (mm) and approximate volume (cm^3), Codebook Update Coverage and perplexity per codebook.
-  Paper-level targets (keypoint error <= 5 mm, joint error <= 1 deg, coverage >= 0.5) need far
-  longer training than a benchmark run; the script prints what it measured next to them.
+  depth (mm) and approximate volume (cm^3), Codebook Update Coverage and perplexity per codebook,
+  printed next to the targets (keypoint error <= 5 mm, joint error <= 1 deg or 2 mm, coverage
+  >= 0.5). With ``--run RUN`` the numbers are those of a trained run (``haoi train tokenizer``,
+  the default configuration); without it, of a short training of a small configuration.
 
 Data: ``--data DIR`` (a HAOI-Lang dataset); without it, a small physics-synthesised dataset is
 built once into ``--cache`` (all categories, 5 instances each, 12 grasps, 30 frames).
 
-Run: ``python benchmarks/bench_tokenizer.py [--data DIR] [--steps 400] [--train-config small]``
+Run: ``python benchmarks/bench_tokenizer.py [--data DIR] [--run RUN | --steps 400]``
 """
 
 from __future__ import annotations
@@ -34,10 +35,10 @@ import torch
 
 from haoi_envs.data import HaoiLangDataset
 from policies.tokenizer import FrameTable, TokenizerConfig, TokenizerModel
-from policies.tokenizer.trainer import batch_indices
+from policies.tokenizer.trainer import ObjectGroupedSampler, TrainConfig, batch_indices
 
 TARGET_CODEC_FPS = 10_000.0
-TARGETS = {"mpjpe_mm": 5.0, "joint_error_deg": 1.0}
+TARGETS = {"mpjpe_mm": 5.0, "joint_error_deg": 1.0, "joint_error_mm": 2.0}
 TARGET_CUC = 0.5
 SMALL = dict(codebook_size=512, codebook_dim=128, hidden_dim=256, num_points=512)
 """The configuration trained for the reconstruction numbers (the CPU cannot train the paper's
@@ -68,14 +69,17 @@ def train_throughput(table: FrameTable, batch: int, repeats: int) -> dict[str, f
     model = TokenizerModel(TokenizerConfig())
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=1e-3)
     b = table.batch(batch_indices(0, len(table), batch, 0))
+    per = TrainConfig.__dataclass_fields__["frames_per_object"].default
+    grouped = table.batch(ObjectGroupedSampler(table.object_index, batch, per, 0).indices(0))
 
-    def step() -> None:
-        _, loss = model(b)
+    def step(fb) -> None:
+        _, loss = model(fb)
         opt.zero_grad()
         loss.total.backward()
         opt.step()
 
-    t_step = _timeit(step, repeats)
+    t_uniform = _timeit(lambda: step(b), repeats)
+    t_step = _timeit(lambda: step(grouped), repeats)
     hand = model.hand
     zero = torch.zeros(len(b), 45)
 
@@ -88,7 +92,8 @@ def train_throughput(table: FrameTable, batch: int, repeats: int) -> dict[str, f
 
     t_floor = _timeit(floor, repeats)
     n = len(b)
-    return {"train_fps": n / t_step, "floor_fps": n / t_floor, "ratio": t_floor / t_step}
+    return {"train_fps": n / t_step, "uniform_batch_fps": n / t_uniform, "floor_fps": n / t_floor,
+            "ratio": t_floor / t_step, "frames_per_object": per}  # fmt: skip
 
 
 def codec_throughput(table: FrameTable, frames: int, single: int) -> dict[str, float]:
@@ -141,6 +146,9 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=128)
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--out", default=None, help="run directory of the short training")
+    ap.add_argument("--run", default=None, help="evaluate this trained run instead of training")
+    ap.add_argument("--val-frames", type=int, default=0,
+                    help="held-out frames evaluated (default 0: all)")  # fmt: skip
     args = ap.parse_args()
     torch.set_num_threads(max(1, os.cpu_count() or 1))
     data = args.data
@@ -157,9 +165,10 @@ def main() -> None:
 
     tp = train_throughput(table, args.batch, repeats=3)
     print(
-        f"train step, paper config (1024x512, 2048 pts), batch {args.batch}: "
-        f"{tp['train_fps']:.0f} frames/s; baseline mesh-loss floor {tp['floor_fps']:.0f} "
-        f"frames/s; ratio tokenizer/floor {tp['ratio']:.2f}"
+        f"train step, paper config (1024x512, 2048 pts), batch {args.batch} of "
+        f"{args.batch // tp['frames_per_object']} objects: {tp['train_fps']:.0f} frames/s "
+        f"({tp['uniform_batch_fps']:.0f} with frames drawn uniformly); baseline mesh-loss floor "
+        f"{tp['floor_fps']:.0f} frames/s; ratio tokenizer/floor {tp['ratio']:.2f}"
     )
     cd = codec_throughput(table, frames=8192, single=64)
     ratio = cd["codec_fps"] / cd["single_fps"]
@@ -172,16 +181,30 @@ def main() -> None:
         f"at a time: {cd['single_fps']:.0f} frames/s; ratio {ratio:.1f}x"
     )
 
-    out = args.out or tempfile.mkdtemp(prefix="haoi-bench-tok-run-")
-    m = short_training(data, args.steps, args.batch, args.lr, out)
-    print(
-        f"short training: {args.steps} steps x {args.batch} frames, config {SMALL}, lr "
-        f"{args.lr}: {m['seconds']:.0f} s ({m['fps']:.0f} frames/s incl. validation); run {out}"
-    )
+    if args.run:
+        from policies.tokenizer import Tokenizer, evaluate
+
+        tok = Tokenizer.load(args.run)
+        val = FrameTable(HaoiLangDataset(data, "val"), tok.config.num_points,
+                         max_frames=args.val_frames or None)  # fmt: skip
+        t0 = time.perf_counter()
+        m = evaluate(tok.model, val)
+        secs = time.perf_counter() - t0
+        print(f"trained run {args.run}: config {tok.config}")
+        print(f"evaluated {len(val)} held-out frames in {secs:.1f} s ({len(val) / secs:.0f} fps)")
+        reproduce = f"--run {args.run}"
+    else:
+        out = args.out or tempfile.mkdtemp(prefix="haoi-bench-tok-run-")
+        m = short_training(data, args.steps, args.batch, args.lr, out)
+        print(
+            f"short training: {args.steps} steps x {args.batch} frames, config {SMALL}, lr "
+            f"{args.lr}: {m['seconds']:.0f} s ({m['fps']:.0f} frames/s incl. validation); run "
+            f"{out}"
+        )
+        m = {k: v for k, v in m.items() if k not in ("seconds", "fps")}
+        reproduce = f"--steps {args.steps}"
     print("held-out reconstruction (val split):")
     for k, v in m.items():
-        if k in ("seconds", "fps"):
-            continue
         tgt = TARGETS.get(k)
         if k.startswith("cuc_"):
             tgt_s = f"   target >= {TARGET_CUC}: {'met' if v >= TARGET_CUC else 'not met'}"
@@ -191,7 +214,7 @@ def main() -> None:
             tgt_s = ""
         print(f"  {k:24s} {v:10.4f}{tgt_s}")
     print(json.dumps({"train": tp, "codec": cd, "reconstruction": m}))
-    print(f"reproduce: python benchmarks/bench_tokenizer.py --data {data} --steps {args.steps}")
+    print(f"reproduce: python benchmarks/bench_tokenizer.py --data {data} {reproduce}")
 
 
 if __name__ == "__main__":

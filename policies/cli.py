@@ -101,3 +101,63 @@ def run_train_tokenizer(args: argparse.Namespace) -> int:
                       "frames_per_second": round(res.frames_per_second, 1),
                       "metrics": res.metrics}, indent=2))  # fmt: skip
     return 0
+
+
+def register_eval(subparsers) -> None:
+    """Adds ``eval tokenizer``."""
+    p = subparsers.add_parser("eval", help="evaluate the policies' trained models")
+    sub = p.add_subparsers(dest="eval_command", metavar="MODEL", required=True)
+    t = sub.add_parser(
+        "tokenizer",
+        help="held-out reconstruction of a trained tokenizer: errors, codebook coverage, a video",
+    )
+    t.add_argument("--run", required=True, metavar="RUN", help="run or checkpoint directory")
+    t.add_argument("--data", required=True, metavar="DIR", help="HAOI-Lang dataset directory")
+    t.add_argument("--split", default="val", choices=("train", "val", "test"),
+                   help="split to evaluate (default val: held-out instances)")  # fmt: skip
+    t.add_argument("--frames", type=int, default=0, metavar="N",
+                   help="at most N frames, evenly spaced (default 0: every frame)")  # fmt: skip
+    t.add_argument("--volume-frames", type=int, default=16, metavar="N")
+    t.add_argument("--index", type=int, default=0, help="sequence shown by --video (default 0)")
+    t.add_argument("--video", default=None, metavar="FILE",
+                   help="write sequence --index beside its reconstruction (.mp4 or .gif)")  # fmt: skip
+    t.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+    t.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    t.set_defaults(func=run_eval_tokenizer)
+
+
+def run_eval_tokenizer(args: argparse.Namespace) -> int:
+    """Runs ``haoi eval tokenizer``: the split's metrics and, optionally, one sequence's video."""
+    from haoi_envs.data import HaoiLangDataset
+    from haoi_envs.errors import InvalidArgumentError
+    from policies.tokenizer import FrameTable, Tokenizer, evaluate
+    from policies.tokenizer.trainer import pick_device
+
+    tok = Tokenizer.load(args.run, device=pick_device(args.device))
+    ds = HaoiLangDataset(args.data, split=args.split)
+    if len(ds) == 0:
+        raise InvalidArgumentError(f"the {args.split} split of {args.data!r} holds no sequences")
+    table = FrameTable(ds, tok.config.num_points, max_frames=args.frames or None)
+    m = evaluate(tok.model, table, volume_frames=args.volume_frames)
+    if args.json:
+        print(json.dumps(m, indent=2))
+    else:
+        print(f"{args.run}: {args.split} split, {int(m['frames'])} frames of {len(ds)} sequences")
+        for k, v in m.items():
+            if k != "frames":
+                print(f"  {k:24s} {v:10.4f}")
+    if args.video:
+        from policies.tokenizer.reconstruction import reconstruct_sequence, render_reconstruction
+
+        if not -len(ds) <= args.index < len(ds):
+            raise InvalidArgumentError(
+                f"--index {args.index} is out of range: the {args.split} split holds {len(ds)} "
+                "sequences"
+            )
+        i = args.index % len(ds)
+        record, obj = ds.record(i), ds.object(i)
+        rec = reconstruct_sequence(tok, record, obj)
+        path = render_reconstruction(record, obj, rec, args.video)
+        print(f"sequence {i} ({obj.name}): {rec.summary()}; tokens {list(tok.config.token_names)}")
+        print(path)
+    return 0

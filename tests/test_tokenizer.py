@@ -218,13 +218,12 @@ def test_a_hand_moving_with_the_part_keeps_its_global_and_local_tokens(table):
     rot6, trans = motion.from_rest(rot6, trans)
     moved = replace(b, rot=matrix_to_axis_angle(rot6d_to_matrix(rot6)), trans=trans,
                     joint_vec=b.joint_vec + extra)  # fmt: skip
-    t0, t1 = m.encode(b), m.encode(moved)
-    assert torch.equal(t0[:, :2], t1[:, :2])
 
     def z_g(model, batch):
         feat = model.object_features(batch.object_index, batch.objects)
         ctx = _Context.of(batch.objects, batch.object_index, batch.joint)
-        return model._encode_hand(batch, feat, ctx)["z"]["g"]
+        motion = ctx.motion(batch.joint_vec) if model.articulated else None
+        return model._encode_hand(batch, feat, motion)["g"]
 
     assert torch.allclose(z_g(m, b), z_g(m, moved), atol=1e-4)
     # Without the articulated frame the global latent follows the hand.

@@ -239,6 +239,53 @@ def test_cli_trains_through_register(data_root, tmp_path, capsys):
         p.parse_args(["train", "tokenizer", "--data", data_root])  # --out is required
 
 
+def test_cli_evaluates_a_run_and_writes_the_reconstruction_video(data_root, tmp_path, capsys):
+    from policies.cli import register_eval
+
+    run = tmp_path / "run"
+    train_tokenizer(_cfg(data_root, run, steps=2), tiny_config())
+    p = argparse.ArgumentParser(prog="haoi")
+    register_eval(p.add_subparsers(dest="command"))
+    video = tmp_path / "recon.gif"
+    args = p.parse_args(["eval", "tokenizer", "--run", str(run), "--data", data_root,
+                         "--volume-frames", "0", "--video", str(video), "--device", "cpu"])  # fmt: skip
+    assert args.func(args) == 0
+    out = capsys.readouterr().out
+    assert "mpjpe_mm" in out and "cuc_g" in out and "MPJPE" in out
+    import imageio.v3 as iio
+
+    frames = iio.imread(video, index=None)
+    val = HaoiLangDataset(data_root, "val")
+    assert frames.shape[0] == val.record(0).num_frames and frames.shape[2] == 2 * 360
+    args = p.parse_args(["eval", "tokenizer", "--run", str(run), "--data", data_root,
+                         "--index", "99", "--video", str(video), "--volume-frames", "0"])  # fmt: skip
+    with pytest.raises(HaoiError, match="--index 99"):
+        args.func(args)
+
+
+def test_reconstruction_of_a_sequence_matches_the_batched_metrics(data_root, tmp_path):
+    from policies.tokenizer.reconstruction import decoded_record, reconstruct_sequence
+
+    run = tmp_path / "run"
+    train_tokenizer(_cfg(data_root, run, steps=2), tiny_config())
+    tok = Tokenizer.load(run)
+    val = HaoiLangDataset(data_root, "val")
+    record, obj = val.record(0), val.object(0)
+    rec = reconstruct_sequence(tok, record, obj)
+    T = record.num_frames
+    assert rec.tokens.shape == (T, 4) and rec.mpjpe_mm.shape == (T,)
+    table = FrameTable(HaoiLangDataset(data_root, "val"), tok.config.num_points)
+    b = table.batch(torch.arange(T))
+    out = tok.model.decode(tok.model.encode(b), b.object_index, b.objects, b.shape, b.joint)
+    gt = tok.model.hand(b.rot, b.pose, b.trans, b.shape).keypoints
+    batched = 1000 * (out.keypoints - gt).norm(dim=-1).mean(-1)
+    assert torch.allclose(torch.as_tensor(rec.mpjpe_mm), batched, atol=1e-3)
+    dec = decoded_record(record, obj, rec)
+    assert dec.hand_qpos.shape == record.hand_qpos.shape and dec.caption == record.caption
+    lo, hi = obj.joint_ranges[int(record.joint)]
+    assert (dec.object_q[:, int(record.joint)] >= lo).all()
+
+
 def test_evaluate_reports_every_codebook(data_root):
     torch.manual_seed(0)
     m = TokenizerModel(tiny_config(shared_codebook=True))

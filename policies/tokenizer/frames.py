@@ -230,7 +230,7 @@ def frames_from_sequence(
             raise TokenizerInputError(key, "missing from the frames")
 
     def arr(key: str) -> torch.Tensor:
-        return torch.as_tensor(np.asarray(frames[key]), dtype=torch.float32)
+        return torch.as_tensor(np.array(frames[key], dtype=np.float32))
 
     rot = arr(HAND_ROT)
     if rot.ndim != 2 or rot.shape[1] != 3:

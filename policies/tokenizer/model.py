@@ -215,20 +215,29 @@ class TokenizerModel(nn.Module):
         # Prismatic J rescaled to the revolute range, so both joint types fill the branch alike.
         return joint_vec * (self.config.joint_unit_rad / self._joint_scale(revolute))
 
-    def _encode_hand(self, b: FrameBatch, feat: torch.Tensor, ctx: _Context) -> dict:
-        """Latents of g, l, j and the encoder targets (hand in the tokenised frame)."""
+    def _decode_joint(self, zq_j: torch.Tensor, revolute: torch.Tensor) -> torch.Tensor:
+        """D_j: (N, 3) J (rad or m) from the quantised <j> latent."""
+        return self.dec_j(zq_j) / (self.config.joint_unit_rad / self._joint_scale(revolute))
+
+    def _encode_hand(
+        self, b: FrameBatch, feat: torch.Tensor, motion: JointMotion | None
+    ) -> dict[str, torch.Tensor]:
+        """Latents of g and l, and the hand in the tokenised frame (N, 99) (6D R, 6D P, T / s).
+
+        Args:
+            motion: the joint motion into whose rest frame the hand is taken (``None``: the
+                object frame).
+        """
         rot6, pose6 = _aa_to_6d(b.rot), _aa_to_6d(b.pose.view(-1, 15, 3)).reshape(-1, POSE6D)
         trans = b.trans
-        if self.articulated:
-            rot6, trans = ctx.motion(b.joint_vec).to_rest(rot6, trans)
+        if motion is not None:
+            rot6, trans = motion.to_rest(rot6, trans)
         tr = trans / TRANS_SCALE_M
-        z = {
+        return {
             "g": self.enc_g(torch.cat([rot6, tr, feat], -1)),
             "l": self.enc_l(torch.cat([pose6, feat], -1)),
+            "hand": torch.cat([rot6, pose6, tr], -1),
         }
-        if self.config.has_joint:
-            z["j"] = self.enc_j(self._joint_input(b.joint_vec, ctx.revolute))
-        return {"z": z, "hand": torch.cat([rot6, pose6, tr], -1)}
 
     def _quantize(
         self, z: torch.Tensor, names: tuple[str, ...], losses: dict[str, torch.Tensor]
@@ -292,7 +301,7 @@ class TokenizerModel(nn.Module):
                 self.config.joint_unit_rad / self._joint_scale(ctx.revolute)
             )
         if self.articulated:
-            motion = ctx.motion(jv)
+            motion = ctx.motion(jv.detach())  # the frame the encoder used (see _tokens)
             c_rot6, c_trans = motion.from_rest(c_rot6, c_trans)
             rot6, trans = motion.from_rest(rot6, trans)
         final = self.hand(rot6, pose6, trans, shape)
@@ -305,13 +314,20 @@ class TokenizerModel(nn.Module):
         """Encode and quantise: quantised latents, indices, coarse hand, context, commitments."""
         feat = self.object_features(b.object_index, b.objects)
         ctx = _Context.of(b.objects, b.object_index, b.joint)
-        enc = self._encode_hand(b, feat, ctx)
         commits: dict[str, torch.Tensor] = {}
         zq: dict[str, torch.Tensor] = {}
         idx: dict[str, torch.Tensor] = {}
-        for name in ("g", "l", "j"):
-            if name in enc["z"]:
-                zq[name], (idx[name],) = self._quantize(enc["z"][name], (name,), commits)
+        motion = None
+        if self.config.has_joint:
+            z_j = self.enc_j(self._joint_input(b.joint_vec, ctx.revolute))
+            zq["j"], (idx["j"],) = self._quantize(z_j, ("j",), commits)
+            if self.articulated:
+                # The rest frame of the *decoded* J, which decoding reapplies exactly, so the
+                # quantisation error of <j> does not move the hand.
+                motion = ctx.motion(self._decode_joint(zq["j"], ctx.revolute).detach())
+        enc = self._encode_hand(b, feat, motion)
+        for name in ("g", "l"):
+            zq[name], (idx[name],) = self._quantize(enc[name], (name,), commits)
         coarse = self._coarse(zq, feat)
         if self.config.num_refine:
             names = self.config.token_names[2 : 2 + self.config.num_refine]
