@@ -119,8 +119,12 @@ def register_eval(subparsers) -> None:
                    help="at most N frames, evenly spaced (default 0: every frame)")  # fmt: skip
     t.add_argument("--volume-frames", type=int, default=16, metavar="N")
     t.add_argument("--index", type=int, default=0, help="sequence shown by --video (default 0)")
-    t.add_argument("--video", default=None, metavar="FILE",
-                   help="write sequence --index beside its reconstruction (.mp4 or .gif)")  # fmt: skip
+    t.add_argument(
+        "--video",
+        default=None,
+        metavar="FILE",
+        help="write sequence --index beside its reconstruction (.mp4 or .gif)",
+    )
     t.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     t.add_argument("--json", action="store_true", help="print the metrics as JSON")
     t.set_defaults(func=run_eval_tokenizer)

@@ -247,8 +247,8 @@ def test_cli_evaluates_a_run_and_writes_the_reconstruction_video(data_root, tmp_
     p = argparse.ArgumentParser(prog="haoi")
     register_eval(p.add_subparsers(dest="command"))
     video = tmp_path / "recon.gif"
-    args = p.parse_args(["eval", "tokenizer", "--run", str(run), "--data", data_root,
-                         "--volume-frames", "0", "--video", str(video), "--device", "cpu"])  # fmt: skip
+    base = ["eval", "tokenizer", "--run", str(run), "--data", data_root, "--volume-frames", "0"]
+    args = p.parse_args([*base, "--video", str(video), "--device", "cpu"])
     assert args.func(args) == 0
     out = capsys.readouterr().out
     assert "mpjpe_mm" in out and "cuc_g" in out and "MPJPE" in out
@@ -257,8 +257,7 @@ def test_cli_evaluates_a_run_and_writes_the_reconstruction_video(data_root, tmp_
     frames = iio.imread(video, index=None)
     val = HaoiLangDataset(data_root, "val")
     assert frames.shape[0] == val.record(0).num_frames and frames.shape[2] == 2 * 360
-    args = p.parse_args(["eval", "tokenizer", "--run", str(run), "--data", data_root,
-                         "--index", "99", "--video", str(video), "--volume-frames", "0"])  # fmt: skip
+    args = p.parse_args([*base, "--index", "99", "--video", str(video)])
     with pytest.raises(HaoiError, match="--index 99"):
         args.func(args)
 
