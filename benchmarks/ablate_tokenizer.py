@@ -2,7 +2,9 @@
 
 Rows: codebook size (512 / 1024 / 2048), codebook dimension (256 / 512 / 1024), quantiser
 (nearest-neighbour with commitment vs EMA updates with dead-code reset; one shared codebook), and
-token variants (<g,l>, <g,l,r>, <g,l,r,j>, <g,l,r x2,j>, <g,l,r x3,j>). Each row trains from the
+token variants (<g,l>, <g,l,r>, <g,l,r,j>, <g,l,r x2,j>, <g,l,r x3,j>), and this repository's two
+design choices (the hand in the moved part's rest frame; a refinement encoder that sees the coarse
+hand). Each row trains from the
 same seed for ``--steps`` steps and is evaluated on the dataset's held-out (val) instances.
 The first row is the default configuration: the baseline every other row is read against.
 
@@ -28,6 +30,10 @@ GROUPS: dict[str, list[tuple[str, dict]]] = {
         ("one shared codebook", {"shared_codebook": True}),
     ],
     "variant": [(f"variant {v}", {"variant": v}) for v in ("gl", "glr", "glr2j", "glr3j")],
+    "design": [
+        ("object frame (no rest frame)", {"articulated_frame": False}),
+        ("independent refinement enc.", {"residual_encoder": False}),
+    ],
 }
 COLUMNS = ("mpjpe_mm", "vertex_error_mm", "joint_error_deg", "joint_error_mm",
            "penetration_depth_mm")  # fmt: skip

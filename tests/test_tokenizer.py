@@ -231,6 +231,24 @@ def test_a_hand_moving_with_the_part_keeps_its_global_and_local_tokens(table):
     assert (z_g(m2, b) - z_g(m2, moved)).abs().max() > 0.05
 
 
+def test_decoding_names_the_moved_joint_of_an_object_with_several():
+    tok = Tokenizer.from_config(tiny_config())
+    glasses = make_object("eyeglasses", 0)
+    assert glasses.num_joints == 2
+    tokens = torch.zeros(3, 4, dtype=torch.int64)
+    with pytest.raises(TokenizerInputError, match="pass joint="):
+        tok.decode(tokens, glasses)
+    name = glasses.joints[1].name
+    by_name, by_index = tok.decode(tokens, glasses, joint=name), tok.decode(tokens, glasses, joint=1)
+    assert torch.equal(by_name.keypoints, by_index.keypoints)
+    # The joint decides the rest frame: the other temple gives another hand.
+    assert not torch.allclose(by_index.keypoints, tok.decode(tokens, glasses, joint=0).keypoints)
+    with pytest.raises(TokenizerInputError, match=r"valid: \[0, 1\]"):
+        tok.decode(tokens, glasses, joint=5)
+    with pytest.raises(InvalidChoiceError, match="Did you mean"):
+        tok.decode(tokens, glasses, joint=name + "x")
+
+
 def test_forward_backward_reaches_every_branch(table):
     m = _model()
     _, loss = m(table.batch(torch.arange(16)))

@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass, fields
 import torch
 
 from haoi_envs.data import HaoiLangDataset
+from haoi_envs.errors import check_choice
 from policies.tokenizer.checkpoint import (
     flatten_optimizer,
     load_checkpoint,
@@ -106,8 +107,6 @@ class TrainConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise TokenizerInputError(name, f"must be an integer >= 0, got {v!r}")
-        from haoi_envs.errors import check_choice
-
         check_choice("lr_schedule", self.lr_schedule, LR_SCHEDULES)
         if not self.lr > 0:
             raise TokenizerInputError("lr", f"must be > 0, got {self.lr}")
