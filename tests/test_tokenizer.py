@@ -35,7 +35,8 @@ from policies.tokenizer.losses import (
     object_signed_distances,
     penetration_loss,
 )
-from policies.tokenizer.model import TRANS_SCALE_M, _Context, joint_motion
+from policies.tokenizer.mlp import mlp
+from policies.tokenizer.model import TRANS_SCALE_M, _Context, apply_mlp, joint_motion
 
 
 @pytest.fixture(scope="session")
@@ -150,6 +151,20 @@ def test_dead_codes_are_reset_from_the_batch():
     assert torch.cdist(vq.embedding.detach()[:1], z).amin() < 0.1
 
 
+def test_training_coverage_counts_entries_assigned_since_the_last_round():
+    torch.manual_seed(0)
+    vq = VectorQuantizer(8, 2, dead_threshold=0.0)
+    with torch.no_grad():
+        vq.embedding.copy_(torch.arange(16.0).view(8, 2))
+    vq.train()
+    vq(torch.tensor([[0.1, 1.0], [2.1, 3.0]]))  # entries 0 and 1
+    assert vq.training_coverage() == 2 / 8
+    assert vq.training_coverage() == 0.0  # a new round
+    vq.eval()
+    vq(torch.tensor([[4.0, 5.0]]))  # evaluation does not count
+    assert vq.training_coverage(reset=False) == 0.0
+
+
 def test_shared_codebook_is_one_table_for_every_token(table):
     m = _model(shared_codebook=True, variant="glr2j")
     assert list(m.codebooks) == ["shared"]
@@ -180,6 +195,36 @@ def test_refinement_starts_at_identity_and_composes_residuals(table):
     assert torch.allclose(rot6d_to_matrix(out2.rot6d), expected, atol=1e-5)
     assert torch.allclose(out2.pose6d, out.local_pose6d + d_pose, atol=1e-6)
     assert torch.allclose(out2.trans, out.coarse_trans + d_trans * TRANS_SCALE_M, atol=1e-6)
+
+
+def test_object_features_are_cached_outside_training_until_the_weights_change(table):
+    m = _model().eval()
+    b = table.batch(torch.arange(6))
+    with torch.no_grad():
+        first = m.encode(b)
+        ((f1, _),) = m._object_piece(b.object_index, b.objects)
+        assert m._features  # cached
+        with torch.no_grad():
+            for p in m.point_encoder.parameters():
+                p.mul_(1.5)  # an in-place change, like an optimiser step
+        ((f2, _),) = m._object_piece(b.object_index, b.objects)
+    assert not torch.allclose(f1, f2)
+    assert torch.allclose(f2, m.point_encoder(b.objects.clouds(torch.unique(b.object_index))))
+    assert first.shape == (6, 4)
+
+
+def test_pieces_apply_the_first_layer_like_a_concatenation():
+    torch.manual_seed(0)
+    net = mlp(5 + 4 + 3, 16, 2, 1)
+    table, ids = torch.randn(7, 5), torch.tensor([0, 3, 3, 6])
+    table2, ids2 = torch.randn(9, 5), torch.tensor([8, 1, 0, 2])
+    objs, which = torch.randn(2, 4), torch.tensor([1, 0, 1, 1])
+    dense = torch.randn(4, 3)
+    want = net(torch.cat([table[ids] + table2[ids2], objs[which], dense], -1))
+    got = apply_mlp(net, [[(table, ids), (table2, ids2)], [(objs, which)], [(dense, None)]])
+    assert torch.allclose(got, want, atol=1e-6)
+    with pytest.raises(TokenizerInputError, match="add up"):
+        apply_mlp(net, [[(dense, None)]])
 
 
 def test_joint_motion_is_the_moved_parts_motion_and_inverts():
@@ -220,7 +265,7 @@ def test_a_hand_moving_with_the_part_keeps_its_global_and_local_tokens(table):
                     joint_vec=b.joint_vec + extra)  # fmt: skip
 
     def z_g(model, batch):
-        feat = model.object_features(batch.object_index, batch.objects)
+        feat = model._object_piece(batch.object_index, batch.objects)
         ctx = _Context.of(batch.objects, batch.object_index, batch.joint)
         motion = ctx.motion(batch.joint_vec) if model.articulated else None
         return model._encode_hand(batch, feat, motion)["g"]

@@ -233,6 +233,7 @@ def test_cli_trains_through_register(data_root, tmp_path, capsys):
     assert args.func(args) == 0
     printed = json.loads(capsys.readouterr().out)
     assert printed["step"] == 2 and "mpjpe_mm" in printed["metrics"]
+    assert 0 < printed["metrics"]["train_cuc_g"] <= 1 and "train_cuc_r1" in printed["metrics"]
     ck = load_checkpoint(out)
     assert ck.config.variant == "glr" and ck.config.ema and ck.config.codebook_size == 16
     with pytest.raises(SystemExit):

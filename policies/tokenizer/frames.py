@@ -230,7 +230,10 @@ def frames_from_sequence(
             raise TokenizerInputError(key, "missing from the frames")
 
     def arr(key: str) -> torch.Tensor:
-        return torch.as_tensor(np.array(frames[key], dtype=np.float32))
+        v = frames[key]
+        if isinstance(v, torch.Tensor):
+            return v.detach().to(torch.float32).clone()
+        return torch.as_tensor(np.array(v, dtype=np.float32))
 
     rot = arr(HAND_ROT)
     if rot.ndim != 2 or rot.shape[1] != 3:

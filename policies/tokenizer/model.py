@@ -2,13 +2,22 @@
 
 Encoding (per frame, conditioned on the object's feature ``o`` from its canonical point cloud):
 
-    z_g = E_g(R, T, o),  z_l = E_l(P, o),  z_r = E_r(R, P, T, o),  z_j = E_j(J)
+    z_j = E_j(J) -> j,  J^ = D_j(j)
+    (R', T') = M(J^)^-1 (R, T)            the hand in the moved part's rest frame
+    z_g = E_g(R', T', o) -> g,  z_l = E_l(P, o) -> l
+    z_r = E_r(R', P, T', sg[D_g(g, j, o), D_l(g, l, j, o)], o) -> r
 
-each quantised by its codebook (z_r by ``num_refine`` residual stages). Decoding follows the
-paper's factorisation:
+each quantised by its codebook (z_r by ``num_refine`` residual stages). ``M(J)`` is the rigid
+motion of the moved part at J (rotation about the joint axis, or a slide along it). Taking it
+with the *decoded* J^ makes decoding reapply exactly the motion the encoder undid, so the
+quantisation error of <j> does not move the hand, and a hand holding a moving part keeps one
+<g> while <j> follows the joint. Decoding follows the paper's factorisation:
 
-    (R, T) = D_g(g, j, o);  P = D_l(g, l, j, o);  (dR, dP, dT) = D_r(g, l, r, j, o);  J = D_j(j)
-    final = (dR . R, P + dP, T + dT)
+    (R', T') = D_g(g, j, o);  P = D_l(g, l, j, o);  (dR, dP, dT) = D_r(g, l, r, j, o);  J = D_j(j)
+    final = M(J) (dR . R', P + dP, T' + dT)
+
+``TokenizerConfig.articulated_frame=False`` drops M (the object frame throughout) and
+``residual_encoder=False`` drops the coarse hand from E_r's input (the ablation rows).
 
 Rotations are decoded in the 6D form (the hand's P is 15 x 6 = 90 numbers, as in the paper);
 ``dR`` starts at the identity and ``dP``, ``dT`` at zero (the refinement head is zero-initialised).
@@ -16,6 +25,7 @@ Rotations are decoded in the 6D form (the hand's P is 15 x 6 = 90 numbers, as in
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -103,6 +113,34 @@ class TokenizerLoss:
     terms: dict[str, torch.Tensor]
 
 
+Piece = list[tuple[torch.Tensor, torch.Tensor | None]]
+"""One input of a network's first layer, as a sum of terms ``x[index]`` (``x`` when ``index`` is
+``None``): a codebook table with token ids, per-object features with each frame's object, or a
+dense (N, width) tensor. The first layer is applied to each table before gathering, so decoding
+multiplies K or M rows instead of N, and no (N, sum of widths) input is concatenated."""
+
+
+def apply_mlp(net: nn.Sequential, pieces: list[Piece]) -> torch.Tensor:
+    """``net(cat(inputs, -1))`` for inputs given as :data:`Piece` s, in the concatenation order.
+
+    Raises:
+        TokenizerInputError: the pieces' widths do not add up to the first layer's input.
+    """
+    first = net[0]
+    out: torch.Tensor = first.bias
+    off = 0
+    for piece in pieces:
+        width = piece[0][0].shape[-1]
+        w = first.weight[:, off : off + width]
+        off += width
+        for x, index in piece:
+            y = nn.functional.linear(x, w)
+            out = out + (y if index is None else y[index])
+    if off != first.in_features:
+        raise TokenizerInputError("pieces", f"widths add up to {off}, not {first.in_features}")
+    return net[1:](out)
+
+
 def _aa_to_6d(aa: torch.Tensor) -> torch.Tensor:
     return matrix_to_rot6d(axis_angle_to_matrix(aa))
 
@@ -188,6 +226,9 @@ class TokenizerModel(nn.Module):
         eye6 = matrix_to_rot6d(torch.eye(3))
         self.register_buffer("eye6", eye6, persistent=False)
         self.register_buffer("eye_pose6", eye6.repeat(15), persistent=False)
+        self._feature_key: tuple | None = None
+        self._feature_bank: weakref.ref | None = None
+        self._features: dict[int, torch.Tensor] = {}
 
     # ------------------------------------------------------------------ pieces
     @property
@@ -201,9 +242,31 @@ class TokenizerModel(nn.Module):
 
     def object_features(self, object_index: torch.Tensor, objects: ObjectBank) -> torch.Tensor:
         """(N, F) feature of each frame's object (the point encoder runs once per object)."""
+        ((feat, inverse),) = self._object_piece(object_index, objects)
+        return feat[inverse]
+
+    def _object_piece(self, object_index: torch.Tensor, objects: ObjectBank) -> Piece:
+        """The object feature input: (M, F) features of the distinct objects, (N,) which.
+
+        Outside training the features are cached per bank object, and recomputed whenever a
+        point-encoder weight changes (an optimiser step or a loaded state bumps its version).
+        """
         uniq, inverse = torch.unique(object_index, return_inverse=True)
-        pts = objects.clouds(uniq.tolist()).to(self.eye6.device)
-        return self.point_encoder(pts)[inverse]
+        ids = uniq.tolist()
+        if self.training or torch.is_grad_enabled():
+            pts = objects.clouds(ids).to(self.eye6.device)
+            return [(self.point_encoder(pts), inverse)]
+        params = list(self.point_encoder.parameters())
+        key = (str(self.eye6.device), tuple(p._version for p in params))
+        bank = self._feature_bank() if self._feature_bank is not None else None
+        if self._feature_key != key or bank is not objects:
+            self._feature_key, self._features = key, {}
+            self._feature_bank = weakref.ref(objects)
+        missing = [i for i in ids if i not in self._features]
+        if missing:
+            feats = self.point_encoder(objects.clouds(missing).to(self.eye6.device))
+            self._features.update(zip(missing, feats, strict=True))
+        return [(torch.stack([self._features[i] for i in ids]), inverse)]
 
     def _joint_scale(self, revolute: torch.Tensor) -> torch.Tensor:
         """(N, 1) unit of each frame's J in the joint loss and the <j> branch's input."""
@@ -215,12 +278,13 @@ class TokenizerModel(nn.Module):
         # Prismatic J rescaled to the revolute range, so both joint types fill the branch alike.
         return joint_vec * (self.config.joint_unit_rad / self._joint_scale(revolute))
 
-    def _decode_joint(self, zq_j: torch.Tensor, revolute: torch.Tensor) -> torch.Tensor:
+    def _decode_joint(self, zq_j: Piece, revolute: torch.Tensor) -> torch.Tensor:
         """D_j: (N, 3) J (rad or m) from the quantised <j> latent."""
-        return self.dec_j(zq_j) / (self.config.joint_unit_rad / self._joint_scale(revolute))
+        j = apply_mlp(self.dec_j, [zq_j])
+        return j / (self.config.joint_unit_rad / self._joint_scale(revolute))
 
     def _encode_hand(
-        self, b: FrameBatch, feat: torch.Tensor, motion: JointMotion | None
+        self, b: FrameBatch, feat: Piece, motion: JointMotion | None
     ) -> dict[str, torch.Tensor]:
         """Latents of g and l, and the hand in the tokenised frame (N, 99) (6D R, 6D P, T / s).
 
@@ -234,8 +298,8 @@ class TokenizerModel(nn.Module):
             rot6, trans = motion.to_rest(rot6, trans)
         tr = trans / TRANS_SCALE_M
         return {
-            "g": self.enc_g(torch.cat([rot6, tr, feat], -1)),
-            "l": self.enc_l(torch.cat([pose6, feat], -1)),
+            "g": apply_mlp(self.enc_g, [[(torch.cat([rot6, tr], -1), None)], feat]),
+            "l": apply_mlp(self.enc_l, [[(pose6, None)], feat]),
             "hand": torch.cat([rot6, pose6, tr], -1),
         }
 
@@ -258,11 +322,11 @@ class TokenizerModel(nn.Module):
                 res = res - q.quantized.detach()
         return total, idx
 
-    def _coarse(self, zq: dict[str, torch.Tensor], feat: torch.Tensor) -> dict[str, torch.Tensor]:
+    def _coarse(self, zq: dict[str, Piece], feat: Piece) -> dict[str, torch.Tensor]:
         """D_g and D_l: coarse rotation (N, 6), translation (N, 3) / TRANS_SCALE_M, pose (N, 90)."""
         jz = [zq["j"]] if self.config.has_joint else []
-        g = self.dec_g(torch.cat([zq["g"], *jz, feat], -1))
-        p_loc = self.dec_l(torch.cat([zq["g"], zq["l"], *jz, feat], -1)) + self.eye_pose6
+        g = apply_mlp(self.dec_g, [zq["g"], *jz, feat])
+        p_loc = apply_mlp(self.dec_l, [zq["g"], zq["l"], *jz, feat]) + self.eye_pose6
         return {"rot6": g[:, :ROT6D] + self.eye6, "tr": g[:, ROT6D:], "pose6": p_loc}
 
     def _refine_input(self, hand: torch.Tensor, coarse: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -272,21 +336,21 @@ class TokenizerModel(nn.Module):
         return torch.cat([hand, c], -1)
 
     def _refine(
-        self, zq: dict[str, torch.Tensor], feat: torch.Tensor, coarse: dict[str, torch.Tensor]
+        self, zq: dict[str, Piece], feat: Piece, coarse: dict[str, torch.Tensor]
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """D_r composed with the coarse hand: final rotation (N, 6), pose (N, 90), tr (N, 3)."""
         if not self.config.num_refine:
             return coarse["rot6"], coarse["pose6"], coarse["tr"]
         jz = [zq["j"]] if self.config.has_joint else []
-        r = self.dec_r(torch.cat([zq["g"], zq["l"], zq["r"], *jz, feat], -1))
+        r = apply_mlp(self.dec_r, [zq["g"], zq["l"], zq["r"], *jz, feat])
         d_rot = rot6d_to_matrix(r[:, :ROT6D] + self.eye6)
         rot6 = matrix_to_rot6d(d_rot @ rot6d_to_matrix(coarse["rot6"]))
         return rot6, coarse["pose6"] + r[:, ROT6D : ROT6D + POSE6D], coarse["tr"] + r[:, -3:]
 
     def _finish(
         self,
-        zq: dict[str, torch.Tensor],
-        feat: torch.Tensor,
+        zq: dict[str, Piece],
+        feat: Piece,
         coarse: dict[str, torch.Tensor],
         ctx: _Context,
         shape: torch.Tensor | None,
@@ -297,9 +361,7 @@ class TokenizerModel(nn.Module):
         trans = tr * TRANS_SCALE_M
         jv = None
         if self.config.has_joint:
-            jv = self.dec_j(zq["j"]) / (
-                self.config.joint_unit_rad / self._joint_scale(ctx.revolute)
-            )
+            jv = self._decode_joint(zq["j"], ctx.revolute)
         if self.articulated:
             motion = ctx.motion(jv.detach())  # the frame the encoder used (see _tokens)
             c_rot6, c_trans = motion.from_rest(c_rot6, c_trans)
@@ -310,30 +372,42 @@ class TokenizerModel(nn.Module):
             final.vertices, final.keypoints,
         )  # fmt: skip
 
+    def _quantized(self, names: tuple[str, ...], dense: torch.Tensor, idx: list) -> Piece:
+        """The quantised latent as a :data:`Piece`: dense in training (straight-through
+        gradients), the codebook tables with their ids otherwise (the same values)."""
+        if self.training:
+            return [(dense, None)]
+        return [(self.codebook(n).embedding, i) for n, i in zip(names, idx, strict=True)]
+
     def _tokens(self, b: FrameBatch) -> dict:
         """Encode and quantise: quantised latents, indices, coarse hand, context, commitments."""
-        feat = self.object_features(b.object_index, b.objects)
+        feat = self._object_piece(b.object_index, b.objects)
         ctx = _Context.of(b.objects, b.object_index, b.joint)
         commits: dict[str, torch.Tensor] = {}
-        zq: dict[str, torch.Tensor] = {}
+        zq: dict[str, Piece] = {}
         idx: dict[str, torch.Tensor] = {}
+
+        def quantize(name: str, z: torch.Tensor, names: tuple[str, ...]) -> None:
+            dense, ids = self._quantize(z, names, commits)
+            zq[name] = self._quantized(names, dense, ids)
+            idx.update(zip(names, ids, strict=True))
+
         motion = None
         if self.config.has_joint:
-            z_j = self.enc_j(self._joint_input(b.joint_vec, ctx.revolute))
-            zq["j"], (idx["j"],) = self._quantize(z_j, ("j",), commits)
+            quantize("j", apply_mlp(self.enc_j, [[(self._joint_input(b.joint_vec, ctx.revolute),
+                                                    None)]]), ("j",))  # fmt: skip
             if self.articulated:
                 # The rest frame of the *decoded* J, which decoding reapplies exactly, so the
                 # quantisation error of <j> does not move the hand.
                 motion = ctx.motion(self._decode_joint(zq["j"], ctx.revolute).detach())
         enc = self._encode_hand(b, feat, motion)
         for name in ("g", "l"):
-            zq[name], (idx[name],) = self._quantize(enc[name], (name,), commits)
+            quantize(name, enc[name], (name,))
         coarse = self._coarse(zq, feat)
         if self.config.num_refine:
             names = self.config.token_names[2 : 2 + self.config.num_refine]
-            z_r = self.enc_r(torch.cat([self._refine_input(enc["hand"], coarse), feat], -1))
-            zq["r"], r_idx = self._quantize(z_r, names, commits)
-            idx.update(zip(names, r_idx, strict=True))
+            z_r = apply_mlp(self.enc_r, [[(self._refine_input(enc["hand"], coarse), None)], feat])
+            quantize("r", z_r, names)
         indices = torch.stack([idx[n] for n in self.config.token_names], -1)
         return {"zq": zq, "indices": indices, "coarse": coarse, "ctx": ctx, "feat": feat,
                 "commits": commits}  # fmt: skip
@@ -444,13 +518,16 @@ class TokenizerModel(nn.Module):
                 raise TokenizerInputError("joint", f"expected ({len(object_index)},) integers")
             objects.check_joints(object_index, joint)
         cols = dict(zip(c.token_names, tokens.unbind(-1), strict=True))
-        zq = {n: self.codebook(n).lookup(cols[n]) for n in ("g", "l")}
-        if c.num_refine:
-            zq["r"] = sum(self.codebook(f"r{k + 1}").lookup(cols[f"r{k + 1}"])
-                          for k in range(c.num_refine))  # fmt: skip
+        groups = {"g": ("g",), "l": ("l",), "r": c.token_names[2 : 2 + c.num_refine]}
         if c.has_joint:
-            zq["j"] = self.codebook("j").lookup(cols["j"])
-        feat = self.object_features(object_index, objects)
+            groups["j"] = ("j",)
+        zq: dict[str, Piece] = {}
+        for key, names in groups.items():
+            if names:
+                books = [self.codebook(n) for n in names]
+                zq[key] = [(q.embedding, q.check_indices(cols[n]))
+                           for n, q in zip(names, books, strict=True)]  # fmt: skip
+        feat = self._object_piece(object_index, objects)
         if shape is not None and not bool(shape.any()):
             shape = None
         ctx = _Context.of(objects, object_index, joint)

@@ -68,6 +68,7 @@ class VectorQuantizer(nn.Module):
         self.register_buffer("steps", torch.zeros((), dtype=torch.int64))
         self.register_buffer("ema_count", torch.zeros(num_codes))
         self.register_buffer("ema_sum", self.embedding.detach().clone())
+        self.register_buffer("round_hits", torch.zeros(num_codes, dtype=torch.bool), persistent=False)
 
     def nearest(self, z: torch.Tensor) -> torch.Tensor:
         """(N,) index of the nearest entry (squared Euclidean) of each (N, d) latent."""
@@ -84,6 +85,14 @@ class VectorQuantizer(nn.Module):
         Raises:
             TokenizerInputError: non-integer indices or indices outside [0, K).
         """
+        return F.embedding(self.check_indices(indices), self.embedding)
+
+    def check_indices(self, indices: torch.Tensor) -> torch.Tensor:
+        """The indices as int64, after checking them.
+
+        Raises:
+            TokenizerInputError: non-integer indices or indices outside [0, K).
+        """
         if indices.dtype.is_floating_point or indices.dtype == torch.bool:
             raise TokenizerInputError("tokens", f"must be integers, got {indices.dtype}")
         if indices.numel() and (int(indices.min()) < 0 or int(indices.max()) >= self.num_codes):
@@ -92,7 +101,7 @@ class VectorQuantizer(nn.Module):
                 f"values must be in [0, {self.num_codes}), got [{int(indices.min())}, "
                 f"{int(indices.max())}]",
             )
-        return F.embedding(indices.long(), self.embedding)
+        return indices.long()
 
     def forward(self, z: torch.Tensor) -> Quantized:
         """Quantises (N, d) latents; in training mode also updates usage, EMA and dead codes."""
@@ -110,8 +119,17 @@ class VectorQuantizer(nn.Module):
         return Quantized(z + (e - z).detach(), idx, loss)
 
     @torch.no_grad()
+    def training_coverage(self, reset: bool = True) -> float:
+        """The paper's CUC over the training steps since the last reset: the fraction of
+        entries assigned (hence updated) at least once; ``reset`` starts a new round."""
+        cuc = float(self.round_hits.double().mean())
+        if reset:
+            self.round_hits.zero_()
+        return cuc
+
     def _update(self, z: torch.Tensor, idx: torch.Tensor) -> None:
         counts = torch.bincount(idx, minlength=self.num_codes).to(self.usage.dtype)
+        self.round_hits |= counts > 0
         self.usage.mul_(self.decay).add_(counts, alpha=1 - self.decay)
         self.steps.add_(1)
         if not self.ema:

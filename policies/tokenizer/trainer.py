@@ -120,7 +120,9 @@ class TrainResult:
     Attributes:
         checkpoint: the last checkpoint directory.
         step: steps done.
-        metrics: the last validation metrics (empty without a val split).
+        metrics: the last validation metrics (only ``train_cuc_<codebook>`` without a val
+            split: the fraction of entries assigned during the steps since the previous
+            validation, the paper's training-round CUC).
         frames_per_second: training throughput of this invocation.
     """
 
@@ -286,6 +288,11 @@ def train_tokenizer(cfg: TrainConfig, config: TokenizerConfig | None = None) -> 
                 metrics = evaluate(model, val, volume_frames=cfg.volume_frames)
                 log.add(step, {f"val/{k}": v for k, v in metrics.items() if k != "frames"})
                 model.train()
+            metrics = dict(metrics)
+            for book, vq in model.codebooks.items():
+                metrics[f"train_cuc_{book}"] = vq.training_coverage()
+            log.add(step, {f"train/cuc_{book}": metrics[f"train_cuc_{book}"]
+                           for book in model.codebooks})  # fmt: skip
             history.append({"step": step, "metrics": metrics})
             tensors, groups = flatten_optimizer(opt)
             tensors[RNG_KEY] = torch.get_rng_state()
