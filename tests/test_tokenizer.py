@@ -284,7 +284,8 @@ def test_decoding_names_the_moved_joint_of_an_object_with_several():
     with pytest.raises(TokenizerInputError, match="pass joint="):
         tok.decode(tokens, glasses)
     name = glasses.joints[1].name
-    by_name, by_index = tok.decode(tokens, glasses, joint=name), tok.decode(tokens, glasses, joint=1)
+    by_name = tok.decode(tokens, glasses, joint=name)
+    by_index = tok.decode(tokens, glasses, joint=1)
     assert torch.equal(by_name.keypoints, by_index.keypoints)
     # The joint decides the rest frame: the other temple gives another hand.
     assert not torch.allclose(by_index.keypoints, tok.decode(tokens, glasses, joint=0).keypoints)

@@ -68,7 +68,8 @@ class VectorQuantizer(nn.Module):
         self.register_buffer("steps", torch.zeros((), dtype=torch.int64))
         self.register_buffer("ema_count", torch.zeros(num_codes))
         self.register_buffer("ema_sum", self.embedding.detach().clone())
-        self.register_buffer("round_hits", torch.zeros(num_codes, dtype=torch.bool), persistent=False)
+        hits = torch.zeros(num_codes, dtype=torch.bool)
+        self.register_buffer("round_hits", hits, persistent=False)
 
     def nearest(self, z: torch.Tensor) -> torch.Tensor:
         """(N,) index of the nearest entry (squared Euclidean) of each (N, d) latent."""
