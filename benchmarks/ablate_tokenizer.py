@@ -3,8 +3,8 @@
 Rows: codebook size (512 / 1024 / 2048), codebook dimension (256 / 512 / 1024), quantiser
 (nearest-neighbour with commitment vs EMA updates with dead-code reset; one shared codebook), and
 token variants (<g,l>, <g,l,r>, <g,l,r,j>, <g,l,r x2,j>, <g,l,r x3,j>), and this repository's two
-design choices (the hand in the moved part's rest frame; a refinement encoder that sees the coarse
-hand). Each row trains from the
+design choices (the hand in the moved part's rest frame, on by default; a refinement encoder that
+also sees the coarse hand, off by default). Each row trains from the
 same seed for ``--steps`` steps and is evaluated on the dataset's held-out (val) instances.
 The first row is the default configuration: the baseline every other row is read against.
 
@@ -32,7 +32,7 @@ GROUPS: dict[str, list[tuple[str, dict]]] = {
     "variant": [(f"variant {v}", {"variant": v}) for v in ("gl", "glr", "glr2j", "glr3j")],
     "design": [
         ("object frame (no rest frame)", {"articulated_frame": False}),
-        ("independent refinement enc.", {"residual_encoder": False}),
+        ("refinement enc. sees coarse", {"residual_encoder": True}),
     ],
 }
 COLUMNS = ("mpjpe_mm", "vertex_error_mm", "joint_error_deg", "joint_error_mm",

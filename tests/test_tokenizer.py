@@ -295,6 +295,18 @@ def test_decoding_names_the_moved_joint_of_an_object_with_several():
         tok.decode(tokens, glasses, joint=name + "x")
 
 
+def test_refinement_encoder_can_see_the_coarse_hand(table):
+    plain, seeing = _model(), _model(residual_encoder=True)
+    w = plain.enc_r[0].in_features
+    assert seeing.enc_r[0].in_features == w + 6 + 90 + 3
+    b = table.batch(torch.arange(5))
+    out, loss = seeing(b)
+    loss.total.backward()
+    hand = 6 + 90 + 3  # columns: target hand, coarse hand, object feature
+    assert seeing.enc_r[0].weight.grad[:, hand : 2 * hand].abs().sum() > 0
+    assert torch.equal(seeing.eval().encode(b), seeing.encode(b)) and out.indices.shape == (5, 4)
+
+
 def test_forward_backward_reaches_every_branch(table):
     m = _model()
     _, loss = m(table.batch(torch.arange(16)))

@@ -57,7 +57,9 @@ class TokenizerConfig:
             motion of the true J undone before encoding, that of the decoded J applied after
             decoding), so a hand holding a moving part keeps one global configuration.
         residual_encoder: the refinement encoder E_r also sees the coarse hand decoded from
-            <g, l, j> (detached), so its tokens encode what the coarse tokens missed.
+            <g, l, j> (detached), so its tokens could encode what the coarse tokens missed. Off
+            by default: in a 3,000-step run on the 280-instance build its codebook collapsed to
+            7 entries (the encoder's output went constant) and the refinement stopped helping.
         latent_norm: end every encoder with a LayerNorm without affine parameters, so the
             latents keep a fixed scale and cannot drift away from the codebook (without it the
             codebooks collapse to a handful of entries in short runs).
@@ -87,7 +89,7 @@ class TokenizerConfig:
     dead_code_threshold: float = 0.01
     dead_code_every: int = 20
     articulated_frame: bool = True
-    residual_encoder: bool = True
+    residual_encoder: bool = False
     latent_norm: bool = True
     beta: float = 0.25
     hidden_dim: int = 512

@@ -5,7 +5,7 @@ Encoding (per frame, conditioned on the object's feature ``o`` from its canonica
     z_j = E_j(J) -> j,  J^ = D_j(j)
     (R', T') = M(J^)^-1 (R, T)            the hand in the moved part's rest frame
     z_g = E_g(R', T', o) -> g,  z_l = E_l(P, o) -> l
-    z_r = E_r(R', P, T', sg[D_g(g, j, o), D_l(g, l, j, o)], o) -> r
+    z_r = E_r(R', P, T', o) -> r          (+ sg[D_g(g, j, o), D_l(g, l, j, o)] if residual_encoder)
 
 each quantised by its codebook (z_r by ``num_refine`` residual stages). ``M(J)`` is the rigid
 motion of the moved part at J (rotation about the joint axis, or a slide along it). Taking it
@@ -17,7 +17,7 @@ quantisation error of <j> does not move the hand, and a hand holding a moving pa
     final = M(J) (dR . R', P + dP, T' + dT)
 
 ``TokenizerConfig.articulated_frame=False`` drops M (the object frame throughout) and
-``residual_encoder=False`` drops the coarse hand from E_r's input (the ablation rows).
+``residual_encoder=True`` adds the coarse hand to E_r's input (the ablation rows).
 
 Rotations are decoded in the 6D form (the hand's P is 15 x 6 = 90 numbers, as in the paper);
 ``dR`` starts at the identity and ``dP``, ``dT`` at zero (the refinement head is zero-initialised).
