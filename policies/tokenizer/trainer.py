@@ -62,7 +62,8 @@ class TrainConfig:
             encoder and the penetration loss run on few objects per step (0: frames drawn
             uniformly, each epoch a permutation). At most ``batch_size`` is used.
         lr_schedule: ``"cosine"`` (linear warm-up, then cosine decay to 5% of ``lr`` at
-            ``steps``) or ``"constant"``.
+            ``steps``) or ``"constant"``. The rate is a function of (step, steps): resuming
+            with a larger ``steps`` continues on the stretched schedule.
         warmup_steps: linear warm-up steps of the cosine schedule.
         progress: show a progress bar.
         resume: continue from the run's latest checkpoint if there is one.
