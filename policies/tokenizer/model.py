@@ -379,8 +379,13 @@ class TokenizerModel(nn.Module):
             return [(dense, None)]
         return [(self.codebook(n).embedding, i) for n, i in zip(names, idx, strict=True)]
 
-    def _tokens(self, b: FrameBatch) -> dict:
-        """Encode and quantise: quantised latents, indices, coarse hand, context, commitments."""
+    def _tokens(self, b: FrameBatch, decode: bool = True) -> dict:
+        """Encode and quantise: quantised latents, indices, coarse hand, context, commitments.
+
+        Args:
+            decode: also run D_g and D_l (the coarse hand); without it (encoding only) they run
+                only if the refinement encoder needs them.
+        """
         feat = self._object_piece(b.object_index, b.objects)
         ctx = _Context.of(b.objects, b.object_index, b.joint)
         commits: dict[str, torch.Tensor] = {}
@@ -403,7 +408,8 @@ class TokenizerModel(nn.Module):
         enc = self._encode_hand(b, feat, motion)
         for name in ("g", "l"):
             quantize(name, enc[name], (name,))
-        coarse = self._coarse(zq, feat)
+        need = decode or (self.config.num_refine and self.config.residual_encoder)
+        coarse = self._coarse(zq, feat) if need else {}
         if self.config.num_refine:
             names = self.config.token_names[2 : 2 + self.config.num_refine]
             z_r = apply_mlp(self.enc_r, [[(self._refine_input(enc["hand"], coarse), None)], feat])
@@ -473,7 +479,7 @@ class TokenizerModel(nn.Module):
         was = self.training
         self.eval()
         try:
-            return self._tokens(batch.to(self.eye6.device))["indices"]
+            return self._tokens(batch.to(self.eye6.device), decode=False)["indices"]
         finally:
             self.train(was)
 
