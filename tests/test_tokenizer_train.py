@@ -176,6 +176,14 @@ def test_damaged_and_foreign_checkpoints_are_refused(tmp_path):
         Tokenizer.load(tmp_path)
     with pytest.raises(CheckpointError, match="no such directory"):
         Tokenizer.load(tmp_path / "missing")
+    # A config written by older code, without a field this code's model depends on.
+    old = tmp_path / "old"
+    shutil.copytree(ck, old)
+    cfg = json.loads((old / "tokenizer_config.json").read_text())
+    del cfg["articulated_frame"]
+    (old / "tokenizer_config.json").write_text(json.dumps(cfg))
+    with pytest.raises(CheckpointError, match=r"lacks \['articulated_frame'\].*retrain"):
+        Tokenizer.load(old)
     # Damaged weights: the checksum no longer matches.
     bad = tmp_path / "bad"
     shutil.copytree(ck, bad)

@@ -14,7 +14,7 @@ import json
 import os
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import torch
 from safetensors import SafetensorError
@@ -181,7 +181,16 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
         )
     try:
         with open(os.path.join(ck, CONFIG_FILE)) as f:
-            config = TokenizerConfig.from_json(f.read())
+            text = f.read()
+        config = TokenizerConfig.from_json(text)
+        # A checkpoint's config names every field (to_json writes them all): one that lacks
+        # some was written by older code whose defaults differ (e.g. before the rest frame).
+        missing = sorted({fl.name for fl in fields(TokenizerConfig)} - set(json.loads(text)))
+        if missing:
+            raise CheckpointError(
+                ck, f"{CONFIG_FILE} lacks {missing}: written by an older haoi whose model "
+                "differs; retrain (or add the fields with the values it was trained with)"
+            )  # fmt: skip
     except OSError as e:
         raise CheckpointError(ck, f"no readable {CONFIG_FILE} ({e})") from None
     except TokenizerInputError as e:
