@@ -96,15 +96,7 @@ class TrainConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise TokenizerInputError(name, f"must be a positive integer, got {v!r}")
-        if (
-            isinstance(self.volume_frames, bool)
-            or not isinstance(self.volume_frames, int)
-            or (self.volume_frames < 0)
-        ):
-            raise TokenizerInputError(
-                "volume_frames", f"must be an integer >= 0, got {self.volume_frames!r}"
-            )
-        for name in ("frames_per_object", "warmup_steps"):
+        for name in ("volume_frames", "frames_per_object", "warmup_steps"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise TokenizerInputError(name, f"must be an integer >= 0, got {v!r}")
