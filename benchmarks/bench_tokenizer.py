@@ -69,7 +69,7 @@ def train_throughput(table: FrameTable, batch: int, repeats: int) -> dict[str, f
     model = TokenizerModel(TokenizerConfig())
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=1e-3)
     b = table.batch(batch_indices(0, len(table), batch, 0))
-    per = TrainConfig.__dataclass_fields__["frames_per_object"].default
+    per = TrainConfig(data="", out="").frames_per_object
     grouped = table.batch(ObjectGroupedSampler(table.object_index, batch, per, 0).indices(0))
 
     def step(fb) -> None:
@@ -128,7 +128,7 @@ def codec_throughput(table: FrameTable, frames: int, single: int) -> dict[str, f
 
 def short_training(data: str, steps: int, batch: int, lr: float, out: str) -> dict:
     """Trains the small configuration and evaluates on the val split (held-out instances)."""
-    from policies.tokenizer import TrainConfig, train_tokenizer
+    from policies.tokenizer import train_tokenizer
 
     cfg = TrainConfig(data=data, out=out, steps=steps, batch_size=batch, lr=lr,
                       val_every=max(1, steps // 4), val_frames=2048, volume_frames=16,

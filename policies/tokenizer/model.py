@@ -240,11 +240,6 @@ class TokenizerModel(nn.Module):
         """The codebook of one token name (``"g"``, ``"l"``, ``"r1"`` ..., ``"j"``)."""
         return self.codebooks["shared" if self.config.shared_codebook else token]
 
-    def object_features(self, object_index: torch.Tensor, objects: ObjectBank) -> torch.Tensor:
-        """(N, F) feature of each frame's object (the point encoder runs once per object)."""
-        ((feat, inverse),) = self._object_piece(object_index, objects)
-        return feat[inverse]
-
     def _object_piece(self, object_index: torch.Tensor, objects: ObjectBank) -> Piece:
         """The object feature input: (M, F) features of the distinct objects, (N,) which.
 
