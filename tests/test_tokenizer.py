@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 
+import numpy as np
 import pytest
 import torch
 from test_tokenizer_fixtures import build_fake_dataset, tiny_config
@@ -29,6 +30,7 @@ from policies.tokenizer import (
     codebook_stats,
     frames_from_sequence,
 )
+from policies.tokenizer.frames import ObjectBank, grasp_anchor
 from policies.tokenizer.losses import (
     joint_loss,
     mesh_loss,
@@ -151,6 +153,23 @@ def test_dead_codes_are_reset_from_the_batch():
     assert torch.cdist(vq.embedding.detach()[:1], z).amin() < 0.1
 
 
+def test_dead_codes_reset_onto_a_one_dimensional_latent_set_are_used():
+    # Latents on a curve of unit spread per dimension, like the <j> branch's normalised ones:
+    # reset entries must land on the curve, not beside it.
+    torch.manual_seed(0)
+    dim, k = 512, 1024
+    w, phase = torch.randn(dim) * 0.3, torch.rand(dim) * 6.3
+
+    def curve(n):
+        return torch.sin(torch.rand(n, 1) * w + phase) * 2**0.5
+
+    vq = VectorQuantizer(k, dim, decay=0.99, dead_threshold=0.01, dead_every=20).train()
+    for _ in range(600):
+        vq(curve(128))
+    used = torch.unique(vq.eval()(curve(50000)).indices).numel()
+    assert used > 0.8 * k, used
+
+
 def test_training_coverage_counts_entries_assigned_since_the_last_round():
     torch.manual_seed(0)
     vq = VectorQuantizer(8, 2, dead_threshold=0.0)
@@ -266,14 +285,74 @@ def test_a_hand_moving_with_the_part_keeps_its_global_and_local_tokens(table):
 
     def z_g(model, batch):
         feat = model._object_piece(batch.object_index, batch.objects)
-        ctx = _Context.of(batch.objects, batch.object_index, batch.joint)
+        ctx = _Context.of(batch.objects, batch.object_index, batch.joint,
+                          model.config.anchor_translation)  # fmt: skip
         motion = ctx.motion(batch.joint_vec) if model.articulated else None
-        return model._encode_hand(batch, feat, motion)["g"]
+        return model._encode_hand(batch, feat, motion, ctx.anchor)["g"]
 
     assert torch.allclose(z_g(m, b), z_g(m, moved), atol=1e-4)
     # Without the articulated frame the global latent follows the hand.
     m2 = _model(articulated_frame=False).eval()
     assert (z_g(m2, b) - z_g(m2, moved)).abs().max() > 0.05
+
+
+def test_grasp_anchor_is_the_moved_parts_grasp_region_centre():
+    cab = make_object("cabinet", 0)
+    bank = ObjectBank(16)
+    k = bank.add(cab)
+    joints = torch.arange(cab.num_joints)
+    got = bank.anchors(torch.full_like(joints, k), joints)
+    assert got.shape == (cab.num_joints, 3)
+    for j, spec in enumerate(cab.joints):
+        pose = cab.part_pose(spec.part)
+        centers = [r.center for r in cab.grasp_regions if r.part == spec.part]
+        assert centers, spec.part
+        want = pose[:3, :3] @ np.mean(centers, axis=0) + pose[:3, 3]
+        assert np.allclose(got[j].numpy(), want, atol=1e-6)
+        assert np.allclose(grasp_anchor(cab, spec.part), want)
+    # A part without grasp regions: its frame's origin.
+    bare = next((p for p in cab.part_names
+                 if not any(r.part == p for r in cab.grasp_regions)), None)  # fmt: skip
+    if bare is not None:
+        assert np.allclose(grasp_anchor(cab, bare), cab.part_pose(bare)[:3, 3])
+
+
+def test_translation_is_tokenised_from_the_anchor(table):
+    m = _model().eval()
+    b = table.batch(torch.arange(6))
+    feat = m._object_piece(b.object_index, b.objects)
+    ctx = _Context.of(b.objects, b.object_index, b.joint, True)
+    assert (ctx.anchor.norm(dim=-1) > 0).all()
+    shift = torch.tensor([0.05, -0.02, 0.03])
+    moved = replace(b, trans=b.trans + shift)
+    a = m._encode_hand(b, feat, None, ctx.anchor)
+    c = m._encode_hand(moved, feat, None, ctx.anchor + shift)
+    assert torch.allclose(a["hand"], c["hand"], atol=1e-5)
+    assert torch.allclose(a["g"], c["g"], atol=1e-5)
+    # Decoding adds the anchor back: the same tokens give hands the anchor offset apart.
+    tokens = m.encode(b)
+    out = m.decode(tokens, b.object_index, b.objects, None, b.joint)
+    plain = TokenizerModel(replace(m.config, anchor_translation=False))
+    plain.load_state_dict(m.state_dict())
+    off = plain.eval().decode(tokens, b.object_index, b.objects, None, b.joint)
+    rest = ctx.motion(out.joint_vec)
+    assert torch.allclose(out.trans - off.trans, (rest.rot @ ctx.anchor[..., None])[..., 0],
+                          atol=1e-5)  # fmt: skip
+
+
+@pytest.mark.parametrize("axis_frame, width", [(True, 1), (False, 3)])
+def test_joint_branch_works_on_the_axis_value(table, axis_frame, width):
+    m = _model(joint_axis_frame=axis_frame).eval()
+    assert m.enc_j[0].in_features == width and m.dec_j[-1].out_features == width
+    b = table.batch(torch.arange(8))
+    out = m.decode(m.encode(b), b.object_index, b.objects, None, b.joint)
+    axis, _, _ = b.objects.joint_frames(b.object_index, b.joint)
+    off_axis = torch.linalg.cross(out.joint_vec, axis).norm(dim=-1)
+    if axis_frame:  # the decoded J lies on the joint axis, like every true J
+        assert off_axis.max() < 1e-6
+    else:
+        assert off_axis.max() > 1e-4
+    assert torch.linalg.cross(b.joint_vec, axis).norm(dim=-1).max() < 1e-5
 
 
 def test_decoding_names_the_moved_joint_of_an_object_with_several():

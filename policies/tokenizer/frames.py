@@ -56,6 +56,7 @@ class ObjectBank:
         self._origins: list[np.ndarray] = []
         self._revolute: list[bool] = []
         self._num_joints: list[int] = []
+        self._anchors: list[np.ndarray] = []
         self._joint_table: tuple[torch.Tensor, ...] | None = None
 
     def __len__(self) -> int:
@@ -78,10 +79,12 @@ class ObjectBank:
             self._axes.append(obj.joint_axis_world(j, None))
             self._origins.append(obj.joint_origin_world(j, None))
             self._revolute.append(spec.type == REVOLUTE)
+            self._anchors.append(grasp_anchor(obj, spec.part))
         if not obj.joints:  # a static object: a zero axis, so the joint motion is the identity
             self._axes.append(np.zeros(3))
             self._origins.append(np.zeros(3))
             self._revolute.append(True)
+            self._anchors.append(np.zeros(3))
         self._joint_table = None
         return self._index[key]
 
@@ -136,11 +139,35 @@ class ObjectBank:
                 torch.as_tensor(np.asarray(self._origins, dtype=np.float32).reshape(-1, 3)),
                 torch.as_tensor(self._revolute, dtype=torch.bool),
                 torch.as_tensor(self._joint_rows, dtype=torch.int64),
+                torch.as_tensor(np.asarray(self._anchors, dtype=np.float32).reshape(-1, 3)),
             )
-        axes, origins, revolute, rows = self._joint_table
+        axes, origins, revolute, rows, _ = self._joint_table
         dev = object_index.device
         row = rows.to(dev)[object_index] + joint
         return axes.to(dev)[row], origins.to(dev)[row], revolute.to(dev)[row]
+
+    def anchors(self, object_index: torch.Tensor, joint: torch.Tensor) -> torch.Tensor:
+        """(N, 3) grasp anchor of each frame's moved part at rest, object frame, m.
+
+        See :func:`grasp_anchor`; zero for an object without joints.
+        """
+        self.joint_frames(object_index[:0], joint[:0])  # builds the table
+        _, _, _, rows, anchors = self._joint_table
+        dev = object_index.device
+        return anchors.to(dev)[rows.to(dev)[object_index] + joint]
+
+
+def grasp_anchor(obj, part: str) -> np.ndarray:
+    """(3,) where a hand holding ``part`` is expected, at rest, in the object frame (m).
+
+    The mean centre of the part's grasp regions (its handle, edge ...), or the part frame's
+    origin if it has none. The tokenizer measures the hand's translation from it, so the
+    networks need not find a cabinet's handle from its point cloud before placing the hand.
+    """
+    pose = obj.part_pose(part, None)
+    centers = [r.center for r in obj.grasp_regions if r.part == part]
+    local = np.mean(centers, axis=0) if centers else np.zeros(3)
+    return pose[:3, :3] @ local + pose[:3, 3]
 
 
 @dataclass(frozen=True)

@@ -215,8 +215,9 @@ class TokenizerModel(nn.Module):
             self.enc_r = mlp(r_in + F, h, d, L, out_norm=ln)
             self.dec_r = mlp(3 * d + j_dim + F, h, hand_dim, L, zero_last=True)
         if c.has_joint:
-            self.enc_j = mlp(3, h, d, 1, out_norm=ln)
-            self.dec_j = mlp(d, h, 3, 1)
+            j_in = 1 if c.joint_axis_frame else 3
+            self.enc_j = mlp(j_in, h, d, 1, out_norm=ln)
+            self.dec_j = mlp(d, h, j_in, 1)
 
         def vq() -> VectorQuantizer:
             return VectorQuantizer(c.codebook_size, d, c.beta, c.ema, c.ema_decay,
@@ -269,29 +270,37 @@ class TokenizerModel(nn.Module):
         one = torch.ones(revolute.shape[0], 1, device=revolute.device)
         return torch.where(revolute[:, None], one * c.joint_unit_rad, one * c.joint_unit_m)
 
-    def _joint_input(self, joint_vec: torch.Tensor, revolute: torch.Tensor) -> torch.Tensor:
-        # Prismatic J rescaled to the revolute range, so both joint types fill the branch alike.
-        return joint_vec * (self.config.joint_unit_rad / self._joint_scale(revolute))
+    def _joint_input(self, joint_vec: torch.Tensor, ctx: _Context) -> torch.Tensor:
+        """E_j's input: (N, 1) J along the joint axis, or (N, 3) J (see ``joint_axis_frame``).
 
-    def _decode_joint(self, zq_j: Piece, revolute: torch.Tensor) -> torch.Tensor:
+        Prismatic J is rescaled to the revolute range, so both joint types fill the branch alike.
+        """
+        x = joint_vec * (self.config.joint_unit_rad / self._joint_scale(ctx.revolute))
+        if self.config.joint_axis_frame:
+            return (x * ctx.axis).sum(-1, keepdim=True)
+        return x
+
+    def _decode_joint(self, zq_j: Piece, ctx: _Context) -> torch.Tensor:
         """D_j: (N, 3) J (rad or m) from the quantised <j> latent."""
-        j = apply_mlp(self.dec_j, [zq_j])
-        return j / (self.config.joint_unit_rad / self._joint_scale(revolute))
+        j = apply_mlp(self.dec_j, [zq_j]) / (self.config.joint_unit_rad
+                                              / self._joint_scale(ctx.revolute))  # fmt: skip
+        return ctx.axis * j if self.config.joint_axis_frame else j
 
     def _encode_hand(
-        self, b: FrameBatch, feat: Piece, motion: JointMotion | None
+        self, b: FrameBatch, feat: Piece, motion: JointMotion | None, anchor: torch.Tensor
     ) -> dict[str, torch.Tensor]:
         """Latents of g and l, and the hand in the tokenised frame (N, 99) (6D R, 6D P, T / s).
 
         Args:
             motion: the joint motion into whose rest frame the hand is taken (``None``: the
                 object frame).
+            anchor: (N, 3) origin of the tokenised translation in that frame, m.
         """
         rot6, pose6 = _aa_to_6d(b.rot), _aa_to_6d(b.pose.view(-1, 15, 3)).reshape(-1, POSE6D)
         trans = b.trans
         if motion is not None:
             rot6, trans = motion.to_rest(rot6, trans)
-        tr = trans / TRANS_SCALE_M
+        tr = (trans - anchor) / TRANS_SCALE_M
         return {
             "g": apply_mlp(self.enc_g, [[(torch.cat([rot6, tr], -1), None)], feat]),
             "l": apply_mlp(self.enc_l, [[(pose6, None)], feat]),
@@ -352,11 +361,11 @@ class TokenizerModel(nn.Module):
     ) -> TokenizerOutput:
         """Refines, decodes J, and returns the hand in the object frame."""
         rot6, pose6, tr = self._refine(zq, feat, coarse)
-        c_rot6, c_trans = coarse["rot6"], coarse["tr"] * TRANS_SCALE_M
-        trans = tr * TRANS_SCALE_M
+        c_rot6, c_trans = coarse["rot6"], coarse["tr"] * TRANS_SCALE_M + ctx.anchor
+        trans = tr * TRANS_SCALE_M + ctx.anchor
         jv = None
         if self.config.has_joint:
-            jv = self._decode_joint(zq["j"], ctx.revolute)
+            jv = self._decode_joint(zq["j"], ctx)
         if self.articulated:
             motion = ctx.motion(jv.detach())  # the frame the encoder used (see _tokens)
             c_rot6, c_trans = motion.from_rest(c_rot6, c_trans)
@@ -382,7 +391,7 @@ class TokenizerModel(nn.Module):
                 only if the refinement encoder needs them.
         """
         feat = self._object_piece(b.object_index, b.objects)
-        ctx = _Context.of(b.objects, b.object_index, b.joint)
+        ctx = _Context.of(b.objects, b.object_index, b.joint, self.config.anchor_translation)
         commits: dict[str, torch.Tensor] = {}
         zq: dict[str, Piece] = {}
         idx: dict[str, torch.Tensor] = {}
@@ -394,13 +403,13 @@ class TokenizerModel(nn.Module):
 
         motion = None
         if self.config.has_joint:
-            quantize("j", apply_mlp(self.enc_j, [[(self._joint_input(b.joint_vec, ctx.revolute),
+            quantize("j", apply_mlp(self.enc_j, [[(self._joint_input(b.joint_vec, ctx),
                                                     None)]]), ("j",))  # fmt: skip
             if self.articulated:
                 # The rest frame of the *decoded* J, which decoding reapplies exactly, so the
                 # quantisation error of <j> does not move the hand.
-                motion = ctx.motion(self._decode_joint(zq["j"], ctx.revolute).detach())
-        enc = self._encode_hand(b, feat, motion)
+                motion = ctx.motion(self._decode_joint(zq["j"], ctx).detach())
+        enc = self._encode_hand(b, feat, motion, ctx.anchor)
         for name in ("g", "l"):
             quantize(name, enc[name], (name,))
         need = decode or (self.config.num_refine and self.config.residual_encoder)
@@ -531,7 +540,7 @@ class TokenizerModel(nn.Module):
         feat = self._object_piece(object_index, objects)
         if shape is not None and not bool(shape.any()):
             shape = None
-        ctx = _Context.of(objects, object_index, joint)
+        ctx = _Context.of(objects, object_index, joint, c.anchor_translation)
         coarse = self._coarse(zq, feat)
         out = self._finish(zq, feat, coarse, ctx, None if shape is None else shape.to(dev))
         return _with_indices(out, tokens.long())
@@ -544,10 +553,15 @@ class _Context:
     axis: torch.Tensor
     origin: torch.Tensor
     revolute: torch.Tensor
+    anchor: torch.Tensor  # (N, 3) origin of the tokenised translation (zero: object origin)
 
     @classmethod
-    def of(cls, objects: ObjectBank, object_index: torch.Tensor, joint: torch.Tensor) -> _Context:
-        return cls(*objects.joint_frames(object_index, joint))
+    def of(
+        cls, objects: ObjectBank, object_index: torch.Tensor, joint: torch.Tensor, anchored: bool
+    ) -> _Context:
+        frames = objects.joint_frames(object_index, joint)
+        anchor = objects.anchors(object_index, joint) if anchored else torch.zeros_like(frames[1])
+        return cls(*frames, anchor)
 
     def motion(self, joint_vec: torch.Tensor) -> JointMotion:
         return joint_motion(joint_vec, self.axis, self.origin, self.revolute)

@@ -10,8 +10,13 @@ from torch import nn
 
 from policies.tokenizer.errors import TokenizerInputError
 
-DEAD_CODE_NOISE = 0.01
-"""Relative noise added to encoder outputs copied into re-initialised entries."""
+DEAD_CODE_PULL = 0.1
+"""A re-initialised entry is placed this fraction of the way from an encoder output toward the
+output's nearest live entry: off the output (two resets from one output differ) but much
+nearer to it than any other entry, so the new entry is used at once. (Random noise of 1% of
+the latents' spread, as before, put entries off a low-dimensional latent set such as the 1-D
+<j> curve, where they were never chosen and were reset again and again: 132 of 1024 <j>
+entries in use after 1000 steps.)"""
 EMA_EPS = 1e-5
 """Laplace smoothing of the EMA cluster sizes."""
 
@@ -156,10 +161,20 @@ class VectorQuantizer(nn.Module):
         dead = self.dead_codes().nonzero().flatten()
         if dead.numel() == 0:
             return
-        pick = torch.randint(0, z.shape[0], (dead.numel(),), device=z.device)
-        src = z.detach()[pick]
-        scale = src.std() if z.shape[0] > 1 else src.abs().mean()
-        new = src + DEAD_CODE_NOISE * scale * torch.randn_like(src)
+        zs = z.detach()
+        n = dead.numel()
+        if zs.shape[0] >= n:  # distinct outputs where the batch has enough
+            pick = torch.randperm(zs.shape[0], device=z.device)[:n]
+        else:
+            pick = torch.randint(0, zs.shape[0], (n,), device=z.device)
+        src = zs[pick]
+        live = ~self.dead_codes()
+        if bool(live.any()):
+            table = self.embedding.detach()[live]
+            d = torch.addmm((table**2).sum(1)[None], src, table.T, beta=1.0, alpha=-2.0)
+            new = src + DEAD_CODE_PULL * (table[d.argmin(1)] - src)
+        else:  # the first step: every entry is dead
+            new = src
         self.embedding.data[dead] = new.to(self.embedding.dtype)
         self.ema_sum[dead] = new.to(self.ema_sum.dtype)
         self.ema_count[dead] = 1.0
