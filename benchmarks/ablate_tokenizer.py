@@ -34,7 +34,7 @@ GROUPS: dict[str, list[tuple[str, dict]]] = {
         ("object frame (no rest frame)", {"articulated_frame": False}),
         ("refinement enc. sees coarse", {"residual_encoder": True}),
         ("translation from object origin", {"anchor_translation": False}),
-        ("<j> as 3 values (no axis frame)", {"joint_axis_frame": False}),
+        ("<j> on the joint axis (1 value)", {"joint_axis_frame": True}),
     ],
 }
 COLUMNS = ("mpjpe_mm", "vertex_error_mm", "joint_error_deg", "joint_error_mm",

@@ -56,17 +56,17 @@ class TokenizerConfig:
         articulated_frame: with <j>, tokenise the hand in the moved part's rest frame (the joint
             motion of the true J undone before encoding, that of the decoded J applied after
             decoding), so a hand holding a moving part keeps one global configuration.
-        joint_axis_frame: <j> encodes J in the moved joint's frame: its component along the
-            joint axis (the one J has: J = axis * value), a scalar, and D_j decodes that scalar
-            back onto the axis. The codebook then spreads over one dimension per joint type
-            instead of over the axis directions of the training objects (in a 1000-step run:
-            held-out <j> coverage 0.22 with the 3 values in the object frame). ``False``: the
-            3 values as given.
+        joint_axis_frame: <j> encodes J's value along the moved joint's axis (the one
+            component J has: J = axis * value), a scalar, and D_j decodes that scalar back onto
+            the axis. Off by default: on one dimension the <j> codebook clusters (in 1000-step
+            runs on the 280-instance build, held-out <j> coverage 0.14 against 0.25 with the 3
+            values, for a 0.6 mm lower keypoint error). ``False``: the 3 values of J.
         anchor_translation: the hand's translation is encoded from the grasp anchor of the
             moved part (the mean centre of its grasp regions at rest, see
             :func:`~policies.tokenizer.frames.grasp_anchor`) instead of from the object origin.
             On the 280-instance build this halves the spread of cabinet and dishwasher wrist
-            positions across instances (0.22 -> 0.13 m), and leaves small objects unchanged.
+            positions across instances (0.22 -> 0.13 m); held-out keypoint error after 1000
+            steps fell from 26.5 to 14.5 mm (with the dead-code placement of the same change).
         residual_encoder: the refinement encoder E_r also sees the coarse hand decoded from
             <g, l, j> (detached), so its tokens could encode what the coarse tokens missed. Off
             by default: in a 3,000-step run on the 280-instance build its codebook collapsed to
@@ -100,7 +100,7 @@ class TokenizerConfig:
     dead_code_threshold: float = 0.01
     dead_code_every: int = 20
     articulated_frame: bool = True
-    joint_axis_frame: bool = True
+    joint_axis_frame: bool = False
     anchor_translation: bool = True
     residual_encoder: bool = False
     latent_norm: bool = True
