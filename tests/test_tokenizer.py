@@ -378,6 +378,7 @@ def test_refinement_encoder_can_see_the_coarse_hand(table):
     plain, seeing = _model(), _model(residual_encoder=True)
     w = plain.enc_r[0].in_features
     assert seeing.enc_r[0].in_features == w + 6 + 90 + 3
+    seeing(table.batch(torch.arange(5, 10)))  # the first step initialises the codebooks
     b = table.batch(torch.arange(5))
     out, loss = seeing(b)
     loss.total.backward()
