@@ -64,8 +64,8 @@ class TokenizerConfig:
         anchor_translation: the hand's translation is encoded from the grasp anchor of the
             moved part (the mean centre of its grasp regions at rest, see
             :func:`~policies.tokenizer.frames.grasp_anchor`) instead of from the object origin.
-            On the 280-instance build this halves the spread of cabinet and dishwasher wrist
-            positions across instances (0.22 -> 0.13 m); held-out keypoint error after 1000
+            On the 280-instance build's held-out frames this halves the spread of cabinet and
+            dishwasher wrist positions (0.22 -> 0.13 m); held-out keypoint error after 1000
             steps fell from 26.5 to 14.5 mm (with the dead-code placement of the same change).
         residual_encoder: the refinement encoder E_r also sees the coarse hand decoded from
             <g, l, j> (detached), so its tokens could encode what the coarse tokens missed. Off
