@@ -133,6 +133,14 @@ class ObjectBank:
         Returns:
             axis (N, 3) unit axes, origin (N, 3) points on the axes (m), revolute (N,) bool.
         """
+        axes, origins, revolute, rows, _ = self._table()
+        dev = object_index.device
+        row = rows.to(dev)[object_index] + joint
+        return axes.to(dev)[row], origins.to(dev)[row], revolute.to(dev)[row]
+
+    def _table(self) -> tuple[torch.Tensor, ...]:
+        """(axes, origins, revolute, first row of each object, anchors) of the joint rows, built
+        on first use after objects are added."""
         if self._joint_table is None:
             self._joint_table = (
                 torch.as_tensor(np.asarray(self._axes, dtype=np.float32).reshape(-1, 3)),
@@ -141,18 +149,14 @@ class ObjectBank:
                 torch.as_tensor(self._joint_rows, dtype=torch.int64),
                 torch.as_tensor(np.asarray(self._anchors, dtype=np.float32).reshape(-1, 3)),
             )
-        axes, origins, revolute, rows, _ = self._joint_table
-        dev = object_index.device
-        row = rows.to(dev)[object_index] + joint
-        return axes.to(dev)[row], origins.to(dev)[row], revolute.to(dev)[row]
+        return self._joint_table
 
     def anchors(self, object_index: torch.Tensor, joint: torch.Tensor) -> torch.Tensor:
         """(N, 3) grasp anchor of each frame's moved part at rest, object frame, m.
 
         See :func:`grasp_anchor`; zero for an object without joints.
         """
-        self.joint_frames(object_index[:0], joint[:0])  # builds the table
-        _, _, _, rows, anchors = self._joint_table
+        _, _, _, rows, anchors = self._table()
         dev = object_index.device
         return anchors.to(dev)[rows.to(dev)[object_index] + joint]
 

@@ -15,8 +15,8 @@ DEAD_CODE_PULL = 0.1
 output's nearest live entry: off the output (two resets from one output differ) but much
 nearer to it than any other entry, so the new entry is used at once. (Random noise of 1% of
 the latents' spread, as before, put entries off a low-dimensional latent set such as the 1-D
-<j> curve, where they were never chosen and were reset again and again: 132 of 1024 <j>
-entries in use after 1000 steps.)"""
+<j> curve of ``joint_axis_frame``, where they were never chosen and were reset again and
+again: 132 of 1024 <j> entries in use after 1000 steps.)"""
 EMA_EPS = 1e-5
 """Laplace smoothing of the EMA cluster sizes."""
 
@@ -35,6 +35,13 @@ class Quantized:
     quantized: torch.Tensor
     indices: torch.Tensor
     loss: torch.Tensor
+
+
+def _nearest_rows(z: torch.Tensor, table: torch.Tensor) -> torch.Tensor:
+    """(N,) index of the row of ``table`` (K, d) nearest (squared Euclidean) each (N, d) row."""
+    # ||z||^2 is the same for every entry of a row, so it does not change the argmin.
+    d = torch.addmm((table**2).sum(1)[None], z, table.T, beta=1.0, alpha=-2.0)
+    return d.argmin(1)
 
 
 class VectorQuantizer(nn.Module):
@@ -80,10 +87,7 @@ class VectorQuantizer(nn.Module):
         """(N,) index of the nearest entry (squared Euclidean) of each (N, d) latent."""
         if z.ndim != 2 or z.shape[1] != self.dim:
             raise TokenizerInputError("latent", f"expected (N, {self.dim}), got {tuple(z.shape)}")
-        e = self.embedding.detach()
-        # ||z||^2 is the same for every entry of a row, so it does not change the argmin.
-        d = torch.addmm((e**2).sum(1)[None], z.detach(), e.T, beta=1.0, alpha=-2.0)
-        return d.argmin(1)
+        return _nearest_rows(z.detach(), self.embedding.detach())
 
     def lookup(self, indices: torch.Tensor) -> torch.Tensor:
         """(..., d) entries of (...,) int indices.
@@ -171,8 +175,7 @@ class VectorQuantizer(nn.Module):
         live = ~self.dead_codes()
         if bool(live.any()):
             table = self.embedding.detach()[live]
-            d = torch.addmm((table**2).sum(1)[None], src, table.T, beta=1.0, alpha=-2.0)
-            new = src + DEAD_CODE_PULL * (table[d.argmin(1)] - src)
+            new = src + DEAD_CODE_PULL * (table[_nearest_rows(src, table)] - src)
         else:  # the first step: every entry is dead
             new = src
         self.embedding.data[dead] = new.to(self.embedding.dtype)
