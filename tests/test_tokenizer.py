@@ -311,10 +311,8 @@ def test_grasp_anchor_is_the_moved_parts_grasp_region_centre():
         assert np.allclose(got[j].numpy(), want, atol=1e-6)
         assert np.allclose(grasp_anchor(cab, spec.part), want)
     # A part without grasp regions: its frame's origin.
-    bare = next((p for p in cab.part_names
-                 if not any(r.part == p for r in cab.grasp_regions)), None)  # fmt: skip
-    if bare is not None:
-        assert np.allclose(grasp_anchor(cab, bare), cab.part_pose(bare)[:3, 3])
+    assert not any(r.part == "body" for r in cab.grasp_regions)
+    assert np.allclose(grasp_anchor(cab, "body"), cab.part_pose("body")[:3, 3])
 
 
 def test_translation_is_tokenised_from_the_anchor(table):

@@ -162,7 +162,8 @@ class VectorQuantizer(nn.Module):
             return
         if int(self.steps) % self.dead_every != 0:
             return
-        dead = self.dead_codes().nonzero().flatten()
+        is_dead = self.dead_codes()
+        dead = is_dead.nonzero().flatten()
         if dead.numel() == 0:
             return
         zs = z.detach()
@@ -172,9 +173,8 @@ class VectorQuantizer(nn.Module):
         else:
             pick = torch.randint(0, zs.shape[0], (n,), device=z.device)
         src = zs[pick]
-        live = ~self.dead_codes()
-        if bool(live.any()):
-            table = self.embedding.detach()[live]
+        if not bool(is_dead.all()):
+            table = self.embedding.detach()[~is_dead]
             new = src + DEAD_CODE_PULL * (table[_nearest_rows(src, table)] - src)
         else:  # the first step: every entry is dead
             new = src
