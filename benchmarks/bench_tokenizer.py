@@ -7,18 +7,21 @@ Numbers:
   alone (the MANO-like hand forward + backward for the same four meshes per frame), so the ratio
   says how much the networks, codebooks and SDF add;
 * encode + decode throughput, frames/s (decode includes the 778-vertex mesh), batched; baseline:
-  the same calls one frame at a time. Target: >= 10,000 frames/s;
+  the same calls one frame at a time. Target: >= 10,000 frames/s. Also the encoder's frames/s
+  with its search of ``--search`` candidates (``Tokenizer.encode``'s default);
 * reconstruction on held-out instances (the dataset's ``val`` split, every frame by default):
   MPJPE and vertex error (mm), joint-state error (deg for revolute, mm for prismatic), penetration
   depth (mm) and approximate volume (cm^3), Codebook Update Coverage and perplexity per codebook,
   printed next to the targets (keypoint error <= 5 mm, joint error <= 1 deg or 2 mm, coverage
-  >= 0.5). With ``--run RUN`` the numbers are those of a trained run (``haoi train tokenizer``,
-  the default configuration); without it, of a short training of a small configuration.
+  >= 0.5), once with nearest-entry tokens and once with the encoder's search (the targets are
+  checked on the search's column). With ``--run RUN`` the numbers are those of a trained run
+  (``haoi train tokenizer``, the default configuration); without it, of a short training of a
+  small configuration.
 
 Data: ``--data DIR`` (a HAOI-Lang dataset); without it, a small physics-synthesised dataset is
 built once into ``--cache`` (all categories, 5 instances each, 12 grasps, 30 frames).
 
-Run: ``python benchmarks/bench_tokenizer.py [--data DIR] [--run RUN | --steps 400]``
+Run: ``python benchmarks/bench_tokenizer.py [--data DIR] [--run RUN | --steps 400] [--search K]``
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import torch
 
 from haoi_envs.data import HaoiLangDataset
 from policies.tokenizer import FrameTable, TokenizerConfig, TokenizerModel
+from policies.tokenizer.config import DEFAULT_SEARCH
 from policies.tokenizer.trainer import ObjectGroupedSampler, TrainConfig, batch_indices
 
 TARGET_CODEC_FPS = 10_000.0
@@ -96,8 +100,9 @@ def train_throughput(table: FrameTable, batch: int, repeats: int) -> dict[str, f
             "ratio": t_floor / t_step, "frames_per_object": per}  # fmt: skip
 
 
-def codec_throughput(table: FrameTable, frames: int, single: int) -> dict[str, float]:
-    """Encode + decode frames/s, batched and one frame at a time (paper configuration)."""
+def codec_throughput(table: FrameTable, frames: int, single: int, search: int) -> dict[str, float]:
+    """Encode + decode frames/s, batched and one frame at a time (paper configuration), and
+    the encoder's frames/s with its search of ``search`` candidates."""
     torch.manual_seed(0)
     model = TokenizerModel(TokenizerConfig()).eval()
     idx = torch.arange(min(frames, len(table)))
@@ -118,7 +123,9 @@ def codec_throughput(table: FrameTable, frames: int, single: int) -> dict[str, f
     enc = _timeit(lambda: model.encode(b), 3)
     tok = model.encode(b)
     dec = _timeit(lambda: model.decode(tok, b.object_index, b.objects, None, b.joint), 3)
+    enc_search = _timeit(lambda: model.encode(b, search=search), 1)
     return {
+        "encode_search_fps": len(idx) / enc_search,
         "codec_fps": len(idx) / t_batched,
         "encode_fps": len(idx) / enc,
         "decode_fps": len(idx) / dec,
@@ -147,6 +154,8 @@ def main() -> None:
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--out", default=None, help="run directory of the short training")
     ap.add_argument("--run", default=None, help="evaluate this trained run instead of training")
+    ap.add_argument("--search", type=int, default=DEFAULT_SEARCH,
+                    help="candidates of the encoder's search (default %(default)s)")  # fmt: skip
     ap.add_argument("--val-frames", type=int, default=0,
                     help="held-out frames evaluated (default 0: all)")  # fmt: skip
     args = ap.parse_args()
@@ -170,7 +179,7 @@ def main() -> None:
         f"({tp['uniform_batch_fps']:.0f} with frames drawn uniformly); baseline mesh-loss floor "
         f"{tp['floor_fps']:.0f} frames/s; ratio tokenizer/floor {tp['ratio']:.2f}"
     )
-    cd = codec_throughput(table, frames=8192, single=64)
+    cd = codec_throughput(table, frames=8192, single=64, search=args.search)
     ratio = cd["codec_fps"] / cd["single_fps"]
     met = {k: "met" if cd[k] >= TARGET_CODEC_FPS else "NOT met" for k in cd}
     print(
@@ -178,41 +187,48 @@ def main() -> None:
         f"frames/s ({met['encode_fps']}), decode incl. mesh {cd['decode_fps']:.0f} frames/s "
         f"({met['decode_fps']}), encode+decode round trip {cd['codec_fps']:.0f} frames/s "
         f"({met['codec_fps']}; target >= {TARGET_CODEC_FPS:.0f}); baseline round trip one frame "
-        f"at a time: {cd['single_fps']:.0f} frames/s; ratio {ratio:.1f}x"
+        f"at a time: {cd['single_fps']:.0f} frames/s; ratio {ratio:.1f}x; encode with the "
+        f"search of {args.search} candidates {cd['encode_search_fps']:.0f} frames/s "
+        f"({met['encode_search_fps']})"
     )
 
-    if args.run:
-        from policies.tokenizer import Tokenizer, evaluate
+    from policies.tokenizer import Tokenizer, evaluate
 
-        tok = Tokenizer.load(args.run)
-        val = FrameTable(HaoiLangDataset(data, "val"), tok.config.num_points,
-                         max_frames=args.val_frames or None)  # fmt: skip
-        t0 = time.perf_counter()
-        m = evaluate(tok.model, val)
-        secs = time.perf_counter() - t0
-        print(f"trained run {args.run}: config {tok.config}")
-        print(f"evaluated {len(val)} held-out frames in {secs:.1f} s ({len(val) / secs:.0f} fps)")
+    if args.run:
+        run = args.run
         reproduce = f"--run {args.run}"
     else:
-        out = args.out or tempfile.mkdtemp(prefix="haoi-bench-tok-run-")
-        m = short_training(data, args.steps, args.batch, args.lr, out)
+        run = args.out or tempfile.mkdtemp(prefix="haoi-bench-tok-run-")
+        st = short_training(data, args.steps, args.batch, args.lr, run)
         print(
             f"short training: {args.steps} steps x {args.batch} frames, config {SMALL}, lr "
-            f"{args.lr}: {m['seconds']:.0f} s ({m['fps']:.0f} frames/s incl. validation); run "
-            f"{out}"
+            f"{args.lr}: {st['seconds']:.0f} s ({st['fps']:.0f} frames/s incl. validation); run "
+            f"{run}"
         )
-        m = {k: v for k, v in m.items() if k not in ("seconds", "fps")}
         reproduce = f"--steps {args.steps}"
-    print("held-out reconstruction (val split):")
-    for k, v in m.items():
+    tok = Tokenizer.load(run)
+    val = FrameTable(HaoiLangDataset(data, "val"), tok.config.num_points,
+                     max_frames=args.val_frames or None)  # fmt: skip
+    print(f"run {run}: config {tok.config}")
+    m: dict[str, dict[str, float]] = {}
+    for search in (1, args.search):
+        t0 = time.perf_counter()
+        m[f"search_{search}"] = evaluate(tok.model, val, search=search)
+        secs = time.perf_counter() - t0
+        print(f"evaluated {len(val)} held-out frames with search {search} in {secs:.1f} s "
+              f"({len(val) / secs:.0f} fps)")  # fmt: skip
+    near, best = m["search_1"], m[f"search_{args.search}"]
+    print(f"held-out reconstruction (val split): nearest entries | search of {args.search}")
+    for k, v in near.items():
+        w = best[k]
         tgt = TARGETS.get(k)
         if k.startswith("cuc_"):
-            tgt_s = f"   target >= {TARGET_CUC}: {'met' if v >= TARGET_CUC else 'not met'}"
+            tgt_s = f"   target >= {TARGET_CUC}: {'met' if w >= TARGET_CUC else 'not met'}"
         elif tgt is not None:
-            tgt_s = f"   target <= {tgt}: {'met' if v <= tgt else 'not met'}"
+            tgt_s = f"   target <= {tgt}: {'met' if w <= tgt else 'not met'}"
         else:
             tgt_s = ""
-        print(f"  {k:24s} {v:10.4f}{tgt_s}")
+        print(f"  {k:24s} {v:10.4f} | {w:10.4f}{tgt_s}")
     print(json.dumps({"train": tp, "codec": cd, "reconstruction": m}))
     print(f"reproduce: python benchmarks/bench_tokenizer.py --data {data} {reproduce}")
 

@@ -6,7 +6,7 @@ import argparse
 import json
 from dataclasses import asdict
 
-from policies.tokenizer.config import VARIANTS, TokenizerConfig
+from policies.tokenizer.config import DEFAULT_SEARCH, VARIANTS, TokenizerConfig
 
 
 def register(subparsers) -> None:
@@ -118,6 +118,9 @@ def register_eval(subparsers) -> None:
     t.add_argument("--frames", type=int, default=0, metavar="N",
                    help="at most N frames, evenly spaced (default 0: every frame)")  # fmt: skip
     t.add_argument("--volume-frames", type=int, default=16, metavar="N")
+    t.add_argument("--search", type=int, default=DEFAULT_SEARCH, metavar="K",
+                   help="the encoder decodes K candidates of <g> and <r> and keeps the nearest "
+                   f"(default {DEFAULT_SEARCH}; 1: nearest codebook entries, faster)")  # fmt: skip
     t.add_argument("--index", type=int, default=0, help="sequence shown by --video (default 0)")
     t.add_argument(
         "--video",
@@ -142,7 +145,7 @@ def run_eval_tokenizer(args: argparse.Namespace) -> int:
     if len(ds) == 0:
         raise InvalidArgumentError(f"the {args.split} split of {args.data!r} holds no sequences")
     table = FrameTable(ds, tok.config.num_points, max_frames=args.frames or None)
-    m = evaluate(tok.model, table, volume_frames=args.volume_frames)
+    m = evaluate(tok.model, table, volume_frames=args.volume_frames, search=args.search)
     if args.json:
         print(json.dumps(m, indent=2))
     else:
@@ -160,7 +163,7 @@ def run_eval_tokenizer(args: argparse.Namespace) -> int:
             )
         i = args.index % len(ds)
         record, obj = ds.record(i), ds.object(i)
-        rec = reconstruct_sequence(tok, record, obj)
+        rec = reconstruct_sequence(tok, record, obj, search=args.search)
         path = render_reconstruction(record, obj, rec, args.video)
         print(f"sequence {i} ({obj.name}): {rec.summary()}; tokens {list(tok.config.token_names)}")
         print(path)

@@ -10,6 +10,7 @@ import pytest
 import torch
 from test_tokenizer_fixtures import build_fake_dataset, tiny_config
 
+import policies.tokenizer.model as model_module
 from haoi_envs.data import HaoiLangDataset
 from haoi_envs.errors import HaoiError, InvalidChoiceError
 from haoi_envs.geometry.rotations import (
@@ -111,6 +112,22 @@ def test_quantizer_picks_the_nearest_entry_with_straight_through_gradient():
     e = vq.embedding[brute].detach()
     expected = (1 + 0.25) * ((z.detach() - e) ** 2).mean()
     assert torch.allclose(q.loss, expected)
+
+
+def test_nearest_k_ranks_entries_by_distance():
+    torch.manual_seed(0)
+    vq = VectorQuantizer(16, 4).eval()
+    z = torch.randn(10, 4)
+    ranked = vq.nearest_k(z, 5)
+    d = torch.cdist(z, vq.embedding.detach())
+    assert ranked.shape == (10, 5)
+    assert torch.equal(ranked[:, 0], vq.nearest(z))
+    assert torch.allclose(d.gather(1, ranked), d.sort(1).values[:, :5], atol=1e-5)
+    for bad in (0, 17, True):
+        with pytest.raises(TokenizerInputError, match=r"\[1, 16\]"):
+            vq.nearest_k(z, bad)
+    with pytest.raises(TokenizerInputError, match=r"\(N, 4\)"):
+        vq.nearest_k(z[:, :3], 2)
 
 
 def test_commitment_trains_the_codebook_only_without_ema():
@@ -450,13 +467,45 @@ def test_encode_decode_round_trip(data_root):
     assert out.joint_vec.shape == (T, 3) and out.vertices.dtype == torch.float32
     # Decoding is what the model's forward pass reconstructs, and re-encoding the decoded hand
     # is deterministic.
+    # (The forward pass takes the nearest entries: the encoder's search off.)
+    nearest = tok.encode(item, obj, search=1)
     fwd, _ = tok.model.eval()(frames_from_sequence(item, obj, tok.objects))
-    assert torch.equal(fwd.indices, tokens)
-    assert torch.allclose(fwd.vertices, out.vertices, atol=1e-6)
+    assert torch.equal(fwd.indices, nearest)
+    near_out = tok.decode(nearest, obj)
+    assert torch.allclose(fwd.vertices, near_out.vertices, atol=1e-6)
     assert torch.equal(tok.encode(item, obj), tokens)
     # Keypoints come from the decoded parameters through the hand model.
     kp = tok.model.hand(out.rot, out.pose, out.trans).keypoints
     assert torch.allclose(kp, out.keypoints, atol=1e-4)
+
+
+@pytest.mark.parametrize("variant", ["glrj", "gl", "glr2j"])
+def test_encoder_search_never_decodes_worse_than_the_nearest_entries(table, variant, monkeypatch):
+    model = _model(variant=variant).eval()
+    b = table.batch(torch.arange(min(len(table), 48)))
+    shape = None if not bool(b.shape.any()) else b.shape
+    gt = model.hand.keypoints(b.rot, b.pose, b.trans, shape)
+
+    def error(tokens):  # (N,) m
+        out = model.decode(tokens, b.object_index, b.objects, b.shape, b.joint)
+        return (out.keypoints - gt).norm(dim=-1).mean(-1)
+
+    near = model.encode(b)
+    assert torch.equal(model.encode(b, search=1), near)
+    searched = model.encode(b, search=6)
+    # The nearest entry is among the candidates, so no frame gets worse, and some get better.
+    assert bool((error(searched) <= error(near) + 1e-6).all())
+    assert float(error(searched).mean()) < float(error(near).mean())
+    names = model.config.token_names
+    moved = {"g", names[2]} if model.config.num_refine else {"g"}
+    for i, name in enumerate(names):
+        if name not in moved:
+            assert torch.equal(searched[:, i], near[:, i]), name
+    monkeypatch.setattr(model_module, "SEARCH_CHUNK", 7)  # 1 frame of 6 candidates a chunk
+    assert torch.equal(model.encode(b, search=6), searched)
+    for bad in (0, 33, 2.0):
+        with pytest.raises(TokenizerInputError, match=r"search.*\[1, 32\]"):
+            model.encode(b, search=bad)
 
 
 def test_bad_inputs_are_clear_errors(data_root):

@@ -26,6 +26,7 @@ from policies.tokenizer import (
     train_tokenizer,
 )
 from policies.tokenizer.checkpoint import LATEST_FILE, META_FILE, MODEL_FILE
+from policies.tokenizer.config import DEFAULT_SEARCH
 from policies.tokenizer.trainer import (
     ObjectGroupedSampler,
     batch_indices,
@@ -269,6 +270,16 @@ def test_cli_evaluates_a_run_and_writes_the_reconstruction_video(data_root, tmp_
     args = p.parse_args([*base, "--index", "99", "--video", str(video)])
     with pytest.raises(HaoiError, match="--index 99"):
         args.func(args)
+    capsys.readouterr()
+    near = p.parse_args([*base, "--search", "1", "--json"])
+    assert near.func(near) == 0
+    nearest = json.loads(capsys.readouterr().out)
+    searched = p.parse_args([*base, "--json"])
+    assert searched.search == DEFAULT_SEARCH and searched.func(searched) == 0
+    assert json.loads(capsys.readouterr().out)["mpjpe_mm"] <= nearest["mpjpe_mm"] + 1e-6
+    args = p.parse_args([*base, "--search", "0"])
+    with pytest.raises(HaoiError, match="search"):
+        args.func(args)
 
 
 def test_reconstruction_of_a_sequence_matches_the_batched_metrics(data_root, tmp_path):
@@ -284,10 +295,14 @@ def test_reconstruction_of_a_sequence_matches_the_batched_metrics(data_root, tmp
     assert rec.tokens.shape == (T, 4) and rec.mpjpe_mm.shape == (T,)
     table = FrameTable(HaoiLangDataset(data_root, "val"), tok.config.num_points)
     b = table.batch(torch.arange(T))
-    out = tok.model.decode(tok.model.encode(b), b.object_index, b.objects, b.shape, b.joint)
+    tokens = tok.model.encode(b, search=DEFAULT_SEARCH)
+    assert torch.equal(rec.tokens, tokens)
+    out = tok.model.decode(tokens, b.object_index, b.objects, b.shape, b.joint)
     gt = tok.model.hand(b.rot, b.pose, b.trans, b.shape).keypoints
     batched = 1000 * (out.keypoints - gt).norm(dim=-1).mean(-1)
     assert torch.allclose(torch.as_tensor(rec.mpjpe_mm), batched, atol=1e-3)
+    nearest = reconstruct_sequence(tok, record, obj, search=1)
+    assert float(nearest.mpjpe_mm.mean()) >= float(rec.mpjpe_mm.mean()) - 1e-3
     dec = decoded_record(record, obj, rec)
     assert dec.hand_qpos.shape == record.hand_qpos.shape and dec.caption == record.caption
     lo, hi = obj.joint_ranges[int(record.joint)]

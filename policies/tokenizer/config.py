@@ -27,6 +27,12 @@ PAPER_CODEBOOK_SIZES: tuple[int, ...] = (512, 1024, 2048)
 PAPER_CODEBOOK_DIMS: tuple[int, ...] = (256, 512, 1024)
 """Codebook dimensions of the paper's ablation (512 is the default)."""
 CONFIG_FILE = "tokenizer_config.json"
+DEFAULT_SEARCH = 8
+"""Candidates per searched token of ``Tokenizer.encode`` (``TokenizerModel.encode`` searches
+nothing by default): the encoder decodes the 8 <g> entries nearest its latent and keeps the one
+whose hand is nearest the frame's, then the same for <r>. On the 280-instance build a model
+trained 14,000 steps reconstructs 4,096 held-out frames at 9.02 mm with the nearest entries and
+at 6.21 mm with this search, which encodes about 8x slower."""
 
 
 @dataclass(frozen=True)

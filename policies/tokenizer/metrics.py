@@ -72,7 +72,11 @@ def penetration_volume_m3(vertices: torch.Tensor, obj, q: torch.Tensor) -> float
 
 @torch.no_grad()
 def evaluate(
-    model, table: FrameTable, batch_size: int = 512, volume_frames: int = VOLUME_FRAMES
+    model,
+    table: FrameTable,
+    batch_size: int = 512,
+    volume_frames: int = VOLUME_FRAMES,
+    search: int = 1,
 ) -> dict[str, float]:
     """Reconstructs every frame of a table through its tokens and measures the errors.
 
@@ -84,6 +88,8 @@ def evaluate(
         table: the held-out frames.
         batch_size: frames per forward pass.
         volume_frames: frames on which the penetration volume is estimated (0: skip it).
+        search: the encoder's candidates per searched token (``TokenizerModel.encode``; 1:
+            nearest entries, as in training's validation).
 
     Returns:
         ``mpjpe_mm``, ``vertex_error_mm``, ``joint_error`` (mean |J_hat - J|, rad or m; only with
@@ -108,7 +114,7 @@ def evaluate(
     for s in range(0, n, batch_size):
         idx = torch.arange(s, min(n, s + batch_size))
         b = table.batch(idx).to(dev)
-        tokens = model.encode(b)
+        tokens = model.encode(b, search=search)
         out = model.decode(tokens, b.object_index, b.objects, b.shape, b.joint)
         shape = None if not bool(b.shape.any()) else b.shape
         gt = model.hand(b.rot, b.pose, b.trans, shape)

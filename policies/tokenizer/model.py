@@ -54,6 +54,8 @@ from policies.tokenizer.quantizer import VectorQuantizer
 
 TRANS_SCALE_M = 0.1
 """Translations enter and leave the networks divided by this (m), so they are near unit scale."""
+SEARCH_CHUNK = 16384
+"""Candidate rows decoded at once by the encoder's search (bounds its memory)."""
 ROT6D = 6
 POSE6D = 90
 NUM_POSE_AA = 45
@@ -351,15 +353,12 @@ class TokenizerModel(nn.Module):
         rot6 = matrix_to_rot6d(d_rot @ rot6d_to_matrix(coarse["rot6"]))
         return rot6, coarse["pose6"] + r[:, ROT6D : ROT6D + POSE6D], coarse["tr"] + r[:, -3:]
 
-    def _finish(
-        self,
-        zq: dict[str, Piece],
-        feat: Piece,
-        coarse: dict[str, torch.Tensor],
-        ctx: _Context,
-        shape: torch.Tensor | None,
-    ) -> TokenizerOutput:
-        """Refines, decodes J, and returns the hand in the object frame."""
+    def _final_params(
+        self, zq: dict[str, Piece], feat: Piece, coarse: dict[str, torch.Tensor], ctx: _Context
+    ) -> tuple[torch.Tensor, ...]:
+        """Refines and decodes J: the coarse rotation (N, 6) and translation (N, 3), the final
+        rotation (N, 6), pose (N, 90) and translation (N, 3) in the object frame (m), and J
+        (N, 3) or ``None``."""
         rot6, pose6, tr = self._refine(zq, feat, coarse)
         c_rot6, c_trans = coarse["rot6"], coarse["tr"] * TRANS_SCALE_M + ctx.anchor
         trans = tr * TRANS_SCALE_M + ctx.anchor
@@ -370,11 +369,80 @@ class TokenizerModel(nn.Module):
             motion = ctx.motion(jv.detach())  # the frame the encoder used (see _tokens)
             c_rot6, c_trans = motion.from_rest(c_rot6, c_trans)
             rot6, trans = motion.from_rest(rot6, trans)
+        return c_rot6, c_trans, rot6, pose6, trans, jv
+
+    def _finish(
+        self,
+        zq: dict[str, Piece],
+        feat: Piece,
+        coarse: dict[str, torch.Tensor],
+        ctx: _Context,
+        shape: torch.Tensor | None,
+    ) -> TokenizerOutput:
+        """Refines, decodes J, and returns the hand in the object frame."""
+        c_rot6, c_trans, rot6, pose6, trans, jv = self._final_params(zq, feat, coarse, ctx)
         final = self.hand(rot6, pose6, trans, shape)
         return TokenizerOutput(
             torch.empty(0), c_rot6, c_trans, coarse["pose6"], rot6, pose6, trans, jv,
             final.vertices, final.keypoints,
         )  # fmt: skip
+
+    def _pieces(self, cols: dict[str, torch.Tensor]) -> dict[str, Piece]:
+        """The quantised latents of token columns (token name -> (N,) ids) as codebook tables
+        with ids, grouped by branch (``g``, ``l``, ``r``, ``j``)."""
+        c = self.config
+        groups = {"g": ("g",), "l": ("l",), "r": c.token_names[2 : 2 + c.num_refine]}
+        if c.has_joint:
+            groups["j"] = ("j",)
+        zq: dict[str, Piece] = {}
+        for key, names in groups.items():
+            if names:
+                books = [self.codebook(n) for n in names]
+                zq[key] = [(q.embedding, q.check_indices(cols[n]))
+                           for n, q in zip(names, books, strict=True)]  # fmt: skip
+        return zq
+
+    def _search(
+        self,
+        cols: dict[str, torch.Tensor],
+        token: str,
+        z: torch.Tensor,
+        k: int,
+        feat: Piece,
+        ctx: _Context,
+        target: torch.Tensor,
+        shape: torch.Tensor | None,
+    ) -> torch.Tensor:
+        """Analysis by synthesis: of the ``k`` entries nearest the latent ``z`` (N, d) in the
+        codebook of ``token``, the one whose decoded keypoints are nearest ``target``.
+
+        The other tokens stay as in ``cols``. Frames are tried in chunks of
+        :data:`SEARCH_CHUNK` candidate rows.
+
+        Returns:
+            (N,) the chosen ids of ``token``.
+        """
+        cand = self.codebook(token).nearest_k(z, k)  # (N, k)
+        # D_g and D_l do not read a refinement token: their output is shared by its candidates.
+        fixed = None if token in ("g", "l") else self._coarse(self._pieces(cols), feat)
+        chosen = []
+        step = max(1, SEARCH_CHUNK // k)
+        for s in range(0, len(z), step):
+            rows = torch.arange(s, min(len(z), s + step), device=z.device).repeat_interleave(k)
+            trial = {n: c[rows] for n, c in cols.items()}
+            trial[token] = cand[s : s + step].reshape(-1)
+            zq = self._pieces(trial)
+            f = [(x[rows], None) if i is None else (x, i[rows]) for x, i in feat]
+            cx = ctx.take(rows)
+            if fixed is None:
+                coarse = self._coarse(zq, f)
+            else:
+                coarse = {n: v[rows] for n, v in fixed.items()}
+            *_, rot6, pose6, trans, _ = self._final_params(zq, f, coarse, cx)
+            kp = self.hand.keypoints(rot6, pose6, trans, None if shape is None else shape[rows])
+            err = (kp - target[rows]).norm(dim=-1).mean(-1).view(-1, k)  # (n, k) m
+            chosen.append(cand[s : s + step].gather(1, err.argmin(1, keepdim=True))[:, 0])
+        return torch.cat(chosen)
 
     def _quantized(self, names: tuple[str, ...], dense: torch.Tensor, idx: list) -> Piece:
         """The quantised latent as a :data:`Piece`: dense in training (straight-through
@@ -383,12 +451,14 @@ class TokenizerModel(nn.Module):
             return [(dense, None)]
         return [(self.codebook(n).embedding, i) for n, i in zip(names, idx, strict=True)]
 
-    def _tokens(self, b: FrameBatch, decode: bool = True) -> dict:
+    def _tokens(self, b: FrameBatch, decode: bool = True, search: int = 1) -> dict:
         """Encode and quantise: quantised latents, indices, coarse hand, context, commitments.
 
         Args:
             decode: also run D_g and D_l (the coarse hand); without it (encoding only) they run
                 only if the refinement encoder needs them.
+            search: candidates per searched token (see :meth:`encode`); above 1 only
+                ``indices`` reflects the search (the other outputs are of the nearest entries).
         """
         feat = self._object_piece(b.object_index, b.objects)
         ctx = _Context.of(b.objects, b.object_index, b.joint, self.config.anchor_translation)
@@ -418,6 +488,14 @@ class TokenizerModel(nn.Module):
             names = self.config.token_names[2 : 2 + self.config.num_refine]
             z_r = apply_mlp(self.enc_r, [[(self._refine_input(enc["hand"], coarse), None)], feat])
             quantize("r", z_r, names)
+        if search > 1:
+            shape = self._shape(b)
+            target = self.hand.keypoints(b.rot, b.pose, b.trans, shape)
+            searched = [("g", enc["g"])]
+            if self.config.num_refine:
+                searched.append((self.config.token_names[2], z_r))
+            for name, z in searched:
+                idx[name] = self._search(idx, name, z, search, feat, ctx, target, shape)
         indices = torch.stack([idx[n] for n in self.config.token_names], -1)
         return {"zq": zq, "indices": indices, "coarse": coarse, "ctx": ctx, "feat": feat,
                 "commits": commits}  # fmt: skip
@@ -478,12 +556,28 @@ class TokenizerModel(nn.Module):
         return out, TokenizerLoss(total, terms)
 
     @torch.no_grad()
-    def encode(self, batch: FrameBatch) -> torch.Tensor:
-        """(N, n_tokens) int64 tokens of a batch (no codebook updates)."""
+    def encode(self, batch: FrameBatch, search: int = 1) -> torch.Tensor:
+        """(N, n_tokens) int64 tokens of a batch (no codebook updates).
+
+        Args:
+            batch: N frames.
+            search: 1 quantises each latent to its nearest entry. Above 1 the encoder also
+                decodes: <g> is chosen among its ``search`` nearest entries as the one whose
+                decoded keypoints are nearest the frame's (the other tokens as quantised), then
+                the first refinement token likewise given that <g>. Costs about ``2 * search``
+                keypoint decodes per frame (``Tokenizer.encode`` searches 8 by default).
+
+        Raises:
+            TokenizerInputError: ``search`` is not an integer in [1, codebook_size].
+        """
+        k = self.config.codebook_size
+        if isinstance(search, bool) or not isinstance(search, int) or not 1 <= search <= k:
+            raise TokenizerInputError("search", f"must be an integer in [1, {k}], got {search!r}")
         was = self.training
         self.eval()
         try:
-            return self._tokens(batch.to(self.eye6.device), decode=False)["indices"]
+            b = batch.to(self.eye6.device)
+            return self._tokens(b, decode=False, search=search)["indices"]
         finally:
             self.train(was)
 
@@ -527,16 +621,7 @@ class TokenizerModel(nn.Module):
             if tuple(joint.shape) != tuple(object_index.shape) or joint.dtype.is_floating_point:
                 raise TokenizerInputError("joint", f"expected ({len(object_index)},) integers")
             objects.check_joints(object_index, joint)
-        cols = dict(zip(c.token_names, tokens.unbind(-1), strict=True))
-        groups = {"g": ("g",), "l": ("l",), "r": c.token_names[2 : 2 + c.num_refine]}
-        if c.has_joint:
-            groups["j"] = ("j",)
-        zq: dict[str, Piece] = {}
-        for key, names in groups.items():
-            if names:
-                books = [self.codebook(n) for n in names]
-                zq[key] = [(q.embedding, q.check_indices(cols[n]))
-                           for n, q in zip(names, books, strict=True)]  # fmt: skip
+        zq = self._pieces(dict(zip(c.token_names, tokens.unbind(-1), strict=True)))
         feat = self._object_piece(object_index, objects)
         if shape is not None and not bool(shape.any()):
             shape = None
@@ -565,6 +650,10 @@ class _Context:
 
     def motion(self, joint_vec: torch.Tensor) -> JointMotion:
         return joint_motion(joint_vec, self.axis, self.origin, self.revolute)
+
+    def take(self, rows: torch.Tensor) -> _Context:
+        """The context of the frames ``rows`` (M,) of this batch."""
+        return _Context(self.axis[rows], self.origin[rows], self.revolute[rows], self.anchor[rows])
 
 
 def _with_indices(out: TokenizerOutput, indices: torch.Tensor) -> TokenizerOutput:

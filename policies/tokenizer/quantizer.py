@@ -37,11 +37,17 @@ class Quantized:
     loss: torch.Tensor
 
 
+def _distances(z: torch.Tensor, table: torch.Tensor) -> torch.Tensor:
+    """(N, K) squared Euclidean distances of (N, d) rows to the (K, d) ``table``, less ||z||^2.
+
+    ||z||^2 is the same for every entry of a row, so it changes no ranking within a row.
+    """
+    return torch.addmm((table**2).sum(1)[None], z, table.T, beta=1.0, alpha=-2.0)
+
+
 def _nearest_rows(z: torch.Tensor, table: torch.Tensor) -> torch.Tensor:
     """(N,) index of the row of ``table`` (K, d) nearest (squared Euclidean) each (N, d) row."""
-    # ||z||^2 is the same for every entry of a row, so it does not change the argmin.
-    d = torch.addmm((table**2).sum(1)[None], z, table.T, beta=1.0, alpha=-2.0)
-    return d.argmin(1)
+    return _distances(z, table).argmin(1)
 
 
 class VectorQuantizer(nn.Module):
@@ -85,9 +91,24 @@ class VectorQuantizer(nn.Module):
 
     def nearest(self, z: torch.Tensor) -> torch.Tensor:
         """(N,) index of the nearest entry (squared Euclidean) of each (N, d) latent."""
+        self._check_latent(z)
+        return _nearest_rows(z.detach(), self.embedding.detach())
+
+    def nearest_k(self, z: torch.Tensor, k: int) -> torch.Tensor:
+        """(N, k) indices of the ``k`` entries nearest each (N, d) latent, nearest first.
+
+        Raises:
+            TokenizerInputError: a latent of the wrong shape, or ``k`` outside [1, K].
+        """
+        self._check_latent(z)
+        if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= self.num_codes:
+            raise TokenizerInputError("k", f"must be an integer in [1, {self.num_codes}], got {k}")
+        d = _distances(z.detach(), self.embedding.detach())
+        return d.topk(k, dim=1, largest=False).indices
+
+    def _check_latent(self, z: torch.Tensor) -> None:
         if z.ndim != 2 or z.shape[1] != self.dim:
             raise TokenizerInputError("latent", f"expected (N, {self.dim}), got {tuple(z.shape)}")
-        return _nearest_rows(z.detach(), self.embedding.detach())
 
     def lookup(self, indices: torch.Tensor) -> torch.Tensor:
         """(..., d) entries of (...,) int indices.

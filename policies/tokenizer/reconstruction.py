@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from haoi_envs.data.schema import SequenceRecord
+from policies.tokenizer.config import DEFAULT_SEARCH
 from policies.tokenizer.tokenizer import DecodedFrames, Tokenizer
 
 
@@ -44,13 +45,16 @@ class SequenceReconstruction:
         return s
 
 
-def reconstruct_sequence(tok: Tokenizer, record: SequenceRecord, obj) -> SequenceReconstruction:
+def reconstruct_sequence(
+    tok: Tokenizer, record: SequenceRecord, obj, search: int = DEFAULT_SEARCH
+) -> SequenceReconstruction:
     """Encodes and decodes one recorded sequence and measures the errors.
 
     Args:
         tok: the tokenizer.
         record: the sequence (``HaoiLangDataset.record(i)``).
         obj: its object (``HaoiLangDataset.object(i)``).
+        search: the encoder's candidates per searched token (``Tokenizer.encode``).
     """
     frames = {
         "hand_rot": record.hand_rot,
@@ -60,7 +64,7 @@ def reconstruct_sequence(tok: Tokenizer, record: SequenceRecord, obj) -> Sequenc
         "object_J": record.object_J,
         "object_q": record.object_q,
     }
-    tokens = tok.encode(frames, obj, joint=int(record.joint))
+    tokens = tok.encode(frames, obj, joint=int(record.joint), search=search)
     shape = torch.as_tensor(np.array(record.hand_shape, dtype=np.float32))
     dec = tok.decode(tokens, obj, shape, joint=int(record.joint))
 

@@ -11,7 +11,7 @@ import torch
 
 from haoi_envs.data.schema import JOINT
 from policies.tokenizer.checkpoint import load_checkpoint, load_model_state, save_checkpoint
-from policies.tokenizer.config import TokenizerConfig
+from policies.tokenizer.config import DEFAULT_SEARCH, TokenizerConfig
 from policies.tokenizer.errors import TokenizerInputError
 from policies.tokenizer.frames import ObjectBank, frames_from_sequence
 from policies.tokenizer.model import TokenizerModel
@@ -114,7 +114,13 @@ class Tokenizer:
         """Writes the weights as a checkpoint of ``run_dir``; returns its directory."""
         return save_checkpoint(run_dir, self.config, self.model.state_dict(), step)
 
-    def encode(self, frames: Mapping, obj, joint: int | str | None = None) -> torch.Tensor:
+    def encode(
+        self,
+        frames: Mapping,
+        obj,
+        joint: int | str | None = None,
+        search: int = DEFAULT_SEARCH,
+    ) -> torch.Tensor:
         """Tokens of the frames of one sequence.
 
         Args:
@@ -124,6 +130,10 @@ class Tokenizer:
             obj: the :class:`~haoi_envs.objects.ArticulatedObject` manipulated.
             joint: the moved joint (index or name); by default ``frames["joint"]``, or the
                 object's only joint.
+            search: candidates per searched token (``TokenizerModel.encode``): by default the
+                encoder decodes :data:`~policies.tokenizer.config.DEFAULT_SEARCH` candidates of
+                <g> and of <r> and keeps those nearest the frames; 1 takes the nearest entries
+                (about 8x faster).
 
         Returns:
             (T, n_tokens) int64 tokens, columns ``config.token_names`` (``g, l, r, j`` by
@@ -135,7 +145,7 @@ class Tokenizer:
         if joint is None and JOINT in frames:
             joint = int(np.asarray(frames[JOINT]))
         batch = frames_from_sequence(frames, obj, self.objects, moved_joint(obj, joint))
-        return self.model.encode(batch).cpu()
+        return self.model.encode(batch, search=search).cpu()
 
     def decode(
         self,
