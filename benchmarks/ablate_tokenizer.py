@@ -7,6 +7,8 @@ design choices (the hand in the moved part's rest frame, on by default; a refine
 also sees the coarse hand, off by default). Each row trains from the
 same seed for ``--steps`` steps and is evaluated on the dataset's held-out (val) instances.
 The first row is the default configuration: the baseline every other row is read against.
+Keypoint error is reported with nearest-entry tokens (``mpjpe_mm``, as in training's validation)
+and with the encoder's search (``search_mpjpe_mm``, ``Tokenizer.encode``'s default).
 
 Run: ``python benchmarks/ablate_tokenizer.py --data DIR [--steps 300] [--rows size,variant]``
 """
@@ -19,7 +21,16 @@ import os
 import tempfile
 import time
 
-from policies.tokenizer import TokenizerConfig, TrainConfig, train_tokenizer
+from haoi_envs.data import HaoiLangDataset
+from policies.tokenizer import (
+    FrameTable,
+    Tokenizer,
+    TokenizerConfig,
+    TrainConfig,
+    evaluate,
+    train_tokenizer,
+)
+from policies.tokenizer.config import DEFAULT_SEARCH
 
 GROUPS: dict[str, list[tuple[str, dict]]] = {
     "default": [("<g,l,r,j> 1024x512 (default)", {})],
@@ -37,7 +48,7 @@ GROUPS: dict[str, list[tuple[str, dict]]] = {
         ("<j> on the joint axis (1 value)", {"joint_axis_frame": True}),
     ],
 }
-COLUMNS = ("mpjpe_mm", "vertex_error_mm", "joint_error_deg", "joint_error_mm",
+COLUMNS = ("mpjpe_mm", "search_mpjpe_mm", "vertex_error_mm", "joint_error_deg", "joint_error_mm",
            "penetration_depth_mm")  # fmt: skip
 
 
@@ -53,18 +64,24 @@ def main() -> None:
     groups = ["default"] + [g for g in args.rows.split(",") if g and g != "default"]
     base = TokenizerConfig(num_points=args.num_points)
     out = args.out or tempfile.mkdtemp(prefix="haoi-ablation-")
+    val = FrameTable(HaoiLangDataset(args.data, "val"), args.num_points,
+                     max_frames=TrainConfig(data=args.data, out=out).val_frames)  # fmt: skip
     rows = []
     for g in groups:
         for name, change in GROUPS[g]:
             cfg = dataclasses.replace(base, **change)
             t = time.perf_counter()
+            run = os.path.join(out, name.replace(" ", "_"))
             res = train_tokenizer(
-                TrainConfig(data=args.data, out=os.path.join(out, name.replace(" ", "_")),
+                TrainConfig(data=args.data, out=run,
                             steps=args.steps, batch_size=args.batch_size, val_every=args.steps,
                             progress=False, resume=False),
                 cfg,
             )  # fmt: skip
-            m = res.metrics
+            m = dict(res.metrics)
+            searched = evaluate(Tokenizer.load(run).model, val, volume_frames=0,
+                                search=DEFAULT_SEARCH)  # fmt: skip
+            m["search_mpjpe_mm"] = searched["mpjpe_mm"]
             cuc = [v for k, v in m.items() if k.startswith("cuc_")]
             rows.append((name, m, min(cuc) if cuc else float("nan"), time.perf_counter() - t))
             print(f"done: {name} ({rows[-1][3]:.0f} s)", flush=True)
