@@ -19,6 +19,12 @@ quantisation error of <j> does not move the hand, and a hand holding a moving pa
 ``TokenizerConfig.articulated_frame=False`` drops M (the object frame throughout) and
 ``residual_encoder=True`` adds the coarse hand to E_r's input (the ablation rows).
 
+Encoding may also search (``encode(batch, search=k)``, analysis by synthesis): the nearest
+entry of a latent is not always the entry whose decoded hand is nearest, so the encoder decodes
+the k entries nearest z_g and keeps the one whose keypoints are nearest the frame's, then does
+the same for the first refinement token given that <g>. Since the nearest entry is among the
+candidates, no frame is reconstructed worse than with the nearest entries.
+
 Rotations are decoded in the 6D form (the hand's P is 15 x 6 = 90 numbers, as in the paper);
 ``dR`` starts at the identity and ``dP``, ``dT`` at zero (the refinement head is zero-initialised).
 """
