@@ -30,9 +30,10 @@ CONFIG_FILE = "tokenizer_config.json"
 DEFAULT_SEARCH = 8
 """Candidates per searched token of ``Tokenizer.encode`` (``TokenizerModel.encode`` searches
 nothing by default): the encoder decodes the 8 <g> entries nearest its latent and keeps the one
-whose hand is nearest the frame's, then the same for <r>. On the 280-instance build a model
-trained 14,000 steps reconstructs 4,096 held-out frames at 9.02 mm with the nearest entries and
-at 6.21 mm with this search, which encodes about 8x slower."""
+whose hand is nearest the frame's, then the same for <r>. On the 96,800 held-out frames of the
+280-instance build, a model trained 14,000 steps reconstructs at 8.94 mm with the nearest entries
+and at 6.20 mm with this search; encoding (paper configuration, 2 CPU cores) runs at 3,600
+frames/s against 21,500."""
 
 
 @dataclass(frozen=True)
