@@ -32,7 +32,7 @@ Rotations are decoded in the 6D form (the hand's P is 15 x 6 = 90 numbers, as in
 from __future__ import annotations
 
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import torch
@@ -360,16 +360,24 @@ class TokenizerModel(nn.Module):
         return rot6, coarse["pose6"] + r[:, ROT6D : ROT6D + POSE6D], coarse["tr"] + r[:, -3:]
 
     def _final_params(
-        self, zq: dict[str, Piece], feat: Piece, coarse: dict[str, torch.Tensor], ctx: _Context
+        self,
+        zq: dict[str, Piece],
+        feat: Piece,
+        coarse: dict[str, torch.Tensor],
+        ctx: _Context,
+        jv: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, ...]:
         """Refines and decodes J: the coarse rotation (N, 6) and translation (N, 3), the final
         rotation (N, 6), pose (N, 90) and translation (N, 3) in the object frame (m), and J
-        (N, 3) or ``None``."""
+        (N, 3) or ``None``.
+
+        Args:
+            jv: (N, 3) J already decoded from ``zq["j"]`` (``None``: decode it here).
+        """
         rot6, pose6, tr = self._refine(zq, feat, coarse)
         c_rot6, c_trans = coarse["rot6"], coarse["tr"] * TRANS_SCALE_M + ctx.anchor
         trans = tr * TRANS_SCALE_M + ctx.anchor
-        jv = None
-        if self.config.has_joint:
+        if jv is None and self.config.has_joint:
             jv = self._decode_joint(zq["j"], ctx)
         if self.articulated:
             motion = ctx.motion(jv.detach())  # the frame the encoder used (see _tokens)
@@ -429,8 +437,11 @@ class TokenizerModel(nn.Module):
             (N,) the chosen ids of ``token``.
         """
         cand = self.codebook(token).nearest_k(z, k)  # (N, k)
-        # D_g and D_l do not read a refinement token: their output is shared by its candidates.
-        fixed = None if token in ("g", "l") else self._coarse(self._pieces(cols), feat)
+        zq_frames = self._pieces(cols)
+        # D_j reads only <j>, D_g and D_l no refinement token: what they decode per frame is
+        # shared by the frame's candidates.
+        jv = self._decode_joint(zq_frames["j"], ctx) if self.config.has_joint else None
+        fixed = None if token in ("g", "l") else self._coarse(zq_frames, feat)
         chosen = []
         step = max(1, SEARCH_CHUNK // k)
         for s in range(0, len(z), step):
@@ -444,7 +455,8 @@ class TokenizerModel(nn.Module):
                 coarse = self._coarse(zq, f)
             else:
                 coarse = {n: v[rows] for n, v in fixed.items()}
-            *_, rot6, pose6, trans, _ = self._final_params(zq, f, coarse, cx)
+            jv_rows = None if jv is None else jv[rows]
+            *_, rot6, pose6, trans, _ = self._final_params(zq, f, coarse, cx, jv_rows)
             kp = self.hand.keypoints(rot6, pose6, trans, None if shape is None else shape[rows])
             err = (kp - target[rows]).norm(dim=-1).mean(-1).view(-1, k)  # (n, k) m
             chosen.append(cand[s : s + step].gather(1, err.argmin(1, keepdim=True))[:, 0])
@@ -659,7 +671,7 @@ class _Context:
 
     def take(self, rows: torch.Tensor) -> _Context:
         """The context of the frames ``rows`` (M,) of this batch."""
-        return _Context(self.axis[rows], self.origin[rows], self.revolute[rows], self.anchor[rows])
+        return _Context(*(getattr(self, f.name)[rows] for f in fields(self)))
 
 
 def _with_indices(out: TokenizerOutput, indices: torch.Tensor) -> TokenizerOutput:
