@@ -32,8 +32,8 @@ DEFAULT_SEARCH = 8
 nothing by default): the encoder decodes the 8 <g> entries nearest its latent and keeps the one
 whose hand is nearest the frame's, then the same for <r>. On the 96,800 held-out frames of the
 280-instance build, a model trained 14,000 steps reconstructs at 8.94 mm with the nearest entries
-and at 6.20 mm with this search; encoding (paper configuration, 2 CPU cores) runs at 3,600
-frames/s against 21,500."""
+and at 6.20 mm with this search; encoding (paper configuration, 2 CPU cores, 8,192 frames)
+runs at 2,300-3,600 frames/s (timings vary between runs) against about 22,000."""
 
 
 @dataclass(frozen=True)

@@ -133,7 +133,7 @@ class Tokenizer:
             search: candidates per searched token (``TokenizerModel.encode``): by default the
                 encoder decodes :data:`~policies.tokenizer.config.DEFAULT_SEARCH` candidates of
                 <g> and of <r> and keeps those nearest the frames; 1 takes the nearest entries
-                (about 6x faster).
+                (6-10x faster).
 
         Returns:
             (T, n_tokens) int64 tokens, columns ``config.token_names`` (``g, l, r, j`` by
