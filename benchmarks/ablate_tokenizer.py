@@ -46,6 +46,7 @@ GROUPS: dict[str, list[tuple[str, dict]]] = {
         ("refinement enc. sees coarse", {"residual_encoder": True}),
         ("translation from object origin", {"anchor_translation": False}),
         ("<j> on the joint axis (1 value)", {"joint_axis_frame": True}),
+        ("encoders without keypoints", {"keypoint_input": False}),
     ],
 }
 COLUMNS = ("mpjpe_mm", "search_mpjpe_mm", "vertex_error_mm", "joint_error_deg", "joint_error_mm",

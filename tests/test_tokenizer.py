@@ -98,6 +98,29 @@ def test_variants_have_their_tokens_and_loss_terms(table, variant, names):
     assert torch.isfinite(loss.total)
 
 
+def test_keypoint_input_feeds_the_encoders_the_hand_models_keypoints(table):
+    torch.manual_seed(1)
+    n = 6
+    rot, pose, tr = torch.randn(n, 3), 0.3 * torch.randn(n, 15, 3), torch.randn(n, 3)
+    rot6 = matrix_to_rot6d(axis_angle_to_matrix(rot))
+    pose6 = matrix_to_rot6d(axis_angle_to_matrix(pose)).reshape(n, 90)
+    plain, kp = _model(keypoint_input=False), _model(keypoint_input=True)
+    feats = kp._keypoint_features(rot6, pose6, tr)  # (N, 63), units of TRANS_SCALE_M
+    ref = kp.hand.keypoints(rot, pose.reshape(n, 45), tr * TRANS_SCALE_M) / TRANS_SCALE_M
+    assert torch.allclose(feats, ref.reshape(n, 63), atol=1e-5)
+    for name in ("enc_g", "enc_l", "enc_r"):  # 63 more inputs for each hand encoder
+        width = getattr(plain, name)[0].in_features
+        assert getattr(kp, name)[0].in_features == width + 63, name
+    b = table.batch(torch.arange(12))
+    out, loss = kp(b)
+    assert torch.isfinite(loss.total) and out.keypoints.shape == (12, 21, 3)
+    kp.eval()
+    tokens = kp.encode(b)
+    again = kp.decode(tokens, b.object_index, b.objects, b.shape, b.joint)
+    assert torch.equal(kp(b)[0].indices, tokens)
+    assert torch.allclose(again.keypoints, kp(b)[0].keypoints, atol=1e-5)
+
+
 # ---------------------------------------------------------------- quantizer
 def test_quantizer_picks_the_nearest_entry_with_straight_through_gradient():
     torch.manual_seed(0)
@@ -479,9 +502,14 @@ def test_encode_decode_round_trip(data_root):
     assert torch.allclose(kp, out.keypoints, atol=1e-4)
 
 
-@pytest.mark.parametrize("variant", ["glrj", "gl", "glr2j"])
-def test_encoder_search_never_decodes_worse_than_the_nearest_entries(table, variant, monkeypatch):
-    model = _model(variant=variant).eval()
+@pytest.mark.parametrize(
+    ("variant", "residual"), [("glrj", False), ("gl", False), ("glr2j", False), ("glrj", True),
+                              ("glr2j", True)],
+)  # fmt: skip
+def test_encoder_search_never_decodes_worse_than_the_nearest_entries(
+    table, variant, residual, monkeypatch
+):
+    model = _model(variant=variant, residual_encoder=residual).eval()
     b = table.batch(torch.arange(min(len(table), 48)))
     shape = None if not bool(b.shape.any()) else b.shape
     gt = model.hand.keypoints(b.rot, b.pose, b.trans, shape)
@@ -497,7 +525,9 @@ def test_encoder_search_never_decodes_worse_than_the_nearest_entries(table, vari
     assert bool((error(searched) <= error(near) + 1e-6).all())
     assert float(error(searched).mean()) < float(error(near).mean())
     names = model.config.token_names
-    moved = {"g", names[2]} if model.config.num_refine else {"g"}
+    # With the residual encoder every refinement token follows <g>'s coarse hand.
+    moved = {"g", *names[2 : 2 + model.config.num_refine]} if residual else {"g", *names[2:3]}
+    moved &= set(names) - {"j"}
     for i, name in enumerate(names):
         if name not in moved:
             assert torch.equal(searched[:, i], near[:, i]), name

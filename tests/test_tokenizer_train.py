@@ -7,6 +7,7 @@ import itertools
 import json
 import os
 import shutil
+from pathlib import Path
 
 import pytest
 import torch
@@ -19,6 +20,7 @@ from policies.tokenizer import (
     CheckpointError,
     FrameTable,
     Tokenizer,
+    TokenizerConfig,
     TokenizerModel,
     TrainConfig,
     evaluate,
@@ -168,6 +170,20 @@ def test_save_load_round_trip(data_root, tmp_path):
     assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
     assert torch.equal(back.encode(ds[1], ds.object(1)), tok.encode(ds[1], ds.object(1)))
     assert Tokenizer.load(path).config == tok.config  # a checkpoint directory works too
+
+
+def test_a_checkpoint_older_than_keypoint_input_loads_with_it_off(tmp_path):
+    # Written before the field existed: a model without keypoint inputs, config without the key.
+    tok = Tokenizer.from_config(tiny_config(keypoint_input=False))
+    ck = tok.save(tmp_path / "run")
+    cfg = json.loads((Path(ck) / "tokenizer_config.json").read_text())
+    del cfg["keypoint_input"]
+    (Path(ck) / "tokenizer_config.json").write_text(json.dumps(cfg))
+    loaded = Tokenizer.load(tmp_path / "run")
+    assert loaded.config.keypoint_input is False and TokenizerConfig().keypoint_input is True
+    for a, b in zip(loaded.model.state_dict().values(), tok.model.state_dict().values(),
+                    strict=True):  # fmt: skip
+        assert torch.equal(a, b)
 
 
 def test_damaged_and_foreign_checkpoints_are_refused(tmp_path):

@@ -20,7 +20,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from policies.tokenizer.config import CONFIG_FILE, TokenizerConfig
+from policies.tokenizer.config import CONFIG_FILE, LEGACY_DEFAULTS, TokenizerConfig
 from policies.tokenizer.errors import CheckpointError, TokenizerInputError
 
 FORMAT = "haoi-tokenizer"
@@ -184,8 +184,10 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
             text = f.read()
         config = TokenizerConfig.from_json(text)
         # A checkpoint's config names every field (to_json writes them all): one that lacks
-        # some was written by older code whose defaults differ (e.g. before the rest frame).
-        missing = sorted({fl.name for fl in fields(TokenizerConfig)} - set(json.loads(text)))
+        # some was written by older code whose defaults differ (e.g. before the rest frame),
+        # unless the field's older value is known (LEGACY_DEFAULTS, filled in by from_dict).
+        names = {fl.name for fl in fields(TokenizerConfig)} - set(LEGACY_DEFAULTS)
+        missing = sorted(names - set(json.loads(text)))
         if missing:
             raise CheckpointError(
                 ck, f"{CONFIG_FILE} lacks {missing}: written by an older haoi whose model "

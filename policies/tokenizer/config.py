@@ -27,6 +27,9 @@ PAPER_CODEBOOK_SIZES: tuple[int, ...] = (512, 1024, 2048)
 PAPER_CODEBOOK_DIMS: tuple[int, ...] = (256, 512, 1024)
 """Codebook dimensions of the paper's ablation (512 is the default)."""
 CONFIG_FILE = "tokenizer_config.json"
+LEGACY_DEFAULTS: dict[str, object] = {"keypoint_input": False}
+"""Values of fields a saved configuration may lack because it predates them: what the model it
+describes was built with (a field missing from a file means the older behaviour)."""
 DEFAULT_SEARCH = 8
 """Candidates per searched token of ``Tokenizer.encode`` (``TokenizerModel.encode`` searches
 nothing by default): the encoder decodes the 8 <g> entries nearest its latent and keeps the one
@@ -78,6 +81,14 @@ class TokenizerConfig:
             <g, l, j> (detached), so its tokens could encode what the coarse tokens missed. Off
             by default: in a 3,000-step run on the 280-instance build its codebook collapsed to
             7 entries (the encoder's output went constant) and the refinement stopped helping.
+        keypoint_input: the hand encoders also read the hand's 21 keypoints (63 values, in
+            units of 10 cm, from the hand model with the mean shape): E_g those of the rigid
+            hand M(R, 0, T), E_l those of the posed hand in its own frame, E_r those of
+            M(R, P, T), all in the tokenised frame. Nearest latents are then nearer in keypoint
+            space, which is what decoding is judged by. In 1000-step runs on the 280-instance
+            build, held-out keypoint error 10.43 mm against 12.84 (7.64 against 10.42 with the
+            encoder's search of 8) and <r> coverage 0.69 against 0.32. Configurations saved
+            before this field existed load with it off (see :data:`LEGACY_DEFAULTS`).
         latent_norm: end every encoder with a LayerNorm without affine parameters, so the
             latents keep a fixed scale and cannot drift away from the codebook (without it the
             codebooks collapse to a handful of entries in short runs).
@@ -110,6 +121,7 @@ class TokenizerConfig:
     joint_axis_frame: bool = False
     anchor_translation: bool = True
     residual_encoder: bool = False
+    keypoint_input: bool = True
     latent_norm: bool = True
     beta: float = 0.25
     hidden_dim: int = 512
@@ -189,7 +201,7 @@ class TokenizerConfig:
         extra = sorted(set(d) - known)
         if extra:
             raise TokenizerInputError("config", f"unknown keys {extra}; valid: {sorted(known)}")
-        return cls(**d)
+        return cls(**{**LEGACY_DEFAULTS, **d})
 
     @classmethod
     def from_json(cls, text: str) -> TokenizerConfig:

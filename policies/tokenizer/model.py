@@ -4,10 +4,13 @@ Encoding (per frame, conditioned on the object's feature ``o`` from its canonica
 
     z_j = E_j(J) -> j,  J^ = D_j(j)
     (R', T') = M(J^)^-1 (R, T)            the hand in the moved part's rest frame
-    z_g = E_g(R', T', o) -> g,  z_l = E_l(P, o) -> l
-    z_r = E_r(R', P, T', o) -> r          (+ sg[D_g(g, j, o), D_l(g, l, j, o)] if residual_encoder)
+    z_g = E_g(R', T', K(R', 0, T'), o) -> g,  z_l = E_l(P, K(I, P, 0), o) -> l
+    z_r = E_r(R', P, T', K(R', P, T'), o) -> r   (+ sg[D_g(g, j, o), D_l(g, l, j, o)] if
+                                                    residual_encoder)
 
-each quantised by its codebook (z_r by ``num_refine`` residual stages). ``M(J)`` is the rigid
+each quantised by its codebook (z_r by ``num_refine`` residual stages). ``K`` is the 21
+keypoints of the mean-shape hand (``keypoint_input``, on by default): the encoders see the
+geometry that decoding is judged by, so latents near each other are hands near each other. ``M(J)`` is the rigid
 motion of the moved part at J (rotation about the joint axis, or a slide along it). Taking it
 with the *decoded* J^ makes decoding reapply exactly the motion the encoder undid, so the
 quantisation error of <j> does not move the hand, and a hand holding a moving part keeps one
@@ -65,6 +68,7 @@ SEARCH_CHUNK = 16384
 ROT6D = 6
 POSE6D = 90
 NUM_POSE_AA = 45
+NUM_KEYPOINT_VALUES = 63
 
 
 @dataclass(frozen=True)
@@ -149,6 +153,15 @@ def apply_mlp(net: nn.Sequential, pieces: list[Piece]) -> torch.Tensor:
     return net[1:](out)
 
 
+def _placed(local: torch.Tensor, rot6: torch.Tensor, tr: torch.Tensor) -> torch.Tensor:
+    """(N, 63) keypoints (N, 21, 3) of a hand's own frame, m, rotated by the 6D rotation (N, 6)
+    about the wrist (keypoint 0) and moved by tr (N, 3) x TRANS_SCALE_M, then / TRANS_SCALE_M:
+    the global rotation and translation of the hand model without another forward pass."""
+    root = local[:, :1]
+    kp = (local - root) @ rot6d_to_matrix(rot6).transpose(-1, -2) + root
+    return (kp / TRANS_SCALE_M + tr[:, None]).reshape(len(tr), -1)
+
+
 def _aa_to_6d(aa: torch.Tensor) -> torch.Tensor:
     return matrix_to_rot6d(axis_angle_to_matrix(aa))
 
@@ -212,14 +225,15 @@ class TokenizerModel(nn.Module):
         self.hand = ManoLikeHand()
         self.point_encoder = PointEncoder(F)
         ln = c.latent_norm
-        self.enc_g = mlp(ROT6D + 3 + F, h, d, L, out_norm=ln)
-        self.enc_l = mlp(POSE6D + F, h, d, L, out_norm=ln)
+        kp = NUM_KEYPOINT_VALUES if c.keypoint_input else 0
+        self.enc_g = mlp(ROT6D + 3 + kp + F, h, d, L, out_norm=ln)
+        self.enc_l = mlp(POSE6D + kp + F, h, d, L, out_norm=ln)
         j_dim = d if c.has_joint else 0
         self.dec_g = mlp(d + j_dim + F, h, ROT6D + 3, L)
         self.dec_l = mlp(2 * d + j_dim + F, h, POSE6D, L)
         if c.num_refine:
             hand_dim = ROT6D + POSE6D + 3
-            r_in = 2 * hand_dim if c.residual_encoder else hand_dim
+            r_in = (2 * hand_dim if c.residual_encoder else hand_dim) + kp
             self.enc_r = mlp(r_in + F, h, d, L, out_norm=ln)
             self.dec_r = mlp(3 * d + j_dim + F, h, hand_dim, L, zero_last=True)
         if c.has_joint:
@@ -309,11 +323,32 @@ class TokenizerModel(nn.Module):
         if motion is not None:
             rot6, trans = motion.to_rest(rot6, trans)
         tr = (trans - anchor) / TRANS_SCALE_M
+        g_in, l_in = [rot6, tr], [pose6]
+        if self.config.keypoint_input:
+            n = len(tr)
+            local = self._local_keypoints(pose6)
+            rest = self._local_keypoints(self.eye_pose6[None]).expand(n, -1, -1)
+            g_in.append(_placed(rest, rot6, tr))  # the rigid hand M(R, 0, T)
+            l_in.append(local.reshape(n, NUM_KEYPOINT_VALUES) / TRANS_SCALE_M)
         return {
-            "g": apply_mlp(self.enc_g, [[(torch.cat([rot6, tr], -1), None)], feat]),
-            "l": apply_mlp(self.enc_l, [[(pose6, None)], feat]),
+            "g": apply_mlp(self.enc_g, [[(torch.cat(g_in, -1), None)], feat]),
+            "l": apply_mlp(self.enc_l, [[(torch.cat(l_in, -1), None)], feat]),
             "hand": torch.cat([rot6, pose6, tr], -1),
         }
+
+    def _local_keypoints(self, pose6: torch.Tensor) -> torch.Tensor:
+        """(N, 21, 3) keypoints of the mean-shape hand of pose (N, 90) in its own frame, m."""
+        n = len(pose6)
+        eye = self.eye6.expand(n, -1)
+        return self.hand.keypoints(eye, pose6, torch.zeros(n, 3, device=pose6.device))
+
+    def _keypoint_features(
+        self, rot6: torch.Tensor, pose6: torch.Tensor, tr: torch.Tensor
+    ) -> torch.Tensor:
+        """(N, 63) keypoints of the mean-shape hand M(R, P, T) (6D rotation (N, 6), 6D pose
+        (N, 90), translation / TRANS_SCALE_M (N, 3)), divided by TRANS_SCALE_M: what the
+        encoders read with ``keypoint_input``."""
+        return _placed(self._local_keypoints(pose6), rot6, tr)
 
     def _quantize(
         self, z: torch.Tensor, names: tuple[str, ...], losses: dict[str, torch.Tensor]
@@ -342,10 +377,14 @@ class TokenizerModel(nn.Module):
         return {"rot6": g[:, :ROT6D] + self.eye6, "tr": g[:, ROT6D:], "pose6": p_loc}
 
     def _refine_input(self, hand: torch.Tensor, coarse: dict[str, torch.Tensor]) -> torch.Tensor:
-        if not self.config.residual_encoder:
-            return hand
-        c = torch.cat([coarse["rot6"], coarse["pose6"], coarse["tr"]], -1).detach()
-        return torch.cat([hand, c], -1)
+        """E_r's input: the hand (N, 99), then with ``residual_encoder`` the coarse hand (N, 99,
+        detached), then with ``keypoint_input`` the hand's keypoints (N, 63)."""
+        parts = [hand]
+        if self.config.residual_encoder:
+            parts.append(torch.cat([coarse["rot6"], coarse["pose6"], coarse["tr"]], -1).detach())
+        if self.config.keypoint_input:
+            parts.append(self._keypoint_features(hand[:, :ROT6D], hand[:, ROT6D:-3], hand[:, -3:]))
+        return torch.cat(parts, -1)
 
     def _refine(
         self, zq: dict[str, Piece], feat: Piece, coarse: dict[str, torch.Tensor]
@@ -426,12 +465,15 @@ class TokenizerModel(nn.Module):
         ctx: _Context,
         target: torch.Tensor,
         shape: torch.Tensor | None,
+        hand: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Analysis by synthesis: of the ``k`` entries nearest the latent ``z`` (N, d) in the
         codebook of ``token``, the one whose decoded keypoints are nearest ``target``.
 
-        The other tokens stay as in ``cols``. Frames are tried in chunks of
-        :data:`SEARCH_CHUNK` candidate rows.
+        The other tokens stay as in ``cols``, except that with ``residual_encoder`` each <g>
+        candidate gets the refinement tokens E_r gives for its own coarse hand (from ``hand``,
+        the (N, 99) tokenised hand). Frames are tried in chunks of :data:`SEARCH_CHUNK`
+        candidate rows.
 
         Returns:
             (N,) the chosen ids of ``token``.
@@ -453,6 +495,9 @@ class TokenizerModel(nn.Module):
             cx = ctx.take(rows)
             if fixed is None:
                 coarse = self._coarse(zq, f)
+                if token == "g" and self.config.residual_encoder and self.config.num_refine:
+                    trial.update(self._refine_tokens(hand[rows], coarse, f)[1])
+                    zq = self._pieces(trial)
             else:
                 coarse = {n: v[rows] for n, v in fixed.items()}
             jv_rows = None if jv is None else jv[rows]
@@ -461,6 +506,16 @@ class TokenizerModel(nn.Module):
             err = (kp - target[rows]).norm(dim=-1).mean(-1).view(-1, k)  # (n, k) m
             chosen.append(cand[s : s + step].gather(1, err.argmin(1, keepdim=True))[:, 0])
         return torch.cat(chosen)
+
+    def _refine_tokens(
+        self, hand: torch.Tensor, coarse: dict[str, torch.Tensor], feat: Piece
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """E_r's latent (N, d) of the hand (N, 99) given its coarse hand (what E_r reads with
+        ``residual_encoder``), and its nearest refinement tokens (token name -> (N,) ids)."""
+        names = self.config.token_names[2 : 2 + self.config.num_refine]
+        z_r = apply_mlp(self.enc_r, [[(self._refine_input(hand, coarse), None)], feat])
+        _, ids = self._quantize(z_r, names, {})
+        return z_r, dict(zip(names, ids, strict=True))
 
     def _quantized(self, names: tuple[str, ...], dense: torch.Tensor, idx: list) -> Piece:
         """The quantised latent as a :data:`Piece`: dense in training (straight-through
@@ -509,11 +564,15 @@ class TokenizerModel(nn.Module):
         if search > 1:
             shape = self._shape(b)
             target = self.hand.keypoints(b.rot, b.pose, b.trans, shape)
-            searched = [("g", enc["g"])]
+            hand = enc["hand"]
+            idx["g"] = self._search(idx, "g", enc["g"], search, feat, ctx, target, shape, hand)
             if self.config.num_refine:
-                searched.append((self.config.token_names[2], z_r))
-            for name, z in searched:
-                idx[name] = self._search(idx, name, z, search, feat, ctx, target, shape)
+                r1 = self.config.token_names[2]
+                if self.config.residual_encoder:  # E_r again, for the chosen <g>'s coarse hand
+                    coarse = self._coarse(self._pieces(idx), feat)
+                    z_r, ids = self._refine_tokens(hand, coarse, feat)
+                    idx.update(ids)
+                idx[r1] = self._search(idx, r1, z_r, search, feat, ctx, target, shape)
         indices = torch.stack([idx[n] for n in self.config.token_names], -1)
         return {"zq": zq, "indices": indices, "coarse": coarse, "ctx": ctx, "feat": feat,
                 "commits": commits}  # fmt: skip
