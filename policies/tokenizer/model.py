@@ -10,11 +10,11 @@ Encoding (per frame, conditioned on the object's feature ``o`` from its canonica
 
 each quantised by its codebook (z_r by ``num_refine`` residual stages). ``K`` is the 21
 keypoints of the mean-shape hand (``keypoint_input``, on by default): the encoders see the
-geometry that decoding is judged by, so latents near each other are hands near each other. ``M(J)`` is the rigid
-motion of the moved part at J (rotation about the joint axis, or a slide along it). Taking it
-with the *decoded* J^ makes decoding reapply exactly the motion the encoder undid, so the
-quantisation error of <j> does not move the hand, and a hand holding a moving part keeps one
-<g> while <j> follows the joint. Decoding follows the paper's factorisation:
+geometry that decoding is judged by, so latents near each other are hands near each other.
+``M(J)`` is the rigid motion of the moved part at J (rotation about the joint axis, or a slide
+along it). Taking it with the *decoded* J^ makes decoding reapply exactly the motion the
+encoder undid, so the quantisation error of <j> does not move the hand, and a hand holding a
+moving part keeps one <g> while <j> follows the joint. Decoding follows the paper's factorisation:
 
     (R', T') = D_g(g, j, o);  P = D_l(g, l, j, o);  (dR, dP, dT) = D_r(g, l, r, j, o);  J = D_j(j)
     final = M(J) (dR . R', P + dP, T' + dT)
@@ -324,16 +324,19 @@ class TokenizerModel(nn.Module):
             rot6, trans = motion.to_rest(rot6, trans)
         tr = (trans - anchor) / TRANS_SCALE_M
         g_in, l_in = [rot6, tr], [pose6]
+        kp = None
         if self.config.keypoint_input:
             n = len(tr)
             local = self._local_keypoints(pose6)
             rest = self._local_keypoints(self.eye_pose6[None]).expand(n, -1, -1)
             g_in.append(_placed(rest, rot6, tr))  # the rigid hand M(R, 0, T)
             l_in.append(local.reshape(n, NUM_KEYPOINT_VALUES) / TRANS_SCALE_M)
+            kp = _placed(local, rot6, tr)  # M(R, P, T), for E_r
         return {
             "g": apply_mlp(self.enc_g, [[(torch.cat(g_in, -1), None)], feat]),
             "l": apply_mlp(self.enc_l, [[(torch.cat(l_in, -1), None)], feat]),
             "hand": torch.cat([rot6, pose6, tr], -1),
+            "kp": kp,
         }
 
     def _local_keypoints(self, pose6: torch.Tensor) -> torch.Tensor:
@@ -376,14 +379,22 @@ class TokenizerModel(nn.Module):
         p_loc = apply_mlp(self.dec_l, [zq["g"], zq["l"], *jz, feat]) + self.eye_pose6
         return {"rot6": g[:, :ROT6D] + self.eye6, "tr": g[:, ROT6D:], "pose6": p_loc}
 
-    def _refine_input(self, hand: torch.Tensor, coarse: dict[str, torch.Tensor]) -> torch.Tensor:
+    def _refine_input(
+        self,
+        hand: torch.Tensor,
+        coarse: dict[str, torch.Tensor],
+        kp: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """E_r's input: the hand (N, 99), then with ``residual_encoder`` the coarse hand (N, 99,
-        detached), then with ``keypoint_input`` the hand's keypoints (N, 63)."""
+        detached), then with ``keypoint_input`` the hand's keypoints (N, 63; ``kp`` if given,
+        else computed from ``hand``)."""
         parts = [hand]
         if self.config.residual_encoder:
             parts.append(torch.cat([coarse["rot6"], coarse["pose6"], coarse["tr"]], -1).detach())
         if self.config.keypoint_input:
-            parts.append(self._keypoint_features(hand[:, :ROT6D], hand[:, ROT6D:-3], hand[:, -3:]))
+            if kp is None:
+                kp = self._keypoint_features(hand[:, :ROT6D], hand[:, ROT6D:-3], hand[:, -3:])
+            parts.append(kp)
         return torch.cat(parts, -1)
 
     def _refine(
@@ -559,7 +570,8 @@ class TokenizerModel(nn.Module):
         coarse = self._coarse(zq, feat) if need else {}
         if self.config.num_refine:
             names = self.config.token_names[2 : 2 + self.config.num_refine]
-            z_r = apply_mlp(self.enc_r, [[(self._refine_input(enc["hand"], coarse), None)], feat])
+            r_in = self._refine_input(enc["hand"], coarse, enc["kp"])
+            z_r = apply_mlp(self.enc_r, [[(r_in, None)], feat])
             quantize("r", z_r, names)
         if search > 1:
             shape = self._shape(b)
