@@ -34,9 +34,11 @@ DEFAULT_SEARCH = 8
 """Candidates per searched token of ``Tokenizer.encode`` (``TokenizerModel.encode`` searches
 nothing by default): the encoder decodes the 8 <g> entries nearest its latent and keeps the one
 whose hand is nearest the frame's, then the same for <r>. On the 96,800 held-out frames of the
-280-instance build, a model trained 14,000 steps reconstructs at 8.94 mm with the nearest entries
-and at 6.20 mm with this search; encoding (paper configuration, 2 CPU cores, 8,192 frames)
-runs at 2,300-3,600 frames/s (timings vary between runs) against about 22,000."""
+280-instance build, the default model trained 14,000 steps reconstructs at 6.94 mm with the
+nearest entries and at 4.80 mm with this search. Encoding (paper configuration, 2 CPU cores,
+8,192 frames) runs at about 3,000 frames/s with it against about 17,000-20,000 without; on
+8,192 held-out frames a search of 2, 3 or 4 gives 5.68, 5.25 or 5.06 mm at 6,900, 6,000 or
+4,500 frames/s."""
 
 
 @dataclass(frozen=True)
@@ -87,8 +89,10 @@ class TokenizerConfig:
             M(R, P, T), all in the tokenised frame. Nearest latents are then nearer in keypoint
             space, which is what decoding is judged by. In 1000-step runs on the 280-instance
             build, held-out keypoint error 10.43 mm against 12.84 (7.64 against 10.42 with the
-            encoder's search of 8) and <r> coverage 0.69 against 0.32. Configurations saved
-            before this field existed load with it off (see :data:`LEGACY_DEFAULTS`).
+            encoder's search of 8) and <r> coverage 0.69 against 0.32; trained 14,000 steps,
+            6.94 mm against 8.94 (4.80 against 6.20 with the search) on all 96,800 held-out
+            frames. Configurations saved before this field existed load with it off (see
+            :data:`LEGACY_DEFAULTS`).
         latent_norm: end every encoder with a LayerNorm without affine parameters, so the
             latents keep a fixed scale and cannot drift away from the codebook (without it the
             codebooks collapse to a handful of entries in short runs).
