@@ -154,9 +154,10 @@ def apply_mlp(net: nn.Sequential, pieces: list[Piece]) -> torch.Tensor:
 
 
 def _placed(local: torch.Tensor, rot6: torch.Tensor, tr: torch.Tensor) -> torch.Tensor:
-    """(N, 63) keypoints (N, 21, 3) of a hand's own frame, m, rotated by the 6D rotation (N, 6)
-    about the wrist (keypoint 0) and moved by tr (N, 3) x TRANS_SCALE_M, then / TRANS_SCALE_M:
-    the global rotation and translation of the hand model without another forward pass."""
+    """Hands' keypoints ``local`` (N, 21, 3), m, in their own frames, rotated about the wrist
+    (keypoint 0) by the 6D rotations (N, 6) and moved by ``tr`` (N, 3, units of TRANS_SCALE_M):
+    (N, 63) in units of TRANS_SCALE_M. The hand model's global rotation and translation, without
+    another pass through its kinematic chain."""
     root = local[:, :1]
     kp = (local - root) @ rot6d_to_matrix(rot6).transpose(-1, -2) + root
     return (kp / TRANS_SCALE_M + tr[:, None]).reshape(len(tr), -1)
