@@ -39,7 +39,13 @@ from policies.tokenizer.losses import (
     penetration_loss,
 )
 from policies.tokenizer.mlp import mlp
-from policies.tokenizer.model import TRANS_SCALE_M, _Context, apply_mlp, joint_motion
+from policies.tokenizer.model import (
+    TRANS_SCALE_M,
+    _Context,
+    _placed,
+    apply_mlp,
+    joint_motion,
+)
 
 
 @pytest.fixture(scope="session")
@@ -105,7 +111,7 @@ def test_keypoint_input_feeds_the_encoders_the_hand_models_keypoints(table):
     rot6 = matrix_to_rot6d(axis_angle_to_matrix(rot))
     pose6 = matrix_to_rot6d(axis_angle_to_matrix(pose)).reshape(n, 90)
     plain, kp = _model(keypoint_input=False), _model(keypoint_input=True)
-    feats = kp._keypoint_features(rot6, pose6, tr)  # (N, 63), units of TRANS_SCALE_M
+    feats = _placed(kp._local_keypoints(pose6), rot6, tr)  # (N, 63), units of TRANS_SCALE_M
     ref = kp.hand.keypoints(rot, pose.reshape(n, 45), tr * TRANS_SCALE_M) / TRANS_SCALE_M
     assert torch.allclose(feats, ref.reshape(n, 63), atol=1e-5)
     for name in ("enc_g", "enc_l", "enc_r"):  # 63 more inputs for each hand encoder

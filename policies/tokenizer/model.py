@@ -346,14 +346,6 @@ class TokenizerModel(nn.Module):
         eye = self.eye6.expand(n, -1)
         return self.hand.keypoints(eye, pose6, torch.zeros(n, 3, device=pose6.device))
 
-    def _keypoint_features(
-        self, rot6: torch.Tensor, pose6: torch.Tensor, tr: torch.Tensor
-    ) -> torch.Tensor:
-        """(N, 63) keypoints of the mean-shape hand M(R, P, T) (6D rotation (N, 6), 6D pose
-        (N, 90), translation / TRANS_SCALE_M (N, 3)), divided by TRANS_SCALE_M: what the
-        encoders read with ``keypoint_input``."""
-        return _placed(self._local_keypoints(pose6), rot6, tr)
-
     def _quantize(
         self, z: torch.Tensor, names: tuple[str, ...], losses: dict[str, torch.Tensor]
     ) -> tuple[torch.Tensor, list[torch.Tensor]]:
@@ -381,20 +373,15 @@ class TokenizerModel(nn.Module):
         return {"rot6": g[:, :ROT6D] + self.eye6, "tr": g[:, ROT6D:], "pose6": p_loc}
 
     def _refine_input(
-        self,
-        hand: torch.Tensor,
-        coarse: dict[str, torch.Tensor],
-        kp: torch.Tensor | None = None,
+        self, hand: torch.Tensor, kp: torch.Tensor | None, coarse: dict[str, torch.Tensor]
     ) -> torch.Tensor:
         """E_r's input: the hand (N, 99), then with ``residual_encoder`` the coarse hand (N, 99,
-        detached), then with ``keypoint_input`` the hand's keypoints (N, 63; ``kp`` if given,
-        else computed from ``hand``)."""
+        detached), then with ``keypoint_input`` the hand's keypoints ``kp`` (N, 63; see
+        :meth:`_encode_hand`)."""
         parts = [hand]
         if self.config.residual_encoder:
             parts.append(torch.cat([coarse["rot6"], coarse["pose6"], coarse["tr"]], -1).detach())
         if self.config.keypoint_input:
-            if kp is None:
-                kp = self._keypoint_features(hand[:, :ROT6D], hand[:, ROT6D:-3], hand[:, -3:])
             parts.append(kp)
         return torch.cat(parts, -1)
 
@@ -477,15 +464,15 @@ class TokenizerModel(nn.Module):
         ctx: _Context,
         target: torch.Tensor,
         shape: torch.Tensor | None,
-        hand: torch.Tensor | None = None,
+        enc: dict[str, torch.Tensor | None] | None = None,
     ) -> torch.Tensor:
         """Analysis by synthesis: of the ``k`` entries nearest the latent ``z`` (N, d) in the
         codebook of ``token``, the one whose decoded keypoints are nearest ``target``.
 
         The other tokens stay as in ``cols``, except that with ``residual_encoder`` each <g>
-        candidate gets the refinement tokens E_r gives for its own coarse hand (from ``hand``,
-        the (N, 99) tokenised hand). Frames are tried in chunks of :data:`SEARCH_CHUNK`
-        candidate rows.
+        candidate gets the refinement tokens E_r gives for its own coarse hand (from ``enc``,
+        the tokenised hand and its keypoints of :meth:`_encode_hand`). Frames are tried in
+        chunks of :data:`SEARCH_CHUNK` candidate rows.
 
         Returns:
             (N,) the chosen ids of ``token``.
@@ -508,7 +495,8 @@ class TokenizerModel(nn.Module):
             if fixed is None:
                 coarse = self._coarse(zq, f)
                 if token == "g" and self.config.residual_encoder and self.config.num_refine:
-                    trial.update(self._refine_tokens(hand[rows], coarse, f)[1])
+                    kp = None if enc["kp"] is None else enc["kp"][rows]
+                    trial.update(self._refine_tokens(enc["hand"][rows], kp, coarse, f)[1])
                     zq = self._pieces(trial)
             else:
                 coarse = {n: v[rows] for n, v in fixed.items()}
@@ -520,12 +508,17 @@ class TokenizerModel(nn.Module):
         return torch.cat(chosen)
 
     def _refine_tokens(
-        self, hand: torch.Tensor, coarse: dict[str, torch.Tensor], feat: Piece
+        self,
+        hand: torch.Tensor,
+        kp: torch.Tensor | None,
+        coarse: dict[str, torch.Tensor],
+        feat: Piece,
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """E_r's latent (N, d) of the hand (N, 99) given its coarse hand (what E_r reads with
-        ``residual_encoder``), and its nearest refinement tokens (token name -> (N,) ids)."""
+        """E_r's latent (N, d) of the hand (N, 99, keypoints ``kp``) given its coarse hand (what
+        E_r reads with ``residual_encoder``), and its nearest refinement tokens (token name ->
+        (N,) ids)."""
         names = self.config.token_names[2 : 2 + self.config.num_refine]
-        z_r = apply_mlp(self.enc_r, [[(self._refine_input(hand, coarse), None)], feat])
+        z_r = apply_mlp(self.enc_r, [[(self._refine_input(hand, kp, coarse), None)], feat])
         _, ids = self._quantize(z_r, names, {})
         return z_r, dict(zip(names, ids, strict=True))
 
@@ -571,19 +564,18 @@ class TokenizerModel(nn.Module):
         coarse = self._coarse(zq, feat) if need else {}
         if self.config.num_refine:
             names = self.config.token_names[2 : 2 + self.config.num_refine]
-            r_in = self._refine_input(enc["hand"], coarse, enc["kp"])
+            r_in = self._refine_input(enc["hand"], enc["kp"], coarse)
             z_r = apply_mlp(self.enc_r, [[(r_in, None)], feat])
             quantize("r", z_r, names)
         if search > 1:
             shape = self._shape(b)
             target = self.hand.keypoints(b.rot, b.pose, b.trans, shape)
-            hand = enc["hand"]
-            idx["g"] = self._search(idx, "g", enc["g"], search, feat, ctx, target, shape, hand)
+            idx["g"] = self._search(idx, "g", enc["g"], search, feat, ctx, target, shape, enc)
             if self.config.num_refine:
                 r1 = self.config.token_names[2]
                 if self.config.residual_encoder:  # E_r again, for the chosen <g>'s coarse hand
-                    coarse = self._coarse(self._pieces(idx), feat)
-                    z_r, ids = self._refine_tokens(hand, coarse, feat)
+                    chosen = self._coarse(self._pieces(idx), feat)
+                    z_r, ids = self._refine_tokens(enc["hand"], enc["kp"], chosen, feat)
                     idx.update(ids)
                 idx[r1] = self._search(idx, r1, z_r, search, feat, ctx, target, shape)
         indices = torch.stack([idx[n] for n in self.config.token_names], -1)
