@@ -1,4 +1,4 @@
-"""``haoi train ...``: training the policies' models (for now ``haoi train tokenizer``)."""
+"""``haoi train ...``: training the policies' models (the tokenizer, the language model)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from policies.tokenizer.config import DEFAULT_SEARCH, VARIANTS, TokenizerConfig
 
 
 def register(subparsers) -> None:
-    """Adds ``train tokenizer``."""
+    """Adds ``train tokenizer`` and ``train lm``."""
     p = subparsers.add_parser("train", help="train the policies' models")
     sub = p.add_subparsers(dest="train_command", metavar="MODEL", required=True)
     t = sub.add_parser("tokenizer", help="train the hierarchical VQ-VAE tokenizer <g, l, r, j>")
@@ -57,6 +57,11 @@ def register(subparsers) -> None:
     t.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=run_train_tokenizer)
+    from policies.lm.cli import add_train_lm_arguments, train_lm_from_args
+
+    lm = sub.add_parser("lm", help="train the manipulation language model on a frozen tokenizer")
+    add_train_lm_arguments(lm)
+    lm.set_defaults(func=train_lm_from_args)
 
 
 def _train_defaults() -> dict:

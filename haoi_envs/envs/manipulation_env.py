@@ -325,6 +325,58 @@ class ManipulationEnv(gym.Env, EzPickle):
         self.data.ctrl[:] = ctrl
         return a
 
+    def actuator_targets(self, hand_qpos: np.ndarray) -> np.ndarray:
+        """Actuator targets (nu,) that hold the hand at joint positions ``hand_qpos`` (nh,).
+
+        Each position actuator's target is its transmission's length at that configuration (a
+        joint's value, or a tendon's length), so a tracking controller can follow any planned
+        hand configuration (a planned, generated or retargeted frame).
+
+        Raises:
+            InvalidArgumentError: ``hand_qpos`` is not (nh,) finite values.
+        """
+        q = np.asarray(hand_qpos, dtype=np.float64)
+        nh = self.scene.num_hand_joints
+        if q.shape != (nh,) or not np.isfinite(q).all():
+            raise InvalidArgumentError(f"hand_qpos must be ({nh},) finite values, got {q.shape}")
+        m = self.model
+        scratch = getattr(self, "_scratch", None)
+        if scratch is None:
+            scratch = self._scratch = mujoco.MjData(m)
+        scratch.qpos[:] = self.data.qpos
+        scratch.qpos[self.scene.hand_qpos_adr] = q
+        mujoco.mj_fwdPosition(m, scratch)
+        ids = self.scene.actuator_ids
+        lo, hi = self.scene.ctrl_range.T
+        return np.clip(scratch.actuator_length[ids] / m.actuator_gear[ids, 0], lo, hi)
+
+    @property
+    def wrist_target(self) -> np.ndarray:
+        """(6,) the wrist actuators' current targets (slides m, Euler hinges rad); a copy."""
+        return self._wrist_target.copy()
+
+    def wrist_lag(self, targets: np.ndarray) -> float:
+        """How many steps' travel (at full action) the wrist target is from ``targets[:6]``."""
+        t = np.asarray(targets, dtype=np.float64)[:6]
+        return float(np.abs((t - self._wrist_target) / self._wrist_scale).max())
+
+    def tracking_action(self, targets: np.ndarray) -> np.ndarray:
+        """The action (in [-1, 1]) that moves the actuator targets toward ``targets`` (nu,).
+
+        The wrist moves toward its target by at most one step's limit (0.01 m, 0.05 rad); the
+        finger targets are set directly. The inverse of the action mapping in the class
+        docstring: ``step(tracking_action(actuator_targets(q)))`` tracks a hand configuration.
+        """
+        t = np.asarray(targets, dtype=np.float64)
+        if t.shape != (len(self.scene.actuator_ids),):
+            raise InvalidArgumentError(
+                f"targets must have shape ({len(self.scene.actuator_ids)},), got {t.shape}"
+            )
+        a = np.empty(len(t), dtype=np.float32)
+        a[:6] = np.clip((t[:6] - self._wrist_target) / self._wrist_scale, -1.0, 1.0)
+        a[6:] = np.clip((t[6:] - self._finger_mid) / self._finger_half, -1.0, 1.0)
+        return a
+
     def _evaluate(self, a: np.ndarray, diverged: bool) -> tuple[float, bool, dict[str, Any]]:
         """Reward, success and info of the current state after action ``a``."""
         d, s = self.data, self.scene

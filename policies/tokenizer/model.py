@@ -712,6 +712,49 @@ class TokenizerModel(nn.Module):
         out = self._finish(zq, feat, coarse, ctx, None if shape is None else shape.to(dev))
         return _with_indices(out, tokens.long())
 
+    def decode_latents(
+        self,
+        latents: dict[str, torch.Tensor],
+        object_index: torch.Tensor,
+        objects: ObjectBank,
+        joint: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """Differentiable decoding of dense quantised latents (no hand mesh).
+
+        A language model's soft tokens (the expected codebook vector under its softmax) decode
+        through here, so a loss on the decoded hand and J reaches the model's logits; the
+        tokenizer's own weights may stay frozen.
+
+        Args:
+            latents: token name (``config.token_names``) -> (N, codebook_dim) latent.
+            object_index: (N,) index into ``objects``.
+            objects: the object bank.
+            joint: (N,) int64 moved joint of each frame within its object.
+
+        Returns:
+            ``(rot6d (N, 6), trans (N, 3) m, joint_vec (N, 3) or None)`` in the object frame.
+
+        Raises:
+            TokenizerInputError: a token name missing from ``latents``.
+        """
+        c = self.config
+        missing = [n for n in c.token_names if n not in latents]
+        if missing:
+            raise TokenizerInputError("latents", f"missing {missing} of {list(c.token_names)}")
+        groups = {"g": ("g",), "l": ("l",), "r": c.token_names[2 : 2 + c.num_refine]}
+        if c.has_joint:
+            groups["j"] = ("j",)
+        zq: dict[str, Piece] = {
+            key: [(latents[n], None) for n in names] for key, names in groups.items() if names
+        }
+        dev = self.eye6.device
+        with torch.no_grad():  # cached per object outside training
+            feat = self._object_piece(object_index.to(dev), objects)
+        ctx = _Context.of(objects, object_index.to(dev), joint.to(dev), c.anchor_translation)
+        coarse = self._coarse(zq, feat)
+        _, _, rot6, _, trans, jv = self._final_params(zq, feat, coarse, ctx)
+        return rot6, trans, jv
+
 
 @dataclass(frozen=True)
 class _Context:

@@ -1,0 +1,457 @@
+"""The manipulation language model against its baselines, on held-out instances, in one run.
+
+    python benchmarks/bench_lm.py --run RUN --data DIR [--per-category 20] [--physics 10]
+
+Prints (and writes as JSON with ``--json FILE``):
+
+1. speed: training throughput (target ids/s, fresh model of the run's configuration, batch 32),
+   the time to generate one sequence with and without the key-value cache (target: under 1 s
+   with it), sequences/s batched (16) against one at a time, peak memory;
+2. prediction and interpolation on the test split (instances never trained on): ADE/FDE of hand
+   keypoints and of the wrist (mm, at the model's keyframes) for the model (sampled, and greedy)
+   against holding the last known frame, filling the gap linearly (interpolation), and
+   retrieving the training sequence of the same category with the nearest instruction (plain,
+   and moved to continue from the known frames); the model must beat the best baseline by 20%;
+3. physics: the share of generated sequences (generation task, from each test sequence's
+   instruction and start state) whose joint reaches the instructed target when replayed with
+   the object moved only through contact, against the real test sequences' share (target: at
+   least 90% of it), per category;
+4. does the motion do what the words say: on test objects, instructions whose direction, amount
+   and side are varied while the rest stays: the joint moves the instructed way, ends within
+   5 degrees / 1 cm of the instructed amount, the hand holds the named side;
+5. paper scale: the time of one epoch of the default backbone on this build, and one step of the
+   Hugging Face path with a tiny Llama.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import resource
+import time
+
+import numpy as np
+import torch
+
+from haoi_envs.constants import CATEGORIES
+from policies.lm.batches import BatchMaker, batch_sequences
+from policies.lm.checkpoint import tokenizer_checksum
+from policies.lm.corpus import load_corpus
+from policies.lm.evaluation import (
+    InstructionRetrieval,
+    aligned,
+    displacement_errors,
+    grasp_side,
+    hold_last,
+    linear_gap,
+    mean_displacement,
+    wilson_interval,
+)
+from policies.lm.generate import SamplingConfig, generate
+from policies.lm.physics_check import physics_check
+from policies.lm.policy import TokenPolicy
+from policies.lm.prompts import eval_prompt, eval_split
+from policies.lm.trainer import CORPUS_DIR, Objective, build_model
+
+
+def pick(corpus, per_category: int, seed: int = 0) -> np.ndarray:
+    """Up to ``per_category`` corpus indices of each category, drawn with a seed."""
+    rng = np.random.default_rng(seed)
+    cats = np.asarray(corpus.category)
+    out = []
+    for c in CATEGORIES:
+        idx = np.flatnonzero(cats == c)
+        if len(idx):
+            out.extend(rng.choice(idx, min(per_category, len(idx)), replace=False).tolist())
+    return np.asarray(sorted(out))
+
+
+# ---------------------------------------------------------------------------- speed
+def bench_speed(policy, train, config, tokenizer) -> dict:
+    maker = BatchMaker(train, config, policy.encoder)
+    torch.manual_seed(0)
+    model = build_model(config)
+    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=1e-4)
+    objective = Objective(config, tokenizer, train)
+    model.train()
+    ids, secs = 0, 0.0
+    for step in range(6):
+        b = maker.make(batch_sequences(step, len(train), 32, 0), np.random.default_rng(step))
+        t0 = time.perf_counter()
+        loss, _ = objective(model, b, b.num_targets, step)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if step:  # the first step warms up
+            secs += time.perf_counter() - t0
+            ids += b.num_targets
+    out = {"train_ids_per_s": ids / secs, "train_step_s": secs / 5}
+    # Generation of one sequence (generation task), with and without the cache.
+    i = 0
+    cond = maker.cond(np.array([i]), [train.instruction[i]])
+    prompt = eval_prompt("generation", train.sequence_tokens(i), policy.model.vocab, config)
+    for use_cache in (True, False):
+        s = SamplingConfig(use_cache=use_cache)
+        generate(policy.model, cond, [prompt], s, seed=0)
+        t0 = time.perf_counter()
+        reps = 3
+        for r in range(reps):
+            seq = generate(policy.model, cond, [prompt], s, seed=r)[0]
+        out[f"generate_one_s_{'cache' if use_cache else 'nocache'}"] = (
+            time.perf_counter() - t0
+        ) / reps
+        out["generated_keyframes"] = len(seq)
+    n = 16
+    idx = np.arange(n) % len(train)
+    cond16 = maker.cond(idx, [train.instruction[k] for k in idx])
+    prompts = [
+        eval_prompt("generation", train.sequence_tokens(int(k)), policy.model.vocab, config)
+        for k in idx
+    ]
+    t0 = time.perf_counter()
+    generate(policy.model, cond16, prompts, SamplingConfig(), seed=0)
+    out["batched_sequences_per_s"] = n / (time.perf_counter() - t0)
+    out["one_at_a_time_sequences_per_s"] = 1.0 / out["generate_one_s_cache"]
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    out["params"] = sum(p.numel() for p in model.parameters())
+    return out
+
+
+# ---------------------------------------------------------------------------- ADE / FDE
+def decode_keypoints(policy, tokens: torch.Tensor, obj, joint: int, shape) -> np.ndarray:
+    dec = policy.tokenizer.decode(tokens, obj, shape=torch.as_tensor(shape), joint=joint)
+    return dec.keypoints.numpy()
+
+
+def bench_completion(policy, train, test, seqs: np.ndarray, encoder) -> dict:
+    config = policy.config
+    maker = BatchMaker(test, config, encoder)
+    retrieval = InstructionRetrieval(train, encoder)
+    objects = {}
+    from haoi_envs.objects import make_object
+
+    def obj_of(i):
+        key = test.object_keys[int(test.object_id[i])]
+        if key not in objects:
+            objects[key] = make_object(key[0], key[1], variant=key[2] or None)
+        return objects[key]
+
+    results: dict = {}
+    for task in ("prediction", "interpolation"):
+        rows: dict[str, list] = {}
+        per_cat: dict[str, dict[str, list]] = {}
+        groups: dict[int, list[int]] = {}
+        for i in seqs:
+            groups.setdefault(int(test.lengths[i]), []).append(int(i))
+        for K, members in groups.items():
+            known, (a, b) = eval_split(task, K, config)
+            frames = np.arange(known, K) if task == "prediction" else np.arange(a, b)
+            idx = np.asarray(members)
+            cond = maker.cond(idx, [test.instruction[i] for i in idx])
+            prompts = [
+                eval_prompt(task, test.sequence_tokens(i), policy.model.vocab, config) for i in idx
+            ]
+            outs = {
+                "model (sampled)": generate(policy.model, cond, prompts, SamplingConfig(), seed=0),
+                "model (greedy)": generate(
+                    policy.model, cond, prompts, SamplingConfig(temperature=0.0), seed=0
+                ),
+            }
+            for k, i in enumerate(idx):
+                real = test.keypoints[i, :K]
+                obj, j = obj_of(i), int(test.joint[i])
+                cat = test.category[i]
+                preds = {}
+                for name, o in outs.items():
+                    full = test.sequence_tokens(i).clone()
+                    full[torch.as_tensor(frames)] = o[k][: len(frames)]
+                    preds[name] = decode_keypoints(policy, full, obj, j, test.shape[i])[frames]
+                if task == "prediction":
+                    preds["hold last frame"] = hold_last(real, known - 1, frames)
+                else:
+                    preds["hold last frame"] = hold_last(real, a - 1, frames)
+                    preds["linear fill"] = linear_gap(real, a, b)
+                r = retrieval.nearest(test.instruction[i], cat)
+                rk = retrieval.keypoints(r, K)
+                preds["retrieval"] = rk[frames]
+                anchors = [known - 1] if task == "prediction" else [a - 1, b]
+                preds["retrieval, aligned"] = aligned(rk, real, anchors, frames)
+                for name, p in preds.items():
+                    e = displacement_errors(p, real[frames])
+                    rows.setdefault(name, []).append(e)
+                    per_cat.setdefault(cat, {}).setdefault(name, []).append(e.ade)
+        results[task] = {
+            "rows": {n: vars(mean_displacement(r)) for n, r in rows.items()},
+            "per_category_ade": {
+                c: {n: float(np.mean(v)) for n, v in d.items()} for c, d in per_cat.items()
+            },
+            "sequences": len(seqs),
+        }
+    return results
+
+
+# ---------------------------------------------------------------------------- physics
+def bench_physics(policy, test, seqs: np.ndarray) -> dict:
+    import gymnasium as gym
+
+    from haoi_envs.data import HaoiLangDataset
+    from haoi_envs.envs.registration import env_id
+
+    ds = HaoiLangDataset(os.environ["HAOI_BENCH_DATA"], split="test")
+    out: dict[str, dict] = {}
+    envs: dict = {}
+    for i in seqs:
+        item = ds.raw(int(test.index[i]))
+        key = (item["category"], int(item["instance"]), item["variant"] or None)
+        if key not in envs:
+            envs[key] = gym.make(env_id(key[0], "MANO"), instance=key[1], variant=key[2]).unwrapped
+            envs[key].reset(seed=0)
+        env = envs[key]
+        j = int(item["joint"])
+        target = float(item["goal"][j])
+        real = physics_check(item, *key, target=target, env=env)
+        gen = policy.propose(
+            item["instruction"],
+            env.obj,
+            "generation",
+            n=1,
+            seed=int(i),
+            joint=j,
+            q_start=np.asarray(item["start"]),
+        )[0]
+        g = physics_check(gen.as_dict(), *key, target=target, env=env)
+        row = out.setdefault(key[0], {"real": 0, "generated": 0, "right_way": 0, "n": 0})
+        row["real"] += int(real.success)
+        row["generated"] += int(g.success)
+        row["right_way"] += int(g.moved_right_way)
+        row["n"] += 1
+    for env in envs.values():
+        env.close()
+    return out
+
+
+# ---------------------------------------------------------------------------- words
+_NUM = re.compile(r"(\d+(?:\.\d+)?)\s*(degrees|centimetres)")
+
+
+def bench_words(policy, test, seqs: np.ndarray) -> dict:
+    """Direction, amount and side of generated motions under varied instructions."""
+    from haoi_envs.envs.manipulation_task import instruction as task_sentence
+    from haoi_envs.objects import make_object
+
+    stats = {"direction": [0, 0], "amount": [0, 0], "side": [0, 0]}
+    amount_err = []
+    for n_case, i in enumerate(seqs):
+        key = test.object_keys[int(test.object_id[i])]
+        obj = make_object(key[0], key[1], variant=key[2] or None)
+        j = int(test.joint[i])
+        lo, hi = float(test.lo[i]), float(test.hi[i])
+        spec = obj.joints[j]
+        tol = math.radians(5.0) if spec.type == "revolute" else 0.01  # the issue's bounds
+        # Direction and amount: targets a quarter and three quarters up the range, from each
+        # end, in the environments' task sentence.
+        for kind, start, frac in (
+            ("open", lo, 0.35),
+            ("open", lo, 0.75),
+            ("close", hi, 0.25),
+            ("close", hi, 0.6),
+        ):
+            target = lo + frac * (hi - lo)
+            q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
+            q0[j] = start
+            text = task_sentence(obj, kind, j, target, lo)
+            seq = policy.propose(text, obj, n=1, seed=n_case, joint=j, q_start=q0)[0]
+            end = float(seq.arrays["object_q"][-1, j])
+            stats["direction"][0] += int((end - start) * (target - start) > 0)
+            stats["direction"][1] += 1
+            stats["amount"][0] += int(abs(end - target) <= tol)
+            stats["amount"][1] += 1
+            amount_err.append(
+                abs(end - target) / (math.radians(1) if spec.type == "revolute" else 0.01)
+            )
+        # Side: the test instruction with its side named, and with the other side.
+        text = test.instruction[i]
+        for side in ("left", "right"):
+            if ("left" in text) == ("right" in text):
+                break
+            t = text if side in text else text.replace("left" if side == "right" else "right", side)
+            q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
+            q0[j] = float(test.start[i])
+            seq = policy.propose(t, obj, n=1, seed=n_case, joint=j, q_start=q0)[0]
+            mid = len(seq.arrays["keypoints"]) // 3
+            got = grasp_side(
+                seq.arrays["keypoints"][mid], obj, spec.part, seq.arrays["object_q"][mid]
+            )
+            stats["side"][0] += int(got == side)
+            stats["side"][1] += 1
+    out = {k: {"ok": v[0], "n": v[1], "rate": v[0] / max(v[1], 1)} for k, v in stats.items()}
+    out["amount"]["median_error_deg_or_cm"] = float(np.median(amount_err)) if amount_err else 0.0
+    return out
+
+
+# ---------------------------------------------------------------------------- paper scale
+def bench_scale(speed: dict, train, config) -> dict:
+    from policies.lm.hf_backbone import HFManipulationLM, tiny_llama
+    from policies.lm.model import Conditioning
+
+    out = {
+        "epoch_s_default": speed["train_step_s"] * len(train) / 32,
+        "train_sequences": len(train),
+    }
+    hf = HFManipulationLM(config, stage="instruct", model=tiny_llama())
+    B, L = 8, 60
+    c = config
+    cond = Conditioning(
+        torch.randn(B, c.object_points, 5),
+        torch.randn(B, 17),
+        torch.randn(B, 12),
+        torch.randn(B, 30, c.text_dim),
+        torch.ones(B, 30, dtype=torch.bool),
+    )
+    ids = torch.randint(5, hf.vocab.size, (B, L))
+    tg = ids.clone()
+    tg[:, :4] = -100
+    rows = hf.columns_of(ids) - 1
+    rows = torch.where(rows < 0, torch.zeros_like(rows), rows)
+    opt = torch.optim.AdamW([p for p in hf.parameters() if p.requires_grad], lr=1e-4)
+    times = []
+    for _ in range(4):
+        t0 = time.perf_counter()
+        _, loss = hf(cond, ids, torch.zeros_like(ids), tg.roll(-1, 1), rows.roll(-1, 1))
+        opt.zero_grad()
+        loss.total.backward()
+        opt.step()
+        times.append(time.perf_counter() - t0)
+    out["hf_tiny_llama_step_s"] = float(np.mean(times[1:]))
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--run", required=True)
+    p.add_argument("--data", required=True)
+    p.add_argument(
+        "--per-category",
+        type=int,
+        default=20,
+        help="test sequences per category for prediction and interpolation",
+    )
+    p.add_argument(
+        "--physics", type=int, default=10, help="test sequences per category for the physics check"
+    )
+    p.add_argument(
+        "--words",
+        type=int,
+        default=3,
+        help="test sequences per category for the instruction variations",
+    )
+    p.add_argument(
+        "--skip",
+        nargs="*",
+        default=[],
+        choices=["speed", "completion", "physics", "words", "scale"],
+    )
+    p.add_argument("--json", default=None, metavar="FILE")
+    args = p.parse_args(argv)
+    os.environ["HAOI_BENCH_DATA"] = args.data
+    policy = TokenPolicy.load(args.run)
+    config, tok = policy.config, policy.tokenizer
+    _, sha = tokenizer_checksum(os.path.join(args.run, "tokenizer"))
+    cache = os.path.join(args.run, CORPUS_DIR)
+    train = load_corpus(args.data, "train", tok, sha, config, cache, progress=True)
+    test = load_corpus(args.data, "test", tok, sha, config, cache, progress=True)
+    report: dict = {"run": os.path.abspath(args.run), "test_sequences": len(test)}
+    if "speed" not in args.skip:
+        report["speed"] = s = bench_speed(policy, train, config, tok)
+        print(f"\n## Speed (2 CPU threads: {torch.get_num_threads()})")
+        print(
+            f"training: {s['train_ids_per_s']:.0f} target ids/s ({s['train_step_s']:.2f} s per "
+            f"step of 32 sequences), {s['params'] / 1e6:.2f} M parameters"
+        )
+        r = s["generate_one_s_nocache"] / s["generate_one_s_cache"]
+        print(
+            f"one sequence ({s['generated_keyframes']} keyframes = "
+            f"{(s['generated_keyframes'] - 1) * config.frame_stride + 1} frames): "
+            f"{s['generate_one_s_cache']:.3f} s with the cache, "
+            f"{s['generate_one_s_nocache']:.3f} s without: {r:.1f}x (target < 1 s: "
+            f"{'met' if s['generate_one_s_cache'] < 1 else 'MISSED'})"
+        )
+        print(
+            f"batched (16): {s['batched_sequences_per_s']:.1f} sequences/s against "
+            f"{s['one_at_a_time_sequences_per_s']:.1f} one at a time: "
+            f"{s['batched_sequences_per_s'] / s['one_at_a_time_sequences_per_s']:.1f}x"
+        )
+        print(f"peak memory: {s['peak_rss_mb']:.0f} MB resident")
+    if "completion" not in args.skip:
+        seqs = pick(test, args.per_category)
+        report["completion"] = comp = bench_completion(policy, train, test, seqs, policy.encoder)
+        for task, res in comp.items():
+            print(f"\n## {task} on {res['sequences']} held-out sequences (mm, at keyframes)")
+            print("| method | ADE | FDE | wrist ADE | wrist FDE |\n|---|---|---|---|---|")
+            for name, r in res["rows"].items():
+                print(
+                    f"| {name} | {r['ade']:.1f} | {r['fde']:.1f} | {r['wrist_ade']:.1f} | "
+                    f"{r['wrist_fde']:.1f} |"
+                )
+            base = min(v["ade"] for k, v in res["rows"].items() if not k.startswith("model"))
+            basef = min(v["fde"] for k, v in res["rows"].items() if not k.startswith("model"))
+            m = res["rows"]["model (sampled)"]
+            g = res["rows"]["model (greedy)"]
+            for label, row in (("sampled", m), ("greedy", g)):
+                print(
+                    f"model ({label}) / best baseline: ADE {row['ade'] / base:.2f}, FDE "
+                    f"{row['fde'] / basef:.2f} (target <= 0.80: "
+                    f"{'met' if max(row['ade'] / base, row['fde'] / basef) <= 0.8 else 'MISSED'})"
+                )
+    if "physics" not in args.skip:
+        seqs = pick(test, args.physics, seed=1)
+        report["physics"] = phy = bench_physics(policy, test, seqs)
+        print("\n## Physics: joint reaches the instructed target, object moved only by contact")
+        print("| category | real | generated | 95% interval | moved the right way | ratio |")
+        print("|---|---|---|---|---|---|")
+        tr = tg = tn = 0
+        for c, r in phy.items():
+            lo, hi = wilson_interval(r["generated"], r["n"])
+            ratio = r["generated"] / r["real"] if r["real"] else float("nan")
+            print(
+                f"| {c} | {r['real']}/{r['n']} | {r['generated']}/{r['n']} | {lo:.2f}-{hi:.2f}"
+                f" | {r['right_way']}/{r['n']} | {ratio:.2f} |"
+            )
+            tr, tg, tn = tr + r["real"], tg + r["generated"], tn + r["n"]
+        print(f"| all | {tr}/{tn} | {tg}/{tn} | | | {tg / max(tr, 1):.2f} (target >= 0.90) |")
+    if "words" not in args.skip:
+        seqs = pick(test, args.words, seed=2)
+        report["words"] = w = bench_words(policy, test, seqs)
+        print("\n## Does the motion do what the words say (decoded joint, fingertip side)")
+        print(
+            f"direction right: {w['direction']['ok']}/{w['direction']['n']} "
+            f"({w['direction']['rate']:.2f}; target 0.95)"
+        )
+        print(
+            f"within 5 deg / 1 cm of the amount: {w['amount']['ok']}/{w['amount']['n']} "
+            f"({w['amount']['rate']:.2f}; target 0.80), median error "
+            f"{w['amount']['median_error_deg_or_cm']:.1f} deg or cm"
+        )
+        print(
+            f"named side held: {w['side']['ok']}/{w['side']['n']} ({w['side']['rate']:.2f}; "
+            "target 0.90)"
+        )
+    if "scale" not in args.skip and "speed" in report:
+        report["scale"] = sc = bench_scale(report["speed"], train, config)
+        print(
+            f"\n## Paper scale\none epoch of the default backbone on {sc['train_sequences']} "
+            f"training sequences: {sc['epoch_s_default'] / 60:.1f} min on this CPU; the HF "
+            f"path (tiny Llama, LoRA, batch 8 x 60 ids): {sc['hf_tiny_llama_step_s']:.3f} s "
+            "per step"
+        )
+    if args.json:
+        from haoi_envs.data.shard import atomic_write_json
+
+        atomic_write_json(args.json, report)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

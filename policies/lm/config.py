@@ -1,0 +1,225 @@
+"""The language model's configuration (saved as ``lm_config.json`` beside each checkpoint)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, fields
+
+from haoi_envs.errors import check_choice
+from policies.lm.errors import LMInputError
+
+CONFIG_FILE = "lm_config.json"
+BACKBONES: tuple[str, ...] = ("small", "hf")
+"""``"small"``: a decoder-only transformer trained from scratch (the default, CPU-trainable);
+``"hf"``: a Hugging Face causal LM from a local directory with LoRA
+(:mod:`policies.lm.hf_backbone`)."""
+TASKS: tuple[str, ...] = ("generation", "prediction", "interpolation")
+"""The three tasks of one model, chosen by the prompt (:mod:`policies.lm.prompts`)."""
+LORA_TARGETS: tuple[str, ...] = ("q_proj", "v_proj", "embed_tokens", "lm_head")
+"""The paper's LoRA target modules."""
+
+
+def _check_int(name: str, v, lo: int) -> None:
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+        raise LMInputError(name, f"must be an integer >= {lo}, got {v!r}")
+
+
+def _check_float(name: str, v, lo: float, hi: float = math.inf, open_lo: bool = False) -> None:
+    ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+    ok = ok and (v > lo if open_lo else v >= lo) and v <= hi
+    if not ok:
+        side = ">" if open_lo else ">="
+        raise LMInputError(name, f"must be a finite number {side} {lo} and <= {hi}, got {v!r}")
+
+
+class _JsonConfig:
+    """JSON round trip shared by the language model's frozen configs (unknown keys refused)."""
+
+    def to_json(self) -> str:
+        """The configuration as a JSON object (sorted keys)."""
+        return json.dumps(asdict(self), indent=2, sort_keys=True)  # type: ignore[call-overload]
+
+    @classmethod
+    def from_dict(cls, d: dict):
+        """Rebuilds a configuration from a dict, refusing unknown keys.
+
+        Raises:
+            LMInputError: not a dict, unknown keys or invalid values.
+        """
+        if not isinstance(d, dict):
+            raise LMInputError("config", f"must be a JSON object, got {type(d).__name__}")
+        known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
+        extra = sorted(set(d) - known)
+        if extra:
+            raise LMInputError("config", f"unknown keys {extra}; valid: {sorted(known)}")
+        tuples = {f.name for f in fields(cls) if "tuple" in str(f.type)}  # type: ignore[arg-type]
+        return cls(
+            **{k: tuple(v) if k in tuples and isinstance(v, list) else v for k, v in d.items()}
+        )
+
+    @classmethod
+    def from_json(cls, text: str):
+        """Parses :meth:`to_json` output.
+
+        Raises:
+            LMInputError: not JSON, unknown keys or invalid values.
+        """
+        try:
+            d = json.loads(text)
+        except ValueError as e:
+            raise LMInputError("config", f"is not valid JSON ({e})") from None
+        return cls.from_dict(d)
+
+
+@dataclass(frozen=True)
+class LMConfig(_JsonConfig):
+    """Architecture, prompts and objective of the manipulation language model.
+
+    The vocabulary's codebook ranges, the sequence rule and the tokenizer it speaks are part of
+    the model: a run refuses a tokenizer whose columns, codebook size or checksum differ.
+
+    Sequence rule: the model speaks *keyframes*. A sequence of T frames is read at
+    ``K = ceil((T - 1) / frame_stride) + 1`` frames evenly spaced over [0, T - 1] (rounded);
+    when K would exceed ``max_frames`` the stride grows to fit (never a silent cut). Decoded
+    keyframes are interpolated back to ``(K - 1) * frame_stride + 1`` frames
+    (:func:`policies.lm.sequences.upsample`).
+
+    Attributes:
+        token_names: the tokenizer's token columns, e.g. ``("g", "l", "r1", "j")``.
+        codebook_size: entries per tokenizer codebook.
+        tokenizer_sha256: SHA-256 of the tokenizer's ``model.safetensors`` ("" to skip the check).
+        backbone: one of :data:`BACKBONES`.
+        d_model: embedding width.
+        num_layers: transformer blocks.
+        num_heads: attention heads.
+        dropout: dropout in the blocks.
+        text_dim: width of the sentence encoder's per-token states (384: all-MiniLM-L6-v2).
+        max_text_tokens: sentence-encoder tokens kept per instruction (longer ones are cut at
+            the end; the instructions of HAOI-Lang are 20-40).
+        object_points: points of the object's cloud at the first joint state.
+        object_tokens: prefix tokens the object's point features are projected to.
+        frame_stride: source frames per keyframe (see the sequence rule).
+        max_frames: keyframes per sequence at most (the output's length bound).
+        min_frames: keyframes a generated sequence has at least.
+        task_weights: sampling weights of generation, prediction, interpolation in training.
+        prediction_fraction: the known share of the frames in prediction (the paper's 20%).
+        gap_fraction: (lo, hi) share of the frames an interpolation gap takes (the paper's
+            40-50%).
+        corrupt_prob: share of the teacher-forced output tokens replaced by a random id of the
+            same column in training (exposure bias; T2M-GPT's remedy).
+        env_instruction_prob: share of training prompts whose instruction is replaced by the
+            environments' task sentence ("Open the laptop's screen to 86 degrees.") built from
+            the sequence's goal, so both phrasings are understood.
+        use_nll: train with L_NLL.
+        lambda_temp: weight of L_temp, the pose-consistency term (0 switches it off; the
+            paper's is 1.0).
+        temp_every: compute L_temp every this many steps (it decodes through the tokenizer).
+        timestep: seconds between the frames of a decoded (upsampled) sequence: the training
+            data's keyframe spacing divided by ``frame_stride`` (set from the dataset).
+        hf_model_dir: the Hugging Face model directory (``backbone="hf"``).
+        lora_rank: LoRA rank (the paper's 16).
+        lora_alpha: LoRA scaling (32).
+        lora_dropout: LoRA dropout (0.05).
+        lora_targets: LoRA target modules (the paper's q_proj, v_proj, embed_tokens, lm_head).
+    """
+
+    token_names: tuple[str, ...] = ("g", "l", "r1", "j")
+    codebook_size: int = 1024
+    tokenizer_sha256: str = ""
+    backbone: str = "small"
+    d_model: int = 256
+    num_layers: int = 4
+    num_heads: int = 4
+    dropout: float = 0.1
+    text_dim: int = 384
+    max_text_tokens: int = 48
+    object_points: int = 512
+    object_tokens: int = 4
+    frame_stride: int = 8
+    max_frames: int = 32
+    min_frames: int = 4
+    task_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    prediction_fraction: float = 0.2
+    gap_fraction: tuple[float, float] = (0.4, 0.5)
+    corrupt_prob: float = 0.05
+    env_instruction_prob: float = 0.25
+    use_nll: bool = True
+    lambda_temp: float = 1.0
+    temp_every: int = 1
+    timestep: float = 0.02
+    hf_model_dir: str = ""
+    lora_rank: int = 16
+    lora_alpha: int = 32
+    lora_dropout: float = 0.05
+    lora_targets: tuple[str, ...] = LORA_TARGETS
+
+    def __post_init__(self) -> None:
+        check_choice("backbone", self.backbone, BACKBONES)
+        for name in (
+            "codebook_size",
+            "d_model",
+            "num_layers",
+            "num_heads",
+            "text_dim",
+            "max_text_tokens",
+            "object_points",
+            "object_tokens",
+            "frame_stride",
+            "max_frames",
+            "min_frames",
+            "temp_every",
+            "lora_rank",
+            "lora_alpha",
+        ):
+            _check_int(name, getattr(self, name), 1)
+        if self.d_model % self.num_heads:
+            raise LMInputError("num_heads", f"must divide d_model={self.d_model}")
+        if self.min_frames > self.max_frames:
+            raise LMInputError("min_frames", f"must be <= max_frames={self.max_frames}")
+        if self.max_frames < 3:
+            raise LMInputError(
+                "max_frames",
+                "must be >= 3 (prediction and interpolation need known and unknown frames)",
+            )
+        for name in ("dropout", "corrupt_prob", "env_instruction_prob", "lora_dropout"):
+            _check_float(name, getattr(self, name), 0.0, 1.0)
+        _check_float("lambda_temp", self.lambda_temp, 0.0)
+        _check_float("timestep", self.timestep, 0.0, open_lo=True)
+        _check_float("prediction_fraction", self.prediction_fraction, 0.0, 1.0, open_lo=True)
+        if len(self.task_weights) != len(TASKS) or sum(self.task_weights) <= 0:
+            raise LMInputError(
+                "task_weights",
+                f"needs {len(TASKS)} weights {TASKS} with a positive sum, got {self.task_weights}",
+            )
+        for w in self.task_weights:
+            _check_float("task_weights", w, 0.0)
+        lo, hi = self.gap_fraction if len(self.gap_fraction) == 2 else (-1.0, -1.0)
+        if not 0.0 < lo <= hi < 1.0:
+            raise LMInputError(
+                "gap_fraction", f"must be (lo, hi) with 0 < lo <= hi < 1, got {self.gap_fraction}"
+            )
+        if not self.use_nll and self.lambda_temp == 0:
+            raise LMInputError("use_nll", "with lambda_temp=0 no loss term is left")
+        if not self.token_names:
+            raise LMInputError("token_names", "must name the tokenizer's columns")
+
+    @property
+    def columns(self) -> int:
+        """Tokens per keyframe."""
+        return len(self.token_names)
+
+    @property
+    def max_output_tokens(self) -> int:
+        """Output ids at most: ``<HO>``, the frames, ``<HO>``."""
+        return self.max_frames * self.columns + 2
+
+    @property
+    def max_prompt_tokens(self) -> int:
+        """Discrete prompt ids at most (``<SG>``, known frames, ``<GAP>``, ``<EG>``)."""
+        return self.max_frames * self.columns + 3
+
+    @property
+    def prefix_tokens(self) -> int:
+        """Continuous prefix tokens: object tokens, the joint token, the facts token, text."""
+        return self.object_tokens + 2 + self.max_text_tokens

@@ -1,0 +1,218 @@
+"""What an instruction states in numbers: the amount, whether it is a change or a target, the
+direction words, and the category named.
+
+A pooled sentence embedding carries amounts, directions and sides weakly (all-MiniLM-L6-v2 gives
+cosine 0.984 between "... by 28 degrees." and "... by 30 degrees."), so the language model reads
+the instruction twice: as the sentence encoder's per-token states (which keep "left", "right",
+"lift", "fold" apart) and as the :class:`InstructionFacts` parsed here, an input of its own
+(:func:`facts_vector`). The physics check scores whether the joint reached the amount, so the
+amount must survive the text path exactly.
+
+Forms understood (case-insensitive):
+
+* a change: ``"... halfway, 45 degrees"``, ``"... by 12 centimetres"``, ``"move it 30 degrees"``;
+* a target: ``"... to 86 degrees"``, ``"... to 20 cm"``;
+* a limit: ``"... fully"``, ``"all the way"``, ``"completely"`` (to the open or closed limit);
+* units: degrees (``deg``, ``°``), radians (``rad``), centimetres (``cm``), millimetres (``mm``),
+  metres (``m``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from haoi_envs.constants import CATEGORIES
+
+FORMS: tuple[str, ...] = ("delta", "target", "limit")
+"""How an instruction states how far: a change, a value to reach, or a joint limit."""
+
+_UNITS: dict[str, tuple[str, float]] = {
+    "degrees": ("revolute", math.pi / 180.0),
+    "degree": ("revolute", math.pi / 180.0),
+    "deg": ("revolute", math.pi / 180.0),
+    "°": ("revolute", math.pi / 180.0),
+    "radians": ("revolute", 1.0),
+    "radian": ("revolute", 1.0),
+    "rad": ("revolute", 1.0),
+    "centimetres": ("prismatic", 0.01),
+    "centimeters": ("prismatic", 0.01),
+    "centimetre": ("prismatic", 0.01),
+    "centimeter": ("prismatic", 0.01),
+    "cm": ("prismatic", 0.01),
+    "millimetres": ("prismatic", 0.001),
+    "millimeters": ("prismatic", 0.001),
+    "mm": ("prismatic", 0.001),
+    "metres": ("prismatic", 1.0),
+    "meters": ("prismatic", 1.0),
+    "m": ("prismatic", 1.0),
+}
+_AMOUNT = re.compile(
+    r"(?P<prep>\b(?:to|by|through)\s+)?(?P<num>\d+(?:\.\d+)?)\s*(?P<unit>"
+    + "|".join(sorted((re.escape(u) for u in _UNITS), key=len, reverse=True))
+    + r")(?![a-z])",
+    re.IGNORECASE,
+)
+_LIMIT_WORDS = re.compile(
+    r"\b(fully|completely|all the way|as far as it goes|until it stops)\b", re.IGNORECASE
+)
+_OPEN_WORDS = (
+    "open",
+    "unfold",
+    "lift",
+    "raise",
+    "pull out",
+    "slide out",
+    "draw out",
+    "spread",
+    "tilt back",
+    "roll out",
+    "swing out",
+)
+_CLOSE_WORDS = (
+    "close",
+    "shut",
+    "fold",
+    "lower",
+    "push in",
+    "slide in",
+    "push back in",
+    "squeeze",
+    "bring together",
+    "roll in",
+    "fold down",
+    "fold in",
+)
+CATEGORY_WORDS: dict[str, str] = {
+    **{c: c for c in CATEGORIES},
+    "glasses": "eyeglasses",
+    "spectacles": "eyeglasses",
+    "notebook": "laptop",
+    "cupboard": "cabinet",
+    "drawer": "cabinet",
+    "lid": "box",
+}
+"""Words that name a category (the category names themselves first, then synonyms)."""
+
+FACTS_DIM = 12
+"""Width of :func:`facts_vector`."""
+
+
+@dataclass(frozen=True)
+class InstructionFacts:
+    """The numbers an instruction states.
+
+    Attributes:
+        amount: the stated value in SI units (rad or m), or ``None``.
+        joint_type: the unit's joint type (``"revolute"`` for angles, ``"prismatic"`` for
+            lengths), or ``None``.
+        form: ``"delta"``, ``"target"`` or ``"limit"`` (see :data:`FORMS`), or ``None``.
+        direction: ``"open"`` or ``"close"`` when the words say so unambiguously, else ``None``.
+        category: the category the words name, or ``None``.
+    """
+
+    amount: float | None
+    joint_type: str | None
+    form: str | None
+    direction: str | None
+    category: str | None
+
+    def delta(self, start: float, lo: float, hi: float) -> float | None:
+        """The joint change the instruction asks for from ``start`` (rad or m; signed).
+
+        Args:
+            start: the moved joint's current value.
+            lo: its closed limit.
+            hi: its open limit.
+
+        Returns:
+            Target minus start for a target or a limit; the stated amount with the direction's
+            sign for a change (``None`` when the direction is unknown); ``None`` without an
+            amount.
+        """
+        if self.form == "target" and self.amount is not None:
+            return float(np.clip(self.amount, lo, hi)) - start
+        if self.form == "limit":
+            if self.direction == "close":
+                return lo - start
+            if self.direction == "open":
+                return hi - start
+            return None
+        if self.form == "delta" and self.amount is not None and self.direction is not None:
+            return self.amount if self.direction == "open" else -self.amount
+        return None
+
+
+def _words_present(text: str, words: tuple[str, ...]) -> bool:
+    return any(re.search(rf"\b{re.escape(w)}\b", text) for w in words)
+
+
+def parse_instruction(text: str) -> InstructionFacts:
+    """Parses the amount, its form, the direction and the category of an instruction.
+
+    >>> parse_instruction("Open the laptop's screen to 86 degrees.")
+    InstructionFacts(amount=1.5009..., joint_type='revolute', form='target', direction='open',
+    category='laptop')
+    """
+    low = text.lower()
+    amount = joint_type = form = None
+    m = _AMOUNT.search(low)
+    if m is not None:
+        joint_type, scale = _UNITS[m.group("unit").lower()]
+        amount = float(m.group("num")) * scale
+        form = "target" if (m.group("prep") or "").strip() == "to" else "delta"
+    elif _LIMIT_WORDS.search(low):
+        form = "limit"
+    opens, closes = _words_present(low, _OPEN_WORDS), _words_present(low, _CLOSE_WORDS)
+    direction = "open" if opens and not closes else "close" if closes and not opens else None
+    category = None
+    for word, cat in CATEGORY_WORDS.items():
+        if re.search(rf"\b{re.escape(word)}('s|s)?\b", low):
+            category = cat
+            break
+    return InstructionFacts(amount, joint_type, form, direction, category)
+
+
+def facts_vector(
+    facts: InstructionFacts, start: float, lo: float, hi: float, revolute: bool
+) -> np.ndarray:
+    """The instruction's numbers as the language model's input, (:data:`FACTS_DIM`,) float32.
+
+    Amounts are in the joint's units (rad; prismatic values in units of 10 cm, so both are near
+    unit scale), with Fourier features of the asked magnitude so that nearby amounts stay apart.
+    A change ("halfway, 45 degrees") gives its magnitude only: its sign depends on verbs whose
+    meaning depends on the part ("lower" closes a screen and opens a dishwasher door), which the
+    model reads from the sentence's tokens and the object. A target or a limit also gives the
+    signed change from ``start``.
+
+    Args:
+        facts: the parsed instruction.
+        start: the moved joint's value at the start, rad or m.
+        lo: its closed limit.
+        hi: its open limit.
+        revolute: whether the moved joint is revolute.
+    """
+    unit = 1.0 if revolute else 0.1
+    signed = facts.delta(start, lo, hi) if facts.form in ("target", "limit") else None
+    if signed is not None:
+        mag = abs(signed) / unit
+    elif facts.amount is not None:
+        mag = facts.amount / unit
+    else:
+        mag = 0.0
+    s = (signed or 0.0) / unit
+    feats = [
+        float(facts.amount is not None or facts.form == "limit"),
+        float(signed is not None),
+        s,
+        mag,
+        float(facts.form == "target"),
+        float(facts.form == "limit"),
+        float(facts.direction == "open"),
+        float(facts.direction == "close"),
+    ]
+    feats += [math.sin(2.0 * mag), math.cos(2.0 * mag), math.sin(6.0 * mag), math.cos(6.0 * mag)]
+    return np.asarray(feats, dtype=np.float32)

@@ -1,0 +1,405 @@
+"""The token-model policy: instructions and objects to MANO-like trajectories, and to env actions.
+
+>>> policy = TokenPolicy.load("runs/lm")                      # JSON + safetensors, no code run
+>>> seqs = policy.propose("Open the laptop's screen to 90 degrees.", obj, n=4, seed=0)
+>>> seqs[0].arrays["hand_rot"].shape, seqs[0].tokens.shape   # (T, 3), (K, 4)
+>>> env = gym.make("haoi_envs/Laptop-MANO-v0", instance=3)
+>>> episode = policy.run_episode(env, seed=0)                 # plans from the env, then tracks
+
+Proposed sequences come back in the dataset's sequence format (:class:`GeneratedSequence`), so
+rendering, retargeting and the physics check read them as they read dataset sequences.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from haoi_envs.data.schema import (
+    CATEGORY,
+    HAND_POSE,
+    HAND_QPOS,
+    HAND_ROT,
+    HAND_SHAPE,
+    HAND_TRANS,
+    INSTANCE,
+    INSTRUCTION,
+    JOINT,
+    KEYPOINTS,
+    OBJECT_J,
+    OBJECT_Q,
+    TIMESTEP,
+    VARIANT,
+)
+from haoi_envs.errors import check_choice
+from policies.lm.checkpoint import (
+    TOKENIZER_DIR,
+    check_tokenizer,
+    load_lm_checkpoint,
+    load_model_state,
+    tokenizer_checksum,
+)
+from policies.lm.conditioning import conditioning, object_inputs
+from policies.lm.config import TASKS, LMConfig
+from policies.lm.errors import LMCheckpointError, LMInputError
+from policies.lm.generate import DEFAULT_SAMPLING, SamplingConfig, generate
+from policies.lm.prompts import build_prompt, eval_split
+from policies.lm.sequences import keyframe_indices, upsample
+from policies.lm.text_encoder import SentenceEncoder
+
+TOKENS = "tokens"
+"""Key of the (K, columns) int64 keyframe tokens in a generated sequence's file."""
+KEYFRAMES = "keyframes"
+"""Key of the (K,) int64 frame index of each keyframe in the upsampled sequence."""
+TASK_KEY = "lm_task"
+"""Key of the task (generation, prediction, interpolation) that produced a sequence."""
+
+
+@dataclass(frozen=True)
+class GeneratedSequence:
+    """One proposed sequence.
+
+    Attributes:
+        tokens: (K, columns) int64 keyframe tokens (the model's output; for prediction and
+            interpolation the known frames' tokens are merged in at their places).
+        arrays: dataset-format arrays at the full rate: ``hand_rot`` (T, 3), ``hand_pose``
+            (T, 45), ``hand_trans`` (T, 3) m, ``keypoints`` (T, 21, 3) m, ``hand_qpos``
+            (T, 27), ``object_q`` (T, J), ``object_J`` (T, 3), ``hand_shape`` (10,), and
+            ``tokens``, ``keyframes``.
+        meta: ``category``, ``instance``, ``variant``, ``joint``, ``instruction``,
+            ``timestep``, ``lm_task``.
+    """
+
+    tokens: torch.Tensor
+    arrays: dict[str, np.ndarray]
+    meta: dict
+
+    def as_dict(self) -> dict:
+        """Arrays and meta in one mapping (what the physics check and the renderers read)."""
+        return {**self.arrays, **self.meta}
+
+    def save(self, path: str | os.PathLike) -> str:
+        """Writes the sequence as ``.npz`` (numbers and strings only; atomic)."""
+        from haoi_envs.data.shard import temporary_path
+
+        path = os.fspath(path)
+        tmp = temporary_path(path) + ".npz"
+        meta = {k: np.asarray(v) for k, v in self.meta.items()}
+        try:
+            np.savez(tmp, **self.arrays, **meta)
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+        return path
+
+
+def load_sequence(path: str | os.PathLike) -> dict:
+    """Reads a sequence ``.npz`` (generated, or any dataset-format arrays) without pickle.
+
+    Raises:
+        LMInputError: not a readable ``.npz`` of arrays.
+    """
+    try:
+        with np.load(os.fspath(path), allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError) as e:
+        raise LMInputError(
+            "context", f"{os.fspath(path)!r} is not a readable .npz of arrays ({e})"
+        ) from None
+
+
+class TokenPolicy:
+    """The frozen tokenizer and the language model, proposing hand trajectories.
+
+    Args:
+        model: the language model.
+        tokenizer: the tokenizer it speaks.
+        device: where both run.
+    """
+
+    def __init__(self, model, tokenizer, device: str | torch.device = "cpu"):
+        self.model = model.eval()
+        self.tokenizer = tokenizer
+        self.config: LMConfig = model.config
+        self.encoder = SentenceEncoder(self.config.max_text_tokens)
+        self.device = torch.device(device)
+
+    @classmethod
+    def load(cls, run: str | os.PathLike, device: str | torch.device = "cpu") -> TokenPolicy:
+        """Loads a ``haoi train lm`` run (its latest checkpoint and its copy of the tokenizer).
+
+        Raises:
+            LMCheckpointError: a missing, damaged or foreign run, or a tokenizer that does not
+                match the one the model was trained on.
+        """
+        from policies.lm.trainer import build_model
+        from policies.tokenizer import Tokenizer
+
+        ck = load_lm_checkpoint(run)
+        tok_dir = os.path.join(ck.run, TOKENIZER_DIR)
+        if not os.path.isdir(tok_dir):
+            raise LMCheckpointError(ck.path, f"no {TOKENIZER_DIR}/ beside the checkpoints")
+        tok_ck, sha = tokenizer_checksum(tok_dir)
+        tokenizer = Tokenizer.load(tok_ck, device=device)
+        check_tokenizer(ck.config, tokenizer, sha, tok_dir)
+        model = build_model(ck.config, stage=ck.state.get("stage", "full"))
+        load_model_state(model, ck.model_state, ck.path)
+        return cls(model.to(device), tokenizer, device)
+
+    # ------------------------------------------------------------------ proposing
+    def _context_tokens(self, context, obj, joint: int) -> torch.Tensor:
+        """(K, columns) tokens of a context: tokens, or dataset-format frames to tokenise."""
+        n = self.config.columns
+        if isinstance(context, torch.Tensor | np.ndarray) and np.ndim(context) == 2:
+            t = torch.as_tensor(np.asarray(context))
+            if t.shape[1] != n or t.dtype.is_floating_point:
+                raise LMInputError(
+                    "context", f"tokens must be (K, {n}) integers, got {tuple(t.shape)} {t.dtype}"
+                )
+            return t.long()
+        if isinstance(context, Mapping):
+            if TOKENS in context:
+                return self._context_tokens(np.asarray(context[TOKENS]), obj, joint)
+            if HAND_ROT not in context:
+                raise LMInputError(
+                    "context",
+                    f"needs {TOKENS!r} (K, {n}) or the frames "
+                    f"{HAND_ROT!r}, {HAND_POSE!r}, {HAND_TRANS!r}, {OBJECT_J!r}",
+                )
+            T = np.asarray(context[HAND_ROT]).shape[0]
+            kf = keyframe_indices(T, self.config.frame_stride, self.config.max_frames)
+            sub = {
+                k: np.asarray(v)[kf]
+                for k, v in context.items()
+                if k in (HAND_ROT, HAND_POSE, HAND_TRANS, OBJECT_J, OBJECT_Q)
+            }
+            if HAND_SHAPE in context:
+                sub[HAND_SHAPE] = np.asarray(context[HAND_SHAPE])
+            return self.tokenizer.encode(sub, obj, joint=joint)
+        raise LMInputError(
+            "context",
+            f"must be tokens (K, {n}) or a mapping of frames, got {type(context).__name__}",
+        )
+
+    def propose(
+        self,
+        instruction: str,
+        obj,
+        task: str = "generation",
+        context=None,
+        n: int = 1,
+        seed: int | None = None,
+        joint: int | None = None,
+        q_start: np.ndarray | None = None,
+        sampling: SamplingConfig = DEFAULT_SAMPLING,
+        shape: np.ndarray | None = None,
+    ) -> list[GeneratedSequence]:
+        """Proposes n trajectories for an instruction and an object.
+
+        Args:
+            instruction: what to do, e.g. "Open the laptop's screen to 90 degrees.".
+            obj: the :class:`~haoi_envs.objects.ArticulatedObject`.
+            task: ``"generation"``, ``"prediction"`` or ``"interpolation"``.
+            context: prediction and interpolation: the known sequence, as (K, columns) tokens or
+                a dataset-format mapping of frames (tokenised here). Prediction reads its first
+                ``round(0.2 K)`` keyframes; interpolation all but the middle 45%.
+            n: samples.
+            seed: seed of the draws (the same seed gives the same sequences).
+            joint: the joint to move (default: the object's only joint; required with several).
+            q_start: (J,) the object's joint values at the start (default: the context's first
+                ``object_q`` row, else all joints closed).
+            sampling: temperature, top-k, top-p, cache.
+            shape: (10,) hand shape (default: the mean hand).
+
+        Raises:
+            LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
+                a bad joint or ``n``.
+        """
+        from policies.tokenizer.tokenizer import moved_joint
+
+        check_choice("task", task, TASKS)
+        if not isinstance(instruction, str) or not instruction.strip():
+            raise LMInputError("instruction", f"must be a non-empty sentence, got {instruction!r}")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise LMInputError("n", f"must be a positive integer, got {n!r}")
+        j = moved_joint(obj, joint)
+        if q_start is None and isinstance(context, Mapping) and OBJECT_Q in context:
+            q_start = np.asarray(context[OBJECT_Q])[0]
+        q0 = (
+            np.asarray(obj.joint_ranges)[:, 0].copy()
+            if q_start is None
+            else np.asarray(q_start, dtype=np.float64).reshape(-1)
+        )
+        oi = object_inputs(obj, j, q0, self.config.object_points)
+        cfg, vocab = self.config, self.model.vocab
+        if task == "generation":
+            if context is not None:
+                ctx = self._context_tokens(context, obj, j)
+            else:  # the joint token of the start state: encode one frame with the object's J
+                ctx = self._start_tokens(obj, j, q0)
+            prompt = build_prompt("generation", ctx[:1], vocab)
+            known_tokens = None
+        else:
+            if context is None:
+                raise LMInputError("context", f"the {task} task needs a context sequence")
+            ctx = self._context_tokens(context, obj, j)
+            K = ctx.shape[0]
+            if K < 3:
+                raise LMInputError("context", f"needs at least 3 keyframes, got {K}")
+            known, gap = eval_split(task, K, cfg)
+            prompt = build_prompt(task, ctx, vocab, known=known, gap=gap)
+            known_tokens = ctx
+        cond = conditioning([oi] * n, [instruction] * n, self.encoder, cfg)
+        outs = generate(self.model, cond, [prompt] * n, sampling, seed)
+        result = []
+        for out in outs:
+            if known_tokens is not None:
+                full = known_tokens.clone()
+                frames = prompt.output_frames
+                m = min(len(out), len(frames))
+                full[frames[:m]] = out[:m]
+                out = full
+            if len(out) < 2:
+                out = torch.cat([out, out])[:2] if len(out) else ctx[:1].repeat(2, 1)
+            result.append(self.to_sequence(out, obj, j, q0, instruction, task, shape))
+        return result
+
+    def _start_tokens(self, obj, joint: int, q0: np.ndarray) -> torch.Tensor:
+        """Tokens of one frame at the start state (only its <j> is read by the prompt)."""
+        axis = obj.joint_axis_world(joint, None)
+        jv = (axis / np.linalg.norm(axis) * q0[joint])[None].astype(np.float32)
+        frame = {
+            HAND_ROT: np.zeros((1, 3), np.float32),
+            HAND_POSE: np.zeros((1, 45), np.float32),
+            HAND_TRANS: np.zeros((1, 3), np.float32),
+            OBJECT_J: jv,
+            OBJECT_Q: q0[None].astype(np.float32),
+        }
+        return self.tokenizer.encode(frame, obj, joint=joint, search=1)
+
+    def to_sequence(
+        self,
+        tokens: torch.Tensor,
+        obj,
+        joint: int,
+        q0: np.ndarray,
+        instruction: str,
+        task: str,
+        shape=None,
+    ) -> GeneratedSequence:
+        """Decodes keyframe tokens into a full-rate dataset-format sequence."""
+        from haoi_envs.hand.mjcf import params_to_qpos
+
+        cfg = self.config
+        dec = self.tokenizer.decode(tokens, obj, shape=shape, joint=joint)
+        lo, hi = (float(v) for v in obj.joint_ranges[joint])
+        axis = obj.joint_axis_world(joint, None)
+        axis = axis / np.linalg.norm(axis)
+        if dec.joint_vec is not None:
+            value = np.clip(dec.joint_vec.numpy() @ axis, lo, hi)
+        else:
+            value = np.full(len(tokens), q0[joint])
+        q = np.repeat(q0[None], len(tokens), 0)
+        q[:, joint] = value
+        rot, pose, trans, extra = upsample(
+            dec.rot.numpy(), dec.pose.numpy(), dec.trans.numpy(), {"q": q}, cfg.frame_stride
+        )
+        q_full = extra["q"].astype(np.float32)
+        q_full[:, joint] = np.clip(q_full[:, joint], lo, hi)
+        hand = self.tokenizer.model.hand
+        sh = (
+            None
+            if shape is None
+            else torch.as_tensor(shape, dtype=torch.float32)[None].expand(len(rot), 10)
+        )
+        with torch.no_grad():
+            kp = (
+                hand(
+                    torch.from_numpy(rot).to(self.device),
+                    torch.from_numpy(pose).to(self.device),
+                    torch.from_numpy(trans).to(self.device),
+                    None if sh is None else sh.to(self.device),
+                )
+                .keypoints.cpu()
+                .numpy()
+            )
+        K = len(tokens)
+        arrays = {
+            HAND_ROT: rot,
+            HAND_POSE: pose,
+            HAND_TRANS: trans,
+            KEYPOINTS: kp.astype(np.float32),
+            HAND_QPOS: params_to_qpos(rot, trans, pose, clip=True).astype(np.float32),
+            OBJECT_Q: q_full,
+            OBJECT_J: (q_full[:, joint : joint + 1] * axis).astype(np.float32),
+            HAND_SHAPE: np.zeros(10, np.float32)
+            if shape is None
+            else np.asarray(shape, np.float32),
+            TOKENS: tokens.numpy().astype(np.int64),
+            KEYFRAMES: (np.arange(K) * cfg.frame_stride).astype(np.int64),
+        }
+        meta = {
+            CATEGORY: obj.category,
+            INSTANCE: int(obj.instance or 0),
+            VARIANT: obj.variant or "",
+            JOINT: int(joint),
+            INSTRUCTION: instruction,
+            TIMESTEP: float(cfg.timestep),
+            TASK_KEY: task,
+        }
+        return GeneratedSequence(tokens, arrays, meta)
+
+    # ------------------------------------------------------------------ environments
+    def plan_for_env(self, env, seed: int | None = None, n: int = 1) -> list[GeneratedSequence]:
+        """Proposes plans for a (reset) MANO-like environment's own instruction and object."""
+        u = env.unwrapped
+        return self.propose(
+            u.task.instruction,
+            u.obj,
+            "generation",
+            n=n,
+            seed=seed,
+            joint=u.task.joint,
+            q_start=u.task.start,
+        )
+
+    def run_episode(
+        self, env, seed: int | None = None, max_steps: int | None = None, hold_steps: int = 15
+    ) -> dict:
+        """Runs one episode: reset, plan from the env's instruction, track the plan.
+
+        The plan's hand configurations are turned into actuator targets
+        (``env.actuator_targets``) and into actions (``env.tracking_action``); the plan advances
+        one frame per env step at its own rate (frames are resampled to the env's control
+        period), waiting while the wrist lags by more than two steps' travel, then holds its last
+        frame for ``hold_steps`` steps.
+
+        Returns:
+            ``success`` (bool: the task holds at the episode's last step), ``steps``,
+            ``joint_error`` (rad or m), ``instruction``, and the ``plan`` (a
+            :class:`GeneratedSequence`).
+        """
+        from policies.lm.tracking import PlanTracker
+
+        env.reset(seed=seed)
+        plan = self.plan_for_env(env, seed=seed)[0]
+        tracker = PlanTracker(env.unwrapped, plan.arrays[HAND_QPOS], plan.meta[TIMESTEP])
+        limit = max_steps or (tracker.num_targets * 3 + hold_steps)
+        info: dict = {}
+        steps = 0
+        for steps in range(1, limit + 1):  # noqa: B007
+            _, _, terminated, truncated, info = env.step(tracker.action())
+            if terminated or truncated or (tracker.done and tracker.held >= hold_steps):
+                break
+        return {
+            "success": bool(info.get("success", False)),
+            "steps": steps,
+            "joint_error": float(info.get("joint_error", np.nan)),
+            "instruction": env.unwrapped.task.instruction,
+            "plan": plan,
+        }

@@ -1,0 +1,55 @@
+"""Tracking a planned hand trajectory in a registered environment with its own actions."""
+
+from __future__ import annotations
+
+import numpy as np
+
+LAG_STEPS = 2.0
+"""The plan waits while the wrist target lags its frame by more than this many steps' travel."""
+
+
+class PlanTracker:
+    """Turns planned hand configurations into env actions, one per step.
+
+    Args:
+        env: the unwrapped environment (``actuator_targets``, ``tracking_action``, ``wrist_lag``).
+        hand_qpos: (T, nh) planned hand joint positions.
+        timestep: seconds between planned frames.
+    """
+
+    def __init__(self, env, hand_qpos: np.ndarray, timestep: float):
+        self.env = env
+        q = np.asarray(hand_qpos, dtype=np.float64)
+        dt_env = float(env.model.opt.timestep) * env.frame_skip
+        T = len(q)
+        n = max(2, round((T - 1) * timestep / dt_env) + 1)
+        src = np.linspace(0, T - 1, n)
+        lo = np.floor(src).astype(int)
+        hi = np.minimum(lo + 1, T - 1)
+        w = (src - lo)[:, None]
+        self.qpos = (1 - w) * q[lo] + w * q[hi]
+        self.targets = np.stack([env.actuator_targets(x) for x in self.qpos])
+        self.index = 0
+        self.held = 0
+
+    @property
+    def num_targets(self) -> int:
+        """Frames of the plan at the env's control rate."""
+        return len(self.targets)
+
+    @property
+    def done(self) -> bool:
+        """Whether the plan's last frame is the current target."""
+        return self.index >= len(self.targets) - 1
+
+    def action(self) -> np.ndarray:
+        """The action toward the current frame; advances the plan unless the wrist lags."""
+        env = self.env
+        t = self.targets[self.index]
+        a = env.tracking_action(t)
+        lag = env.wrist_lag(t)
+        if self.done:
+            self.held += 1
+        elif lag <= LAG_STEPS:
+            self.index += 1
+        return a

@@ -1,0 +1,333 @@
+"""Training and using the language model on a tiny dataset: corpus, runs, resume, checkpoints,
+the token policy, the physics check, ``haoi generate``, the Hugging Face backbone."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from test_tokenizer_fixtures import build_fake_dataset, tiny_config
+
+from haoi_envs.data import HaoiLangDataset
+from policies.lm.checkpoint import load_lm_checkpoint, tokenizer_checksum
+from policies.lm.config import LMConfig
+from policies.lm.corpus import load_corpus
+from policies.lm.errors import LMCheckpointError, LMInputError
+from policies.lm.physics_check import physics_check
+from policies.lm.policy import TokenPolicy, load_sequence
+from policies.lm.trainer import LMTrainConfig, train_lm
+from policies.tokenizer import Tokenizer
+
+
+def lm_config(**kw) -> LMConfig:
+    args = dict(
+        d_model=32,
+        num_layers=1,
+        num_heads=2,
+        dropout=0.0,
+        object_points=32,
+        object_tokens=2,
+        frame_stride=1,
+        max_frames=8,
+        min_frames=2,
+        lambda_temp=1.0,
+    )
+    args.update(kw)
+    return replace(LMConfig(), **args)
+
+
+@pytest.fixture(scope="session")
+def lm_data(tmp_path_factory):
+    return build_fake_dataset(tmp_path_factory.mktemp("lm_data"))
+
+
+@pytest.fixture(scope="session")
+def tok_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("lm_tok") / "tok"
+    Tokenizer.from_config(tiny_config(), seed=0).save(out)
+    return str(out)
+
+
+def _cfg(data, tok, out, **kw) -> LMTrainConfig:
+    args = dict(
+        data=data,
+        tokenizer=tok,
+        out=str(out),
+        steps=4,
+        batch_size=4,
+        lr=3e-3,
+        val_every=2,
+        val_sequences=4,
+        seed=1,
+        device="cpu",
+        search=1,
+        progress=False,
+    )
+    args.update(kw)
+    return LMTrainConfig(**args)
+
+
+@pytest.fixture(scope="session")
+def lm_run(lm_data, tok_run, tmp_path_factory):
+    out = tmp_path_factory.mktemp("lm_run") / "run"
+    res = train_lm(_cfg(lm_data, tok_run, out, steps=6, val_every=3), lm_config())
+    return str(out), res
+
+
+def test_corpus_tokenises_keyframes_and_caches(lm_data, tok_run, tmp_path):
+    tok = Tokenizer.load(tok_run)
+    _, sha = tokenizer_checksum(tok_run)
+    cfg = lm_config(frame_stride=2)
+    c = load_corpus(lm_data, "train", tok, sha, cfg, str(tmp_path))
+    ds = HaoiLangDataset(lm_data, "train")
+    assert len(c) == len(ds)
+    T = ds.raw(0)["hand_rot"].shape[0]
+    assert c.lengths[0] == int(np.ceil((T - 1) / 2)) + 1
+    assert c.tokens.dtype == np.int64 and c.tokens.max() < tok.config.codebook_size
+    assert c.points.shape[1:] == (32, 5) and c.joint_feats.shape[1] == 17
+    assert "to" in c.task_instruction[0] or "fully" in c.task_instruction[0]
+    files = os.listdir(tmp_path)
+    assert len(files) == 1 and files[0].startswith("train-")
+    again = load_corpus(lm_data, "train", tok, sha, cfg, str(tmp_path))  # from the cache
+    np.testing.assert_array_equal(again.tokens, c.tokens)
+    assert again.instruction == c.instruction and again.object_keys == c.object_keys
+
+
+def test_training_runs_logs_and_checkpoints(lm_run):
+    out, res = lm_run
+    assert res.step == 6 and len(res.losses) == 6 and all(np.isfinite(res.losses))
+    for task in ("generation", "prediction", "interpolation"):
+        assert 0 <= res.metrics[f"{task}_accuracy"] <= 1 and res.metrics[f"{task}_nll"] > 0
+    for f in ("loss_curves.png", "scalars.jsonl", "lm_config.json", "lm_train_config.json"):
+        assert os.path.isfile(os.path.join(out, f)), f
+    assert os.listdir(os.path.join(out, "tb"))
+    tags = {json.loads(ln)["tag"] for ln in open(os.path.join(out, "scalars.jsonl"))}
+    assert {"train/nll_per_id", "train/temp", "val/generation_nll"} <= tags
+    ck = load_lm_checkpoint(out)
+    assert (
+        ck.step == 6
+        and ck.config.tokenizer_sha256 == tokenizer_checksum(os.path.join(out, "tokenizer"))[1]
+    )
+
+
+def test_resume_gives_the_uninterrupted_run(lm_data, tok_run, tmp_path):
+    full = train_lm(_cfg(lm_data, tok_run, tmp_path / "a"), lm_config())
+    train_lm(_cfg(lm_data, tok_run, tmp_path / "b", steps=2), lm_config())
+    resumed = train_lm(_cfg(lm_data, tok_run, tmp_path / "b"), None)
+    assert resumed.step == 4
+    np.testing.assert_allclose(full.losses[2:], resumed.losses, rtol=1e-5)
+    a = load_lm_checkpoint(tmp_path / "a").model_state
+    b = load_lm_checkpoint(tmp_path / "b").model_state
+    for k in a:
+        torch.testing.assert_close(a[k], b[k])
+    with pytest.raises(LMCheckpointError, match="another LMConfig"):
+        train_lm(_cfg(lm_data, tok_run, tmp_path / "b", steps=6), lm_config(d_model=64))
+
+
+def test_runs_refuse_another_tokenizer_and_damaged_files(lm_data, tok_run, lm_run, tmp_path):
+    out, _ = lm_run
+    other = tmp_path / "other_tok"
+    Tokenizer.from_config(tiny_config(), seed=5).save(other)
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    with pytest.raises(LMCheckpointError, match="another tokenizer"):
+        train_lm(_cfg(lm_data, str(other), run, steps=8), None)
+    # The run's own copy of its tokenizer swapped for another: loading refuses it.
+    shutil.rmtree(run / "tokenizer")
+    shutil.copytree(other / "checkpoints" / os.listdir(other / "checkpoints")[0], run / "tokenizer")
+    with pytest.raises(LMCheckpointError, match="tokenizer weights"):
+        TokenPolicy.load(run)
+    with pytest.raises(LMCheckpointError, match="not a language-model run"):
+        TokenPolicy.load(tmp_path)
+    bad = tmp_path / "bad"
+    shutil.copytree(out, bad)
+    ck = load_lm_checkpoint(bad).path
+    with open(os.path.join(ck, "model.safetensors"), "r+b") as f:
+        f.seek(100)
+        f.write(b"\x00\x01\x02")
+    with pytest.raises(LMCheckpointError, match="SHA-256"):
+        TokenPolicy.load(bad)
+    with pytest.raises(LMCheckpointError, match="format"):
+        load_lm_checkpoint(tok_run)  # a tokenizer run is not a language-model run
+
+
+def test_policy_proposes_dataset_format_sequences(lm_data, lm_run, tmp_path):
+    out, _ = lm_run
+    policy = TokenPolicy.load(out)
+    ds = HaoiLangDataset(lm_data, "test")
+    item, obj = ds.raw(0), ds.object(0)
+    seqs = policy.propose(item["instruction"], obj, n=3, seed=0)
+    again = policy.propose(item["instruction"], obj, n=3, seed=0)
+    assert len(seqs) == 3
+    for s, t in zip(seqs, again, strict=True):
+        assert torch.equal(s.tokens, t.tokens)
+        T = s.arrays["hand_rot"].shape[0]
+        assert s.arrays["hand_pose"].shape == (T, 45) and s.arrays["keypoints"].shape == (T, 21, 3)
+        assert s.arrays["hand_qpos"].shape == (T, 27)
+        assert s.arrays["object_q"].shape == (T, obj.num_joints)
+        lo, hi = obj.joint_ranges[item["joint"]]
+        q = s.arrays["object_q"][:, item["joint"]]
+        assert (q >= lo - 1e-6).all() and (q <= hi + 1e-6).all()
+    for task in ("prediction", "interpolation"):
+        r = policy.propose(item["instruction"], obj, task, context=item, n=1, seed=0)[0]
+        K = len(policy._context_tokens(item, obj, item["joint"]))
+        assert r.tokens.shape == (K, 4) and r.meta["lm_task"] == task
+        known = policy._context_tokens(item, obj, item["joint"])
+        assert torch.equal(r.tokens[0], known[0])  # the known first frame is kept
+    path = seqs[0].save(tmp_path / "s.npz")
+    back = load_sequence(path)
+    np.testing.assert_array_equal(back["tokens"], seqs[0].arrays["tokens"])
+    assert str(back["instruction"]) == item["instruction"]
+    with pytest.raises(LMInputError, match="non-empty"):
+        policy.propose("  ", obj)
+    with pytest.raises(LMInputError, match="needs a context"):
+        policy.propose("Open it.", obj, "prediction")
+    with pytest.raises(LMInputError, match=r"tokens must be \(K, 4\)"):
+        policy.propose("Open it.", obj, "prediction", context=np.zeros((5, 3), np.int64))
+    with pytest.raises(Exception, match="Did you mean 'interpolation'"):
+        policy.propose("Open it.", obj, "interpolate")
+
+
+def test_physics_check_reads_where_the_joint_got_to(lm_data):
+    ds = HaoiLangDataset(lm_data, "test")
+    item = ds.raw(0)
+    far = dict(item)
+    far["hand_qpos"] = np.repeat(item["hand_qpos"][:1], len(item["hand_qpos"]), 0).copy()
+    far["hand_qpos"][:, 2] += 1.0  # the hand a metre above: the object cannot move
+    j = int(item["joint"])
+    start = float(item["object_q"][0, j])
+    still = physics_check(
+        far, item["category"], item["instance"], item["variant"] or None, target=start
+    )
+    assert still.success and abs(still.reached - start) < 1e-3 and still.contacts == 0
+    moved = physics_check(
+        far, item["category"], item["instance"], item["variant"] or None, target=start + 0.5
+    )
+    assert not moved.success and not moved.moved_right_way
+    assert moved.error == pytest.approx(0.5, abs=1e-3)
+
+
+def test_token_policy_runs_an_episode_in_a_registered_env(lm_run):
+    import gymnasium as gym
+
+    out, _ = lm_run
+    policy = TokenPolicy.load(out)
+    env = gym.make("haoi_envs/Laptop-MANO-v0", instance=1, max_episode_steps=30)
+    ep = policy.run_episode(env, seed=0)
+    assert isinstance(ep["success"], bool) and 1 <= ep["steps"] <= 30
+    assert ep["instruction"].startswith("Open the laptop")
+    assert ep["plan"].arrays["hand_qpos"].shape[1] == 27
+    env.close()
+
+
+def _generate_args(run, out, *extra):
+    from policies.lm.cli import register_generate
+
+    p = argparse.ArgumentParser()
+    register_generate(p.add_subparsers())
+    return p.parse_args(["generate", *extra, "--run", run, "--out", str(out)])
+
+
+def test_haoi_generate_writes_samples_and_refuses_bad_input(lm_run, tmp_path, capsys):
+    out, _ = lm_run
+    dest = tmp_path / "gen"
+    args = _generate_args(
+        out,
+        dest,
+        "Open the laptop's screen to 60 degrees.",
+        "--n",
+        "2",
+        "--instance",
+        "1",
+        "--physics",
+    )
+    assert args.func(args) == 0
+    summary = json.loads((dest / "summary.json").read_text())
+    assert summary["category"] == "laptop" and len(summary["samples"]) == 2
+    assert {"physics_success", "physics_reached"} <= set(summary["samples"][0])
+    s0 = load_sequence(dest / "sample_0.npz")
+    assert s0["tokens"].dtype == np.int64 and s0["tokens"].shape[1] == 4
+    before = (dest / "sample_0.npz").read_bytes()
+    with pytest.raises(Exception, match="exists; pass --overwrite"):
+        args.func(args)
+    assert (dest / "sample_0.npz").read_bytes() == before
+    pred = _generate_args(
+        out,
+        tmp_path / "p",
+        "Open the laptop's screen by 20 degrees.",
+        "--task",
+        "prediction",
+        "--context",
+        str(dest / "sample_0.npz"),
+        "--n",
+        "1",
+        "--instance",
+        "1",
+    )
+    assert pred.func(pred) == 0
+    for text, extra, match in (
+        ("Open it to 40 degrees.", [], "pass --category"),
+        ("   ", ["--category", "laptop"], "empty"),
+        ("Open the lamp.", ["--category", "lamp"], "Did you mean"),
+    ):
+        a = _generate_args(out, tmp_path / "x", text, *extra)
+        with pytest.raises(Exception, match=match):
+            a.func(a)
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, tokens=np.zeros((4, 3), np.int64))
+    a = _generate_args(
+        out,
+        tmp_path / "y",
+        "Open the laptop's screen by 20 degrees.",
+        "--task",
+        "interpolation",
+        "--context",
+        str(bad),
+    )
+    with pytest.raises(LMInputError, match=r"\(K, 4\)"):
+        a.func(a)
+    notnpz = tmp_path / "text.npz"
+    notnpz.write_text("not an archive")
+    a = _generate_args(
+        out,
+        tmp_path / "z",
+        "Open the laptop's screen by 20 degrees.",
+        "--task",
+        "interpolation",
+        "--context",
+        str(notnpz),
+    )
+    with pytest.raises(LMInputError, match=r"not a readable \.npz"):
+        a.func(a)
+
+
+def test_hf_backbone_two_stages_on_a_tiny_llama(lm_data, tok_run, tmp_path):
+    pytest.importorskip("peft")
+    from policies.lm.hf_backbone import HFManipulationLM, tiny_llama
+
+    llama = tiny_llama()
+    model_dir = tmp_path / "llama"
+    llama.save_pretrained(model_dir)
+    cfg = lm_config(backbone="hf", hf_model_dir=str(model_dir), lambda_temp=0.0)
+    run = tmp_path / "hf"
+    a = train_lm(_cfg(lm_data, tok_run, run, steps=2, stage="align"), cfg)
+    assert a.step == 2 and np.isfinite(a.losses).all()
+    # Stage 2 starts from stage 1's weights with LoRA adapters; its own step counter.
+    b = train_lm(_cfg(lm_data, tok_run, run, steps=2, stage="instruct"), None)
+    assert b.step == 2 and np.isfinite(b.losses).all()
+    m = HFManipulationLM(cfg, stage="instruct", model=tiny_llama())
+    trainable = {n for n, p in m.named_parameters() if p.requires_grad}
+    assert trainable and all("lora_" in n for n in trainable)
+    s1 = HFManipulationLM(cfg, stage="align", model=tiny_llama())
+    names = {n for n, p in s1.named_parameters() if p.requires_grad}
+    assert any("embed_tokens" in n for n in names) and not any("layers" in n for n in names)
+    policy = TokenPolicy.load(run)
+    ds = HaoiLangDataset(lm_data, "test")
+    seqs = policy.propose(ds.raw(0)["instruction"], ds.object(0), n=2, seed=0)
+    assert seqs[0].tokens.shape[1] == 4
