@@ -16,10 +16,11 @@ Prints (and writes as JSON with ``--json FILE``):
    instruction and start state) whose joint reaches the instructed target when replayed with
    the object moved only through contact, against the real test sequences' share (target: at
    least 90% of it), per category;
-4. does the motion do what the words say: on test objects, instructions whose direction, amount
+4. the token policy's episodes in the registered MANO-like environments (test instances);
+5. does the motion do what the words say: on test objects, instructions whose direction, amount
    and side are varied while the rest stays: the joint moves the instructed way, ends within
    5 degrees / 1 cm of the instructed amount, the hand holds the named side;
-5. paper scale: the time of one epoch of the default backbone on this build, and one step of the
+6. paper scale: the time of one epoch of the default backbone on this build, and one step of the
    Hugging Face path with a tiny Llama.
 """
 
@@ -222,8 +223,33 @@ def bench_physics(policy, test, seqs: np.ndarray) -> dict:
             q_start=np.asarray(item["start"]),
         )[0]
         g = physics_check(gen.as_dict(), *key, target=target, env=env)
-        row = out.setdefault(key[0], {"real": 0, "generated": 0, "right_way": 0, "n": 0})
+        greedy = policy.propose(
+            item["instruction"],
+            env.obj,
+            "generation",
+            n=1,
+            seed=int(i),
+            joint=j,
+            q_start=np.asarray(item["start"]),
+            sampling=SamplingConfig(temperature=0.0),
+        )[0]
+        gg = physics_check(greedy.as_dict(), *key, target=target, env=env)
+        # The ceiling of any token model: the real sequence's own keyframe tokens, decoded.
+        own = policy.to_sequence(
+            test.sequence_tokens(int(i)),
+            env.obj,
+            j,
+            np.asarray(item["start"]),
+            item["instruction"],
+            "tokens",
+        )
+        t = physics_check(own.as_dict(), *key, target=target, env=env)
+        row = out.setdefault(
+            key[0], {"real": 0, "tokenised": 0, "generated": 0, "greedy": 0, "right_way": 0, "n": 0}
+        )
+        row["greedy"] += int(gg.success)
         row["real"] += int(real.success)
+        row["tokenised"] += int(t.success)
         row["generated"] += int(g.success)
         row["right_way"] += int(g.moved_right_way)
         row["n"] += 1
@@ -232,16 +258,42 @@ def bench_physics(policy, test, seqs: np.ndarray) -> dict:
     return out
 
 
+# ---------------------------------------------------------------------------- environments
+def bench_env(policy, test, episodes: int) -> dict:
+    """Token-policy episodes in the registered MANO-like environments on test instances."""
+    import gymnasium as gym
+
+    from haoi_envs.envs.registration import env_id
+
+    out = {}
+    for c in CATEGORIES:
+        keys = sorted({k for k in test.object_keys if k[0] == c})
+        if not keys:
+            continue
+        ok = 0
+        for e in range(episodes):
+            cat, inst, variant = keys[e % len(keys)]
+            env = gym.make(env_id(cat, "MANO"), instance=inst, variant=variant or None)
+            ok += int(policy.run_episode(env, seed=e)["success"])
+            env.close()
+        out[c] = {"success": ok, "n": episodes}
+    return out
+
+
 # ---------------------------------------------------------------------------- words
 _NUM = re.compile(r"(\d+(?:\.\d+)?)\s*(degrees|centimetres)")
 
 
 def bench_words(policy, test, seqs: np.ndarray) -> dict:
-    """Direction, amount and side of generated motions under varied instructions."""
+    """Direction, amount and side of generated motions (greedy plans) under varied
+    instructions."""
+    from haoi_envs.data.captions import LOCATION_PHRASES
     from haoi_envs.envs.manipulation_task import instruction as task_sentence
     from haoi_envs.objects import make_object
+    from policies.lm.instruction import parse_instruction
 
-    stats = {"direction": [0, 0], "amount": [0, 0], "side": [0, 0]}
+    stats = {"direction": [0, 0], "amount": [0, 0], "side": [0, 0], "side_real": [0, 0]}
+    greedy = SamplingConfig(temperature=0.0)
     amount_err = []
     for n_case, i in enumerate(seqs):
         key = test.object_keys[int(test.object_id[i])]
@@ -262,7 +314,9 @@ def bench_words(policy, test, seqs: np.ndarray) -> dict:
             q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
             q0[j] = start
             text = task_sentence(obj, kind, j, target, lo)
-            seq = policy.propose(text, obj, n=1, seed=n_case, joint=j, q_start=q0)[0]
+            seq = policy.propose(text, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=greedy)[
+                0
+            ]
             end = float(seq.arrays["object_q"][-1, j])
             stats["direction"][0] += int((end - start) * (target - start) > 0)
             stats["direction"][1] += 1
@@ -271,19 +325,23 @@ def bench_words(policy, test, seqs: np.ndarray) -> dict:
             amount_err.append(
                 abs(end - target) / (math.radians(1) if spec.type == "revolute" else 0.01)
             )
-        # Side: the test instruction with its side named, and with the other side.
+        # Side: the test instruction with its side named, and with its location phrase swapped
+        # for the other side's (palm and finger directions stay as they were).
         text = test.instruction[i]
-        for side in ("left", "right"):
-            if ("left" in text) == ("right" in text):
-                break
-            t = text if side in text else text.replace("left" if side == "right" else "right", side)
-            q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
-            q0[j] = float(test.start[i])
-            seq = policy.propose(t, obj, n=1, seed=n_case, joint=j, q_start=q0)[0]
-            mid = len(seq.arrays["keypoints"]) // 3
-            got = grasp_side(
-                seq.arrays["keypoints"][mid], obj, spec.part, seq.arrays["object_q"][mid]
-            )
+        named = parse_instruction(text).side
+        if named not in ("left", "right"):
+            continue
+        other = "right" if named == "left" else "left"
+        phrase = next((k, p) for k, p in enumerate(LOCATION_PHRASES[named]) if p in text)
+        swapped = text.replace(phrase[1], LOCATION_PHRASES[other][phrase[0]])
+        q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
+        q0[j] = float(test.start[i])
+        real = test.keypoints[i, : int(test.lengths[i])]
+        stats["side_real"][0] += int(grasp_side(real, obj, spec.part, q0) == named)
+        stats["side_real"][1] += 1
+        for side, t in ((named, text), (other, swapped)):
+            seq = policy.propose(t, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=greedy)[0]
+            got = grasp_side(seq.arrays["keypoints"], obj, spec.part, q0)
             stats["side"][0] += int(got == side)
             stats["side"][1] += 1
     out = {k: {"ok": v[0], "n": v[1], "rate": v[0] / max(v[1], 1)} for k, v in stats.items()}
@@ -306,7 +364,7 @@ def bench_scale(speed: dict, train, config) -> dict:
     cond = Conditioning(
         torch.randn(B, c.object_points, 5),
         torch.randn(B, 17),
-        torch.randn(B, 12),
+        torch.randn(B, 15),
         torch.randn(B, 30, c.text_dim),
         torch.ones(B, 30, dtype=torch.bool),
     )
@@ -351,7 +409,13 @@ def main(argv=None) -> int:
         "--skip",
         nargs="*",
         default=[],
-        choices=["speed", "completion", "physics", "words", "scale"],
+        choices=["speed", "completion", "physics", "env", "words", "scale"],
+    )
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=6,
+        help="token-policy episodes per category in the MANO-like environments",
     )
     p.add_argument("--json", default=None, metavar="FILE")
     args = p.parse_args(argv)
@@ -409,18 +473,34 @@ def main(argv=None) -> int:
         seqs = pick(test, args.physics, seed=1)
         report["physics"] = phy = bench_physics(policy, test, seqs)
         print("\n## Physics: joint reaches the instructed target, object moved only by contact")
-        print("| category | real | generated | 95% interval | moved the right way | ratio |")
-        print("|---|---|---|---|---|---|")
-        tr = tg = tn = 0
+        print(
+            "| category | real | real, through the tokens | generated | 95% interval | "
+            "moved the right way | generated / real | greedy |"
+        )
+        print("|---|---|---|---|---|---|---|---|")
+        tr = tt = tg = tn = 0
         for c, r in phy.items():
             lo, hi = wilson_interval(r["generated"], r["n"])
             ratio = r["generated"] / r["real"] if r["real"] else float("nan")
             print(
-                f"| {c} | {r['real']}/{r['n']} | {r['generated']}/{r['n']} | {lo:.2f}-{hi:.2f}"
-                f" | {r['right_way']}/{r['n']} | {ratio:.2f} |"
+                f"| {c} | {r['real']}/{r['n']} | {r['tokenised']}/{r['n']} | "
+                f"{r['generated']}/{r['n']} | {lo:.2f}-{hi:.2f} | {r['right_way']}/{r['n']} | "
+                f"{ratio:.2f} | {r['greedy']}/{r['n']} |"
             )
-            tr, tg, tn = tr + r["real"], tg + r["generated"], tn + r["n"]
-        print(f"| all | {tr}/{tn} | {tg}/{tn} | | | {tg / max(tr, 1):.2f} (target >= 0.90) |")
+            tr, tt, tg, tn = tr + r["real"], tt + r["tokenised"], tg + r["generated"], tn + r["n"]
+        print(
+            f"| all | {tr}/{tn} | {tt}/{tn} | {tg}/{tn} | | | {tg / max(tr, 1):.2f} "
+            "(target >= 0.90) |"
+        )
+    if "env" not in args.skip:
+        report["env"] = ev = bench_env(policy, test, args.episodes)
+        print(
+            "\n## Token policy in haoi_envs/<Category>-MANO-v0 (test instances, env task sentence)"
+        )
+        print("| category | success | 95% interval |\n|---|---|---|")
+        for c, r in ev.items():
+            lo, hi = wilson_interval(r["success"], r["n"])
+            print(f"| {c} | {r['success']}/{r['n']} | {lo:.2f}-{hi:.2f} |")
     if "words" not in args.skip:
         seqs = pick(test, args.words, seed=2)
         report["words"] = w = bench_words(policy, test, seqs)
@@ -436,7 +516,8 @@ def main(argv=None) -> int:
         )
         print(
             f"named side held: {w['side']['ok']}/{w['side']['n']} ({w['side']['rate']:.2f}; "
-            "target 0.90)"
+            "target 0.90); the measure agrees with the real sequences' instructions in "
+            f"{w['side_real']['ok']}/{w['side_real']['n']}"
         )
     if "scale" not in args.skip and "speed" in report:
         report["scale"] = sc = bench_scale(report["speed"], train, config)

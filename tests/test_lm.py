@@ -56,7 +56,7 @@ def random_cond(cfg: LMConfig, B: int, seed: int = 0) -> Conditioning:
     return Conditioning(
         torch.randn(B, cfg.object_points, 5, generator=g),
         torch.randn(B, 17, generator=g),
-        torch.randn(B, 12, generator=g),
+        torch.randn(B, 15, generator=g),
         torch.randn(B, L, cfg.text_dim, generator=g),
         mask,
     )
@@ -115,6 +115,20 @@ def test_parse_instruction(text, amount, form, direction, category):
         assert f.amount == pytest.approx(amount)
 
 
+@pytest.mark.parametrize(
+    ("text", "side"),
+    [
+        ("Grab the screen by the front edge near the left end and raise it by 27 degrees.", "left"),
+        ("Hold the lid on the right-hand side, palm facing left, and open it.", "right"),
+        ("Take the handle in the middle with the fingers pointing left.", "centre"),
+        ("Fold the left temple.", None),  # a part's name, not where to hold it
+        ("Open the laptop's screen to 90 degrees.", None),
+    ],
+)
+def test_the_side_named_is_where_to_hold_not_which_way_the_palm_faces(text, side):
+    assert parse_instruction(text).side == side
+
+
 def test_facts_keep_amounts_and_directions_apart():
     # The pooled sentence embedding puts "by 28" and "by 30" degrees at cosine 0.984; the facts
     # vector must tell them (and the two directions of a target) apart.
@@ -126,6 +140,9 @@ def test_facts_keep_amounts_and_directions_apart():
     down = facts_vector(parse_instruction("Close it to 10 degrees."), 0.5, 0.0, 2.0, True)
     assert up[2] > 0 > down[2]  # the signed change from the start
     assert up[2] == pytest.approx(math.radians(90) - 0.5, abs=1e-6)
+    left = facts_vector(parse_instruction("Hold it on the left and open it."), 0, 0, 1, True)
+    right = facts_vector(parse_instruction("Hold it on the right and open it."), 0, 0, 1, True)
+    assert left[-3:].tolist() == [1, 0, 0] and right[-3:].tolist() == [0, 1, 0]
     # Prismatic amounts in units of 10 cm.
     p = facts_vector(parse_instruction("Pull it out by 12 cm"), 0.0, 0.0, 0.3, False)
     assert p[3] == pytest.approx(1.2, abs=1e-6)

@@ -246,11 +246,14 @@ def test_haoi_generate_writes_samples_and_refuses_bad_input(lm_run, tmp_path, ca
         "--instance",
         "1",
         "--physics",
+        "--video",
     )
     assert args.func(args) == 0
     summary = json.loads((dest / "summary.json").read_text())
     assert summary["category"] == "laptop" and len(summary["samples"]) == 2
     assert {"physics_success", "physics_reached"} <= set(summary["samples"][0])
+    assert summary["samples"][1]["video"] == "sample_1.mp4"
+    assert (dest / "sample_1.mp4").stat().st_size > 1000
     s0 = load_sequence(dest / "sample_0.npz")
     assert s0["tokens"].dtype == np.int64 and s0["tokens"].shape[1] == 4
     before = (dest / "sample_0.npz").read_bytes()
@@ -275,6 +278,7 @@ def test_haoi_generate_writes_samples_and_refuses_bad_input(lm_run, tmp_path, ca
         ("Open it to 40 degrees.", [], "pass --category"),
         ("   ", ["--category", "laptop"], "empty"),
         ("Open the lamp.", ["--category", "lamp"], "Did you mean"),
+        ("Open the laptop.", ["--instance", "999"], "unknown instance 999"),
     ):
         a = _generate_args(out, tmp_path / "x", text, *extra)
         with pytest.raises(Exception, match=match):
@@ -331,3 +335,25 @@ def test_hf_backbone_two_stages_on_a_tiny_llama(lm_data, tok_run, tmp_path):
     ds = HaoiLangDataset(lm_data, "test")
     seqs = policy.propose(ds.raw(0)["instruction"], ds.object(0), n=2, seed=0)
     assert seqs[0].tokens.shape[1] == 4
+
+
+def test_env_surface_the_policy_relies_on():
+    import gymnasium as gym
+
+    import haoi_envs.envs as envs
+    from haoi_envs.errors import InvalidArgumentError
+
+    assert callable(envs.dm_env_view.load)  # reachable without importing the submodule first
+    env = gym.make("haoi_envs/Scissors-MANO-v0", instance=0, obs_mode="state+points").unwrapped
+    obs, _ = env.reset(seed=0)
+    assert "scissors' " in env.task.instruction and "scissors's" not in env.task.instruction
+    q = env.data.qpos[env.scene.hand_qpos_adr].copy()
+    t = env.actuator_targets(q)
+    np.testing.assert_allclose(t, np.clip(q, *env.scene.ctrl_range.T), atol=1e-9)
+    a = env.tracking_action(t)
+    assert np.abs(a[:6]).max() < 1e-6 and env.wrist_lag(t) < 1e-6
+    nxt, *_ = env.step(a)
+    assert nxt["point_labels"] is not obs["point_labels"]
+    with pytest.raises(InvalidArgumentError, match="numbers in"):
+        env.step(["a"] * env.action_space.shape[0])
+    env.close()

@@ -21,7 +21,13 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
+_SUBMODULES = ("dm_env_view",)
+"""Submodules reachable as attributes without importing them first (``envs.dm_env_view.load``)."""
+
+
 def __getattr__(name: str):
     if name in _EXPORTS:
         return getattr(importlib.import_module(_EXPORTS[name]), name)
+    if name in _SUBMODULES:
+        return importlib.import_module(f"haoi_envs.envs.{name}")
     raise AttributeError(f"module 'haoi_envs.envs' has no attribute {name!r}")

@@ -304,7 +304,13 @@ class ManipulationEnv(gym.Env, EzPickle):
         Raises:
             InvalidArgumentError: wrong shape, or NaN/infinite entries (never fed to physics).
         """
-        a = np.asarray(action, dtype=np.float64)
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise InvalidArgumentError(
+                f"action must be {self.action_space.shape} numbers in [-1, 1], got "
+                f"{type(action).__name__} ({e})"
+            ) from None
         if a.shape != self.action_space.shape:
             raise InvalidArgumentError(
                 f"action has shape {a.shape}, expected {self.action_space.shape}"
@@ -448,7 +454,7 @@ class ManipulationEnv(gym.Env, EzPickle):
             np.nan_to_num(o, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
         if self.obs_mode == "state":
             return o
-        return {"state": o, "points": self.point_cloud(), "point_labels": self._pc_labels}
+        return {"state": o, "points": self.point_cloud(), "point_labels": self._pc_labels.copy()}
 
     def point_cloud(self) -> np.ndarray:
         """(N, 3) float32 object surface points at the current joint state, object frame, m."""

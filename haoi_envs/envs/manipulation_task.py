@@ -92,7 +92,8 @@ def format_joint_value(joint_type: str, value: float) -> str:
 def instruction(obj, kind: str, joint: int, goal: float, closed: float) -> str:
     """The task as a sentence, e.g. "Open the laptop's screen to 110 degrees."."""
     part = obj.parts[[p.name for p in obj.parts].index(obj.joints[joint].part)].noun
-    what = f"the {obj.category}'s {part}" if obj.category != "custom" else f"the {part}"
+    owner = f"{obj.category}'" if obj.category.endswith("s") else f"{obj.category}'s"
+    what = f"the {owner} {part}" if obj.category != "custom" else f"the {part}"
     if kind == "close" and goal <= closed:
         return f"Close {what} fully."
     verb = "Open" if kind == "open" else "Close"

@@ -2,11 +2,11 @@
 direction words, and the category named.
 
 A pooled sentence embedding carries amounts, directions and sides weakly (all-MiniLM-L6-v2 gives
-cosine 0.984 between "... by 28 degrees." and "... by 30 degrees."), so the language model reads
-the instruction twice: as the sentence encoder's per-token states (which keep "left", "right",
-"lift", "fold" apart) and as the :class:`InstructionFacts` parsed here, an input of its own
-(:func:`facts_vector`). The physics check scores whether the joint reached the amount, so the
-amount must survive the text path exactly.
+cosine 0.984 between "... by 28 degrees." and "... by 30 degrees.", 0.77 between "left corner"
+and "right corner"), so the language model reads the instruction twice: as the sentence encoder's
+per-token states and as the :class:`InstructionFacts` parsed here (amount, form, direction words,
+the side named), an input of its own (:func:`facts_vector`). The physics check scores whether
+the joint reached the amount, so the amount must survive the text path exactly.
 
 Forms understood (case-insensitive):
 
@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from haoi_envs.constants import CATEGORIES
+from haoi_envs.data.captions import LOCATION_PHRASES
 
 FORMS: tuple[str, ...] = ("delta", "target", "limit")
 """How an instruction states how far: a change, a value to reach, or a joint limit."""
@@ -97,7 +98,15 @@ CATEGORY_WORDS: dict[str, str] = {
 }
 """Words that name a category (the category names themselves first, then synonyms)."""
 
-FACTS_DIM = 12
+_SIDE_PHRASES: dict[str, tuple[str, ...]] = {
+    **LOCATION_PHRASES,
+    "left": (*LOCATION_PHRASES["left"], "left side", "left end", "left corner", "left-hand"),
+    "right": (*LOCATION_PHRASES["right"], "right side", "right end", "right corner", "right-hand"),
+    "centre": (*LOCATION_PHRASES["centre"], "center", "the middle"),
+}
+"""Phrases that say where to hold (the captions' location phrases first); "palm facing left"
+and "fingers pointing left" say which way the hand faces, not where it holds."""
+FACTS_DIM = 15
 """Width of :func:`facts_vector`."""
 
 
@@ -112,6 +121,8 @@ class InstructionFacts:
         form: ``"delta"``, ``"target"`` or ``"limit"`` (see :data:`FORMS`), or ``None``.
         direction: ``"open"`` or ``"close"`` when the words say so unambiguously, else ``None``.
         category: the category the words name, or ``None``.
+        side: ``"left"``, ``"right"`` or ``"centre"`` when the words name where to hold, else
+            ``None``.
     """
 
     amount: float | None
@@ -119,6 +130,7 @@ class InstructionFacts:
     form: str | None
     direction: str | None
     category: str | None
+    side: str | None = None
 
     def delta(self, start: float, lo: float, hi: float) -> float | None:
         """The joint change the instruction asks for from ``start`` (rad or m; signed).
@@ -173,7 +185,9 @@ def parse_instruction(text: str) -> InstructionFacts:
         if re.search(rf"\b{re.escape(word)}('s|s)?\b", low):
             category = cat
             break
-    return InstructionFacts(amount, joint_type, form, direction, category)
+    sides = [n for n, words in _SIDE_PHRASES.items() if _words_present(low, words)]
+    side = sides[0] if len(sides) == 1 else None
+    return InstructionFacts(amount, joint_type, form, direction, category, side)
 
 
 def facts_vector(
@@ -215,4 +229,5 @@ def facts_vector(
         float(facts.direction == "close"),
     ]
     feats += [math.sin(2.0 * mag), math.cos(2.0 * mag), math.sin(6.0 * mag), math.cos(6.0 * mag)]
+    feats += [float(facts.side == s) for s in ("left", "right", "centre")]
     return np.asarray(feats, dtype=np.float32)

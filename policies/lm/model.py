@@ -48,7 +48,7 @@ class Conditioning:
         points: (B, N, 5) the object's cloud at the first joint state: xyz (object frame, m),
             moved-part flag, graspable flag.
         joint: (B, 17) joint features (:data:`JOINT_DIM`).
-        facts: (B, 12) the instruction's facts (:func:`~policies.lm.instruction.facts_vector`).
+        facts: (B, 15) the instruction's facts (:func:`~policies.lm.instruction.facts_vector`).
         text: (B, L_text, 384) the sentence encoder's per-token states.
         text_mask: (B, L_text) bool, real tokens.
     """

@@ -51,6 +51,9 @@ from policies.lm.prompts import build_prompt, eval_split
 from policies.lm.sequences import keyframe_indices, upsample
 from policies.lm.text_encoder import SentenceEncoder
 
+PLAN_SAMPLING = SamplingConfig(temperature=0.0)
+"""Greedy decoding: the plans a controller executes (measured in ``benchmarks/bench_lm.py``:
+greedy plans pass the physics check far more often than samples at temperature 1)."""
 TOKENS = "tokens"
 """Key of the (K, columns) int64 keyframe tokens in a generated sequence's file."""
 KEYFRAMES = "keyframes"
@@ -355,7 +358,9 @@ class TokenPolicy:
         return GeneratedSequence(tokens, arrays, meta)
 
     # ------------------------------------------------------------------ environments
-    def plan_for_env(self, env, seed: int | None = None, n: int = 1) -> list[GeneratedSequence]:
+    def plan_for_env(
+        self, env, seed: int | None = None, n: int = 1, sampling: SamplingConfig = PLAN_SAMPLING
+    ) -> list[GeneratedSequence]:
         """Proposes plans for a (reset) MANO-like environment's own instruction and object."""
         u = env.unwrapped
         return self.propose(
@@ -366,12 +371,21 @@ class TokenPolicy:
             seed=seed,
             joint=u.task.joint,
             q_start=u.task.start,
+            sampling=sampling,
         )
 
     def run_episode(
-        self, env, seed: int | None = None, max_steps: int | None = None, hold_steps: int = 15
+        self,
+        env,
+        seed: int | None = None,
+        max_steps: int | None = None,
+        hold_steps: int = 15,
+        sampling: SamplingConfig = PLAN_SAMPLING,
     ) -> dict:
         """Runs one episode: reset, plan from the env's instruction, track the plan.
+
+        A controller acts on its likeliest plan: by default the plan is decoded greedily
+        (:data:`PLAN_SAMPLING`); pass a sampling configuration for varied plans.
 
         The plan's hand configurations are turned into actuator targets
         (``env.actuator_targets``) and into actions (``env.tracking_action``); the plan advances
@@ -387,7 +401,7 @@ class TokenPolicy:
         from policies.lm.tracking import PlanTracker
 
         env.reset(seed=seed)
-        plan = self.plan_for_env(env, seed=seed)[0]
+        plan = self.plan_for_env(env, seed=seed, sampling=sampling)[0]
         tracker = PlanTracker(env.unwrapped, plan.arrays[HAND_QPOS], plan.meta[TIMESTEP])
         limit = max_steps or (tracker.num_targets * 3 + hold_steps)
         info: dict = {}
