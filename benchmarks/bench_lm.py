@@ -213,27 +213,15 @@ def bench_physics(policy, test, seqs: np.ndarray) -> dict:
         j = int(item["joint"])
         target = float(item["goal"][j])
         real = physics_check(item, *key, target=target, env=env)
-        gen = policy.propose(
-            item["instruction"],
-            env.obj,
-            "generation",
-            n=1,
-            seed=int(i),
-            joint=j,
-            q_start=np.asarray(item["start"]),
-        )[0]
-        g = physics_check(gen.as_dict(), *key, target=target, env=env)
-        greedy = policy.propose(
-            item["instruction"],
-            env.obj,
-            "generation",
-            n=1,
-            seed=int(i),
-            joint=j,
-            q_start=np.asarray(item["start"]),
-            sampling=SamplingConfig(temperature=0.0),
-        )[0]
-        gg = physics_check(greedy.as_dict(), *key, target=target, env=env)
+        g, gg = (
+            physics_check(
+                policy.propose(item["instruction"], env.obj, "generation", n=1, seed=int(i),
+                               joint=j, q_start=np.asarray(item["start"]), sampling=s)[0]
+                .as_dict(),
+                *key, target=target, env=env,
+            )
+            for s in (SamplingConfig(), SamplingConfig(temperature=0.0))
+        )  # fmt: skip
         # The ceiling of any token model: the real sequence's own keyframe tokens, decoded.
         own = policy.to_sequence(
             test.sequence_tokens(int(i)),

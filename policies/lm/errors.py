@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import os
-
-from haoi_envs.errors import HaoiError, InvalidArgumentError
+from haoi_envs.errors import HaoiError
+from policies.errors import ModelInputError, UnusableRunError
 
 
 class LMError(HaoiError):
     """Root of the language model's errors."""
 
 
-class LMInputError(LMError, InvalidArgumentError):
+class LMInputError(LMError, ModelInputError):
     """An instruction, context, prompt or argument with a wrong shape, type or value.
 
     Args:
@@ -19,12 +18,10 @@ class LMInputError(LMError, InvalidArgumentError):
         message: what was expected and what was given.
     """
 
-    def __init__(self, what: str, message: str):
-        self.what = what
-        super().__init__(f"language model input {what!r}: {message}")
+    label = "language model input"
 
 
-class LMCheckpointError(LMError):
+class LMCheckpointError(LMError, UnusableRunError):
     """A language-model run that is missing, damaged, foreign, or built on another tokenizer.
 
     Args:
@@ -32,10 +29,5 @@ class LMCheckpointError(LMError):
         reason: what was wrong with it.
     """
 
-    def __init__(self, path: str | os.PathLike, reason: str):
-        self.path = os.fspath(path)
-        self.reason = reason
-        super().__init__(
-            f"cannot load language-model checkpoint {self.path!r}: {reason}; point at a run or "
-            "checkpoint directory written by 'haoi train lm'"
-        )
+    model = "language-model"
+    command = "haoi train lm"

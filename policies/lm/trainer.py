@@ -288,28 +288,11 @@ def train_lm(cfg: LMTrainConfig, config: LMConfig | None = None) -> LMTrainResul
     cache = os.path.join(cfg.out, CORPUS_DIR)
     probe = config or (ck.config if ck is not None else LMConfig())
     os.makedirs(cfg.out, exist_ok=True)
-    train = load_corpus(
-        cfg.data,
-        "train",
-        tokenizer,
-        sha,
-        probe,
-        cache,
-        cfg.search,
-        cfg.progress and rank == 0,
-        cfg.categories,
-    )
-    val = load_corpus(
-        cfg.data,
-        "val",
-        tokenizer,
-        sha,
-        probe,
-        cache,
-        cfg.search,
-        cfg.progress and rank == 0,
-        cfg.categories,
-    )
+    train, val = (
+        load_corpus(cfg.data, split, tokenizer, sha, probe, cache, cfg.search,
+                    cfg.progress and rank == 0, cfg.categories)
+        for split in ("train", "val")
+    )  # fmt: skip
     if ck is not None:
         if config is not None and _lm_config(cfg, config, tokenizer, sha, train) != ck.config:
             raise LMCheckpointError(

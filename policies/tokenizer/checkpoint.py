@@ -87,20 +87,9 @@ def save_checkpoint(
     state: dict | None = None,
     keep: int = 2,
 ) -> str:
-    """Writes a checkpoint of a run atomically and points ``latest.json`` at it.
-
-    Args:
-        run_dir: the run directory.
-        config: the tokenizer configuration.
-        model_state: the model's state dict (tensors).
-        step: training steps done.
-        optimizer_state: flat optimizer tensors (see :func:`flatten_optimizer`).
-        state: JSON-serialisable training state.
-        keep: checkpoints kept (older ones are deleted).
-
-    Returns:
-        The checkpoint directory.
-    """
+    """Writes a checkpoint of a tokenizer run atomically (arguments as
+    :func:`policies.checkpoints.save_run_checkpoint`, with the tokenizer's configuration);
+    returns its directory."""
     return save_run_checkpoint(
         KIND, run_dir, config.to_json(), model_state, step, optimizer_state, state, keep
     )

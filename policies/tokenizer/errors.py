@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import os
-
-from haoi_envs.errors import HaoiError, InvalidArgumentError
+from haoi_envs.errors import HaoiError
+from policies.errors import ModelInputError, UnusableRunError
 
 
 class TokenizerError(HaoiError):
     """Root of the tokenizer's errors."""
 
 
-class TokenizerInputError(TokenizerError, InvalidArgumentError):
+class TokenizerInputError(TokenizerError, ModelInputError):
     """Frames, tokens or a batch with a missing key or a wrong shape, dtype or value.
 
     Args:
@@ -19,12 +18,10 @@ class TokenizerInputError(TokenizerError, InvalidArgumentError):
         message: what was expected and what was given.
     """
 
-    def __init__(self, what: str, message: str):
-        self.what = what
-        super().__init__(f"tokenizer input {what!r}: {message}")
+    label = "tokenizer input"
 
 
-class CheckpointError(TokenizerError):
+class CheckpointError(TokenizerError, UnusableRunError):
     """A checkpoint that is missing, damaged, foreign or does not fit the configuration.
 
     Args:
@@ -32,10 +29,5 @@ class CheckpointError(TokenizerError):
         reason: what was wrong with it.
     """
 
-    def __init__(self, path: str | os.PathLike, reason: str):
-        self.path = os.fspath(path)
-        self.reason = reason
-        super().__init__(
-            f"cannot load tokenizer checkpoint {self.path!r}: {reason}; point at a run or "
-            "checkpoint directory written by 'haoi train tokenizer'"
-        )
+    model = "tokenizer"
+    command = "haoi train tokenizer"
