@@ -43,3 +43,11 @@ def test_shadow_opens_laptop_example(tmp_path):
     assert "FOLLOWED" in out, out
     assert "the ShadowHand moved the lid as the source did in" in out
     assert list(tmp_path.glob("*.gif")), out
+
+
+def test_train_lm_example(tmp_path):
+    out = _run("train_lm.py", "--out", str(tmp_path), "--steps", "6", timeout=240)
+    assert "trained 6 steps" in out, out
+    for task in ("generation", "prediction", "interpolation"):
+        assert f"{task}: " in out and (tmp_path / f"{task}.npz").is_file()
+    assert "physics: the joint reached" in out
