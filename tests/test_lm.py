@@ -372,3 +372,31 @@ def test_config_round_trip_and_errors():
         replace(cfg, num_heads=3)
     with pytest.raises(Exception, match="Did you mean 'small'"):
         replace(cfg, backbone="smal")
+
+
+def test_wrist_angles_stay_continuous_through_gimbal_lock():
+    from haoi_envs.geometry.rotations import euler_xyz_to_matrix_np, matrix_to_euler_xyz_np
+    from haoi_envs.hand.mjcf import continuous_wrist_angles
+
+    # A rotation passing near b = -pi/2, where Euler xyz angles a and c swing by ~pi.
+    b = np.linspace(-1.2, -1.9, 30)
+    e = np.stack([np.full(30, 0.3), b, np.full(30, -0.5)], 1)
+    raw = np.stack([matrix_to_euler_xyz_np(euler_xyz_to_matrix_np(x)) for x in e])
+    fixed = continuous_wrist_angles(raw)
+    assert np.abs(np.diff(raw, axis=0)).max() > 1.0  # the frame-by-frame conversion jumps
+    assert np.abs(np.diff(fixed, axis=0)).max() < 0.1
+    for x, y in zip(fixed, e, strict=True):  # the same rotations
+        np.testing.assert_allclose(euler_xyz_to_matrix_np(x), euler_xyz_to_matrix_np(y), atol=1e-9)
+
+
+def test_tracking_targets_respect_the_wrist_step():
+    from policies.lm.tracking import _within_step_limits
+
+    t = np.zeros((3, 8))
+    t[1, 0] = 0.05  # 5 steps of 1 cm
+    t[2, 0] = 0.05
+    t[2, 7] = 1.0
+    out = _within_step_limits(t, np.array([0.01] * 3 + [0.05] * 3))
+    assert len(out) == 1 + 5 + 1
+    assert np.abs(np.diff(out[:, :6], axis=0)).max() <= 0.01 + 1e-12
+    np.testing.assert_allclose(out[-1], t[-1])

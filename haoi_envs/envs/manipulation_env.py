@@ -31,6 +31,9 @@ MAX_WRIST_ROT_STEP = 0.05
 """Wrist rotation per step at full action (Euler-angle increment), radians."""
 APPROACH_STANDOFF = 0.06
 """Distance of the palm from the grasp region at reset, metres."""
+RESET_HAND_QPOS = "hand_qpos"
+"""``reset(options={"hand_qpos": q})`` starts the hand at joint positions q (nh,) instead of a
+few centimetres out from a grasp region (a planner's first frame, a demonstration's start)."""
 
 
 class ManipulationEnv(gym.Env, EzPickle):
@@ -234,8 +237,11 @@ class ManipulationEnv(gym.Env, EzPickle):
         self._region = int(self._regions[self.np_random.integers(len(self._regions))])
         self._region_site = int(s.region_site_ids[self._region])
         d.qpos[s.wrist_qpos_adr] = self._reset_wrist(d)
+        hand = (options or {}).get(RESET_HAND_QPOS)
+        if hand is not None:
+            d.qpos[s.hand_qpos_adr] = self._check_hand_qpos(hand)
         mujoco.mj_forward(m, d)
-        self._wrist_target = d.qpos[s.wrist_qpos_adr].copy()
+        self._wrist_target = np.clip(d.qpos[s.wrist_qpos_adr], self._wrist_lo, self._wrist_hi)
         self._ctrl[:] = 0.0
         self._ctrl[self._act_wrist] = self._wrist_target
         # Finger targets start where the fingers are (actuator length = joint or tendon value).
@@ -244,6 +250,19 @@ class ManipulationEnv(gym.Env, EzPickle):
         d.ctrl[:] = self._ctrl
         self._warn0 = self._warnings(d)
         return self._observation(), self._info(0, 0.0, {}, False)
+
+    def _check_hand_qpos(self, hand_qpos) -> np.ndarray:
+        nh = self.scene.num_hand_joints
+        try:
+            q = np.asarray(hand_qpos, dtype=np.float64)
+        except (TypeError, ValueError):
+            q = np.zeros(0)
+        if q.shape != (nh,) or not np.isfinite(q).all():
+            raise InvalidArgumentError(
+                f"hand_qpos must be ({nh},) finite joint positions (m, rad), got "
+                f"{np.shape(hand_qpos)}"
+            )
+        return q
 
     def _reset_wrist(self, d: mujoco.MjData) -> np.ndarray:
         """Places the palm a few centimetres out from the target grasp region, facing it."""
@@ -361,9 +380,15 @@ class ManipulationEnv(gym.Env, EzPickle):
         """(6,) the wrist actuators' current targets (slides m, Euler hinges rad); a copy."""
         return self._wrist_target.copy()
 
+    @property
+    def wrist_step(self) -> np.ndarray:
+        """(6,) the most the wrist targets move in one step at full action (m, rad)."""
+        return self._wrist_scale.copy()
+
     def wrist_lag(self, targets: np.ndarray) -> float:
-        """How many steps' travel (at full action) the wrist target is from ``targets[:6]``."""
-        t = np.asarray(targets, dtype=np.float64)[:6]
+        """How many steps' travel (at full action) the wrist target is from ``targets[:6]``
+        (clipped to the wrist's range, so an unreachable target does not count as lag)."""
+        t = np.clip(np.asarray(targets, dtype=np.float64)[:6], self._wrist_lo, self._wrist_hi)
         return float(np.abs((t - self._wrist_target) / self._wrist_scale).max())
 
     def tracking_action(self, targets: np.ndarray) -> np.ndarray:

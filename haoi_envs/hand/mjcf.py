@@ -342,6 +342,35 @@ def params_to_qpos(
     return np.concatenate([trans, euler, hinges], -1)
 
 
+def continuous_wrist_angles(euler: np.ndarray) -> np.ndarray:
+    """Wrist Euler angles of a sequence made continuous in time.
+
+    Each frame's rotation has two Euler-xyz solutions, ``(a, b, c)`` and
+    ``(a + pi, pi - b, c + pi)``, each up to whole turns; frame by frame this keeps the one
+    nearest the previous frame's, so a tracked wrist never spins the long way round between
+    frames of a smooth rotation (the hinges' range, +-2 pi, leaves room).
+
+    Args:
+        euler: (T, 3) Euler xyz angles, rad (e.g. ``params_to_qpos(...)[:, 3:6]``).
+
+    Returns:
+        (T, 3) the same rotations, continuous.
+    """
+    e = np.asarray(euler, dtype=np.float64)
+    out = e.copy()
+    two_pi = 2.0 * math.pi
+    for t in range(1, len(e)):
+        prev = out[t - 1]
+        best, cost = e[t], math.inf
+        for cand in (e[t], np.array([e[t, 0] + math.pi, math.pi - e[t, 1], e[t, 2] + math.pi])):
+            c = cand + two_pi * np.round((prev - cand) / two_pi)
+            d = float(np.abs(c - prev).sum())
+            if d < cost:
+                best, cost = c, d
+        out[t] = best
+    return out
+
+
 def qpos_to_params(qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """MANO parameters of hand joint positions (the inverse of :func:`params_to_qpos`).
 

@@ -296,7 +296,7 @@ class TokenPolicy:
         shape=None,
     ) -> GeneratedSequence:
         """Decodes keyframe tokens into a full-rate dataset-format sequence."""
-        from haoi_envs.hand.mjcf import params_to_qpos
+        from haoi_envs.hand.mjcf import continuous_wrist_angles, params_to_qpos
 
         cfg = self.config
         dec = self.tokenizer.decode(tokens, obj, shape=shape, joint=joint)
@@ -332,12 +332,14 @@ class TokenPolicy:
                 .numpy()
             )
         K = len(tokens)
+        qpos = params_to_qpos(rot, trans, pose, clip=True)
+        qpos[:, 3:6] = continuous_wrist_angles(qpos[:, 3:6])
         arrays = {
             HAND_ROT: rot,
             HAND_POSE: pose,
             HAND_TRANS: trans,
             KEYPOINTS: kp.astype(np.float32),
-            HAND_QPOS: params_to_qpos(rot, trans, pose, clip=True).astype(np.float32),
+            HAND_QPOS: qpos.astype(np.float32),
             OBJECT_Q: q_full,
             OBJECT_J: (q_full[:, joint : joint + 1] * axis).astype(np.float32),
             HAND_SHAPE: np.zeros(10, np.float32)
@@ -382,7 +384,8 @@ class TokenPolicy:
         hold_steps: int = 15,
         sampling: SamplingConfig = PLAN_SAMPLING,
     ) -> dict:
-        """Runs one episode: reset, plan from the env's instruction, track the plan.
+        """Runs one episode: plan from the env's instruction, reset with the hand at the plan's
+        first frame, track the plan.
 
         A controller acts on its likeliest plan: by default the plan is decoded greedily
         (:data:`PLAN_SAMPLING`); pass a sampling configuration for varied plans.
@@ -402,6 +405,9 @@ class TokenPolicy:
 
         env.reset(seed=seed)
         plan = self.plan_for_env(env, seed=seed, sampling=sampling)[0]
+        # The same seed gives the same object and task; the hand starts at the plan's first
+        # frame (a free approach from the env's standoff pose sweeps through the object).
+        env.reset(seed=seed, options={"hand_qpos": plan.arrays[HAND_QPOS][0]})
         tracker = PlanTracker(env.unwrapped, plan.arrays[HAND_QPOS], plan.meta[TIMESTEP])
         limit = max_steps or (tracker.num_targets * 3 + hold_steps)
         info: dict = {}

@@ -2,14 +2,31 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 LAG_STEPS = 2.0
 """The plan waits while the wrist target lags its frame by more than this many steps' travel."""
 
 
+def _within_step_limits(targets: np.ndarray, wrist_step: np.ndarray) -> np.ndarray:
+    """Subdivides consecutive targets (T, nu) so no wrist target moves more than one step's
+    limit between them; every actuator is interpolated alike, so fingers and wrist stay in step
+    (the plan slows down where the env's wrist cannot keep its pace)."""
+    out = [targets[0]]
+    for a, b in itertools.pairwise(targets):
+        k = max(1, int(np.ceil(np.max(np.abs(b[:6] - a[:6]) / wrist_step))))
+        for i in range(1, k + 1):
+            out.append(a + (b - a) * (i / k))
+    return np.stack(out)
+
+
 class PlanTracker:
     """Turns planned hand configurations into env actions, one per step.
+
+    The plan is resampled to the env's control period, then slowed where its wrist moves faster
+    than the env's wrist may in a step (all actuators together, so the grasp is kept).
 
     Args:
         env: the unwrapped environment (``actuator_targets``, ``tracking_action``, ``wrist_lag``).
@@ -28,7 +45,8 @@ class PlanTracker:
         hi = np.minimum(lo + 1, T - 1)
         w = (src - lo)[:, None]
         self.qpos = (1 - w) * q[lo] + w * q[hi]
-        self.targets = np.stack([env.actuator_targets(x) for x in self.qpos])
+        coarse = np.stack([env.actuator_targets(x) for x in self.qpos])
+        self.targets = _within_step_limits(coarse, env.wrist_step)
         self.index = 0
         self.held = 0
 
