@@ -218,8 +218,3 @@ class LMConfig(_JsonConfig):
     def max_prompt_tokens(self) -> int:
         """Discrete prompt ids at most (``<SG>``, known frames, ``<GAP>``, ``<EG>``)."""
         return self.max_frames * self.columns + 3
-
-    @property
-    def prefix_tokens(self) -> int:
-        """Continuous prefix tokens: object tokens, the joint token, the facts token, text."""
-        return self.object_tokens + 2 + self.max_text_tokens
