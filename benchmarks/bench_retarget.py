@@ -43,7 +43,14 @@ from haoi_envs.constants import KEYPOINT_GROUPS  # noqa: E402
 from robots.retarget import RetargetConfig, Retargeter, RetargetResult  # noqa: E402
 from robots.retarget.wrist_frame import wrist_frame  # noqa: E402
 
-REAL = Path("/work/shared/data/real_hand/dexmv_relocate_mustard_joints.npy")
+REAL = (
+    Path(__file__).resolve().parents[1].parent
+    / "shared"
+    / "data"
+    / "real_hand"
+    / "dexmv_relocate_mustard_joints.npy"
+)
+"""The shared real hand sequence, beside the repository's root."""
 WRONG_MINIMUM_MARGIN = 2e-3
 """A frame is in a wrong local minimum if its error exceeds the cold converged one by this (m)."""
 TARGET_MS, TARGET_REAL_MM, TARGET_REACHABLE_MM = 0.5, 6.0, 2.0

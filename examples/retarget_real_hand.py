@@ -19,7 +19,14 @@ from robots.retarget import RetargetConfig, Retargeter
 from robots.retarget.frames import CAMERA_TO_WORLD
 from robots.retarget.report import error_table
 
-REAL = Path("/work/shared/data/real_hand/dexmv_relocate_mustard_joints.npy")
+REAL = (
+    Path(__file__).resolve().parents[1].parent
+    / "shared"
+    / "data"
+    / "real_hand"
+    / "dexmv_relocate_mustard_joints.npy"
+)
+"""The shared real hand sequence, beside the repository's root."""
 
 
 def synthetic_camera_sequence(frames: int = 60) -> np.ndarray:

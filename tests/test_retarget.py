@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import mujoco
 import numpy as np
 import pytest
+from shared_data import REAL_HAND, require
 
 from haoi_envs.errors import HaoiError, InvalidArgumentError, InvalidChoiceError
 from haoi_envs.mjcf import OBJECT_CONAFFINITY, OBJECT_CONTYPE, MjcfFragment
@@ -15,8 +14,6 @@ from robots.retarget.frames import CAMERA_TO_WORLD, to_world
 from robots.retarget.scale import bone_lengths, calibrate_scale
 from robots.retarget.wrist_frame import euler_xyz, rotation_xyz, wrist_frame
 from robots.shadow.model import build_shadow_scene
-
-REAL = Path("/work/shared/data/real_hand/dexmv_relocate_mustard_joints.npy")
 
 
 @pytest.fixture(scope="module")
@@ -182,9 +179,8 @@ def test_unreachable_targets_stay_bounded(retargeter):
     assert result.keypoint_error.max() < 3.1
 
 
-@pytest.mark.skipif(not REAL.exists(), reason=f"shared real hand sequence absent: {REAL}")
 def test_real_sequence_error_is_moderate():
-    keypoints = np.load(REAL)[:40]
+    keypoints = np.load(require(REAL_HAND))[:40]
     result = Retargeter(RetargetConfig(input_frame="camera")).retarget(keypoints)
     assert 1.0 < result.scale < 1.4
     groups = result.group_errors()

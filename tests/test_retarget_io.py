@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 import pytest
+from shared_data import REAL_HAND, require
 
 from robots.cli import register
 from robots.retarget import RetargetConfig, Retargeter, RetargetInputError, RetargetResult
 from robots.retarget.inputs import check_keypoints, load_input, mano_keypoints
-
-REAL = Path("/work/shared/data/real_hand/dexmv_relocate_mustard_joints.npy")
 
 
 @pytest.fixture(scope="module")
@@ -141,10 +139,9 @@ def test_cli_retarget(tmp_path, flat_hand, capsys):
         _parser().parse_args(["retarget", str(src), str(out), "--frame", "hand"])
 
 
-@pytest.mark.skipif(not REAL.exists(), reason=f"shared real hand sequence absent: {REAL}")
 def test_cli_on_the_real_sequence(tmp_path, capsys):
     args = _parser().parse_args(
-        ["retarget", str(REAL), str(tmp_path / "r.npz"), "--frame", "camera"]
+        ["retarget", str(require(REAL_HAND)), str(tmp_path / "r.npz"), "--frame", "camera"]
     )
     assert args.func(args) == 0
     result = RetargetResult.load(tmp_path / "r.npz")
