@@ -400,3 +400,31 @@ def test_tracking_targets_respect_the_wrist_step():
     assert len(out) == 1 + 5 + 1
     assert np.abs(np.diff(out[:, :6], axis=0)).max() <= 0.01 + 1e-12
     np.testing.assert_allclose(out[-1], t[-1])
+
+
+# ---------------------------------------------------------------------------- evaluation
+def test_displacement_errors_and_baselines_by_hand():
+    from policies.lm.evaluation import (
+        aligned,
+        displacement_errors,
+        hold_last,
+        linear_gap,
+        wilson_interval,
+    )
+
+    real = np.zeros((5, 21, 3))
+    real[:, :, 0] = np.arange(5)[:, None] * 0.01  # moves 1 cm a frame along x
+    pred = real.copy()
+    pred[:, 0, 1] += 0.002  # the wrist 2 mm off in y, everywhere
+    e = displacement_errors(pred, real)
+    assert e.wrist_ade == pytest.approx(2.0) and e.wrist_fde == pytest.approx(2.0)
+    assert e.ade == pytest.approx(2.0 / 21) and e.fde == pytest.approx(2.0 / 21)
+    held = hold_last(real, 1, np.arange(2, 5))
+    assert displacement_errors(held, real[2:]).ade == pytest.approx(20.0)  # 1, 2, 3 cm
+    np.testing.assert_allclose(linear_gap(real, 1, 4), real[1:4])  # a straight line is exact
+    shifted = real + np.array([0.05, 0.0, 0.0])
+    moved = aligned(shifted, real, [1], np.arange(2, 5))
+    np.testing.assert_allclose(moved, real[2:], atol=1e-12)
+    lo, hi = wilson_interval(5, 10)
+    assert lo < 0.5 < hi and lo == pytest.approx(1 - hi)
+    assert wilson_interval(0, 10)[0] == 0.0

@@ -97,6 +97,17 @@ def test_corpus_tokenises_keyframes_and_caches(lm_data, tok_run, tmp_path):
     again = load_corpus(lm_data, "train", tok, sha, cfg, str(tmp_path))  # from the cache
     np.testing.assert_array_equal(again.tokens, c.tokens)
     assert again.instruction == c.instruction and again.object_keys == c.object_keys
+    from policies.lm.evaluation import InstructionRetrieval, grasp_side
+    from policies.lm.text_encoder import SentenceEncoder
+
+    r = InstructionRetrieval(c, SentenceEncoder())
+    k = r.nearest(c.instruction[3], c.category[3])
+    assert c.instruction[k] == c.instruction[3] and c.category[k] == c.category[3]
+    assert r.keypoints(k, 9).shape == (9, 21, 3)  # padded with the last frame
+    obj = ds.object(0)
+    part = obj.joints[int(c.joint[0])].part
+    side = grasp_side(c.keypoints[0, : c.lengths[0]], obj, part, ds.raw(0)["start"])
+    assert side in ("left", "right", "centre")
 
 
 def test_training_runs_logs_and_checkpoints(lm_run):
