@@ -133,6 +133,8 @@ def train_lm_from_args(args: argparse.Namespace) -> int:
             **over,
         )
     res = train_lm(cfg, config)
+    if int(os.environ.get("RANK", "0")):  # under torchrun, rank 0 reports
+        return 0
     print(
         json.dumps(
             {

@@ -1,7 +1,7 @@
 """Training the language model: corpora, AdamW, L_NLL + lambda_temp L_temp, validation, logs,
 checkpoints, resume, and data parallelism under ``torchrun``.
 
-Data parallelism: launched by ``torchrun --nproc_per_node N -m policies.lm.trainer ...`` (or with
+Data parallelism: launched by ``torchrun --nproc_per_node N -m policies.lm ...`` (or with
 ``WORLD_SIZE`` set), every rank builds the same global batch (a pure function of the step and
 seed), takes its share of the examples, and divides its summed NLL by the global batch's target
 count times the world size, so the averaged gradient is the one-process gradient of the same
@@ -416,16 +416,12 @@ def _rows(b: Batch, rows: slice) -> Batch:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m policies.lm.trainer --data D --tokenizer T --out R [--steps N ...]`` (the
-    entry point ``torchrun`` launches; ``haoi train lm`` takes the same flags)."""
+    """``python -m policies.lm --data D --tokenizer T --out R [--steps N ...]`` (the entry point
+    ``torchrun`` launches; ``haoi train lm`` takes the same flags)."""
     import argparse
 
     from policies.lm.cli import add_train_lm_arguments, train_lm_from_args
 
-    p = argparse.ArgumentParser(prog="python -m policies.lm.trainer")
+    p = argparse.ArgumentParser(prog="python -m policies.lm")
     add_train_lm_arguments(p)
     return train_lm_from_args(p.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
