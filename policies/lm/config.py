@@ -114,7 +114,8 @@ class LMConfig(_JsonConfig):
         use_nll: train with L_NLL.
         lambda_temp: weight of L_temp, the pose-consistency term (0 switches it off; the
             paper's is 1.0).
-        temp_every: compute L_temp every this many steps (it decodes through the tokenizer).
+        temp_every: compute L_temp every this many steps (it decodes through the tokenizer;
+            every step costs about a quarter more training time on the CPU).
         timestep: seconds between the frames of a decoded (upsampled) sequence: the training
             data's keyframe spacing divided by ``frame_stride`` (set from the dataset).
         hf_model_dir: the Hugging Face model directory (``backbone="hf"``).
@@ -146,7 +147,7 @@ class LMConfig(_JsonConfig):
     env_instruction_prob: float = 0.25
     use_nll: bool = True
     lambda_temp: float = 1.0
-    temp_every: int = 1
+    temp_every: int = 4
     timestep: float = 0.02
     hf_model_dir: str = ""
     lora_rank: int = 16
