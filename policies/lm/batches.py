@@ -45,13 +45,14 @@ class Batch:
 
     def to(self, device: torch.device | str) -> Batch:
         """The batch on ``device``."""
-        return Batch(
-            self.cond.to(device),
-            *(
-                getattr(self, k).to(device)
-                for k in ("ids", "frames", "targets", "rows", "sequences", "output_frames")
-            ),
-        )
+        return Batch(self.cond.to(device), *(getattr(self, k).to(device) for k in _ID_FIELDS))
+
+    def take(self, rows: slice | torch.Tensor) -> Batch:
+        """The examples ``rows`` (a data-parallel rank's share of the global batch)."""
+        return Batch(self.cond.take(rows), *(getattr(self, k)[rows] for k in _ID_FIELDS))
+
+
+_ID_FIELDS = ("ids", "frames", "targets", "rows", "sequences", "output_frames")
 
 
 class BatchMaker:

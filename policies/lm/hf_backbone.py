@@ -127,10 +127,6 @@ class HFManipulationLM(ManipulationLM):
                 for p in getattr(self, name).parameters():
                     p.requires_grad_(stage == "full")
 
-    @property
-    def device(self) -> torch.device:
-        return self.text_proj.weight.device
-
     def embed_ids(self, ids: torch.Tensor, frames: torch.Tensor, start: int) -> torch.Tensor:
         emb = self.hf.get_input_embeddings()
         return emb(ids + self.text_vocab) + self.id_extras(ids, frames)

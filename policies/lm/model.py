@@ -67,7 +67,7 @@ class Conditioning:
         return Conditioning(*(getattr(self, k).to(device) for k in _COND_FIELDS))
 
     def take(self, rows: torch.Tensor) -> Conditioning:
-        """The prompts ``rows`` (a (M,) index, repeats allowed)."""
+        """The prompts ``rows`` (a (M,) index, repeats allowed, or a slice)."""
         return Conditioning(*(getattr(self, k)[rows] for k in _COND_FIELDS))
 
 

@@ -358,7 +358,7 @@ def train_lm(cfg: LMTrainConfig, config: LMConfig | None = None) -> LMTrainResul
             count = full.num_targets
             share = cfg.batch_size // world
             mine = slice(rank * share, (rank + 1) * share)
-            batch = _rows(full, mine).to(device) if world > 1 else full.to(device)
+            batch = (full.take(mine) if world > 1 else full).to(device)
             for group in opt.param_groups:
                 group["lr"] = learning_rate(step, cfg)  # type: ignore[arg-type]
             loss, terms = objective(ddp, batch, count, step, scale=float(world))
@@ -398,21 +398,6 @@ def train_lm(cfg: LMTrainConfig, config: LMConfig | None = None) -> LMTrainResul
             bar.close()
     dt = time.perf_counter() - t0
     return LMTrainResult(last, step, metrics, ids_done / dt if ids_done else 0.0, losses)
-
-
-def _rows(b: Batch, rows: slice) -> Batch:
-    from policies.lm.model import Conditioning
-
-    c = b.cond
-    return Batch(
-        Conditioning(c.points[rows], c.joint[rows], c.facts[rows], c.text[rows], c.text_mask[rows]),
-        b.ids[rows],
-        b.frames[rows],
-        b.targets[rows],
-        b.rows[rows],
-        b.sequences[rows],
-        b.output_frames[rows],
-    )
 
 
 def main(argv: list[str] | None = None) -> int:
