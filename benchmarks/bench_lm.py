@@ -194,7 +194,7 @@ def bench_completion(policy, train, test, seqs: np.ndarray, encoder) -> dict:
 
 
 # ---------------------------------------------------------------------------- physics
-def bench_physics(policy, test, seqs: np.ndarray) -> dict:
+def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
     import gymnasium as gym
 
     from haoi_envs.data import HaoiLangDataset
@@ -215,13 +215,37 @@ def bench_physics(policy, test, seqs: np.ndarray) -> dict:
         real = physics_check(item, *key, target=target, env=env)
         g, gg = (
             physics_check(
-                policy.propose(item["instruction"], env.obj, "generation", n=1, seed=int(i),
-                               joint=j, q_start=np.asarray(item["start"]), sampling=s)[0]
-                .as_dict(),
-                *key, target=target, env=env,
+                policy.propose(
+                    item["instruction"],
+                    env.obj,
+                    "generation",
+                    n=1,
+                    seed=int(i),
+                    joint=j,
+                    q_start=np.asarray(item["start"]),
+                    sampling=s,
+                )[0].as_dict(),
+                *key,
+                target=target,
+                env=env,
             )
             for s in (SamplingConfig(), SamplingConfig(temperature=0.0))
-        )  # fmt: skip
+        )
+        rr = physics_check(
+            policy.propose(
+                item["instruction"],
+                env.obj,
+                "generation",
+                n=1,
+                seed=int(i),
+                joint=j,
+                q_start=np.asarray(item["start"]),
+                rerank=rerank,
+            )[0].as_dict(),
+            *key,
+            target=target,
+            env=env,
+        )
         # The ceiling of any token model: the real sequence's own keyframe tokens, decoded.
         own = policy.to_sequence(
             test.sequence_tokens(int(i)),
@@ -233,8 +257,18 @@ def bench_physics(policy, test, seqs: np.ndarray) -> dict:
         )
         t = physics_check(own.as_dict(), *key, target=target, env=env)
         row = out.setdefault(
-            key[0], {"real": 0, "tokenised": 0, "generated": 0, "greedy": 0, "right_way": 0, "n": 0}
+            key[0],
+            {
+                "real": 0,
+                "tokenised": 0,
+                "generated": 0,
+                "greedy": 0,
+                "reranked": 0,
+                "right_way": 0,
+                "n": 0,
+            },
         )
+        row["reranked"] += int(rr.success)
         row["greedy"] += int(gg.success)
         row["real"] += int(real.success)
         row["tokenised"] += int(t.success)
@@ -272,16 +306,22 @@ def bench_env(policy, test, episodes: int) -> dict:
 _NUM = re.compile(r"(\d+(?:\.\d+)?)\s*(degrees|centimetres)")
 
 
-def bench_words(policy, test, seqs: np.ndarray) -> dict:
-    """Direction, amount and side of generated motions (greedy plans) under varied
-    instructions."""
+def bench_words(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
+    """Direction, amount and side of generated motions under varied instructions: greedy plans,
+    and the best of ``rerank`` samples by instruction consistency (``propose(rerank=...)``)."""
+    return {
+        "greedy": _words(policy, test, seqs, SamplingConfig(temperature=0.0), 1),
+        f"best of {rerank}": _words(policy, test, seqs, SamplingConfig(), rerank),
+    }
+
+
+def _words(policy, test, seqs: np.ndarray, sampling, rerank: int) -> dict:
     from haoi_envs.data.captions import LOCATION_PHRASES
     from haoi_envs.envs.manipulation_task import instruction as task_sentence
     from haoi_envs.objects import make_object
     from policies.lm.instruction import parse_instruction
 
     stats = {"direction": [0, 0], "amount": [0, 0], "side": [0, 0], "side_real": [0, 0]}
-    greedy = SamplingConfig(temperature=0.0)
     amount_err = []
     for n_case, i in enumerate(seqs):
         key = test.object_keys[int(test.object_id[i])]
@@ -302,9 +342,9 @@ def bench_words(policy, test, seqs: np.ndarray) -> dict:
             q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
             q0[j] = start
             text = task_sentence(obj, kind, j, target, lo)
-            seq = policy.propose(text, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=greedy)[
-                0
-            ]
+            seq = policy.propose(
+                text, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=sampling, rerank=rerank
+            )[0]
             end = float(seq.arrays["object_q"][-1, j])
             stats["direction"][0] += int((end - start) * (target - start) > 0)
             stats["direction"][1] += 1
@@ -328,7 +368,9 @@ def bench_words(policy, test, seqs: np.ndarray) -> dict:
         stats["side_real"][0] += int(grasp_side(real, obj, spec.part, q0) == named)
         stats["side_real"][1] += 1
         for side, t in ((named, text), (other, swapped)):
-            seq = policy.propose(t, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=greedy)[0]
+            seq = policy.propose(
+                t, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=sampling, rerank=rerank
+            )[0]
             got = grasp_side(seq.arrays["keypoints"], obj, spec.part, q0)
             stats["side"][0] += int(got == side)
             stats["side"][1] += 1
@@ -405,6 +447,12 @@ def main(argv=None) -> int:
         default=6,
         help="token-policy episodes per category in the MANO-like environments",
     )
+    p.add_argument(
+        "--rerank",
+        type=int,
+        default=8,
+        help="samples per proposal of the reranked rows (physics, words)",
+    )
     p.add_argument("--json", default=None, metavar="FILE")
     args = p.parse_args(argv)
     os.environ["HAOI_BENCH_DATA"] = args.data
@@ -459,26 +507,27 @@ def main(argv=None) -> int:
                 )
     if "physics" not in args.skip:
         seqs = pick(test, args.physics, seed=1)
-        report["physics"] = phy = bench_physics(policy, test, seqs)
+        report["physics"] = phy = bench_physics(policy, test, seqs, args.rerank)
         print("\n## Physics: joint reaches the instructed target, object moved only by contact")
         print(
             "| category | real | real, through the tokens | generated | 95% interval | "
-            "moved the right way | generated / real | greedy |"
+            f"moved the right way | generated / real | greedy | best of {args.rerank} |"
         )
-        print("|---|---|---|---|---|---|---|---|")
-        tr = tt = tg = tn = 0
+        print("|---|---|---|---|---|---|---|---|---|")
+        tr = tt = tg = tn = tb = 0
         for c, r in phy.items():
             lo, hi = wilson_interval(r["generated"], r["n"])
             ratio = r["generated"] / r["real"] if r["real"] else float("nan")
             print(
                 f"| {c} | {r['real']}/{r['n']} | {r['tokenised']}/{r['n']} | "
                 f"{r['generated']}/{r['n']} | {lo:.2f}-{hi:.2f} | {r['right_way']}/{r['n']} | "
-                f"{ratio:.2f} | {r['greedy']}/{r['n']} |"
+                f"{ratio:.2f} | {r['greedy']}/{r['n']} | {r['reranked']}/{r['n']} |"
             )
             tr, tt, tg, tn = tr + r["real"], tt + r["tokenised"], tg + r["generated"], tn + r["n"]
+            tb += r["reranked"]
         print(
             f"| all | {tr}/{tn} | {tt}/{tn} | {tg}/{tn} | | | {tg / max(tr, 1):.2f} "
-            "(target >= 0.90) |"
+            f"(target >= 0.90) | | {tb}/{tn} ({tb / max(tr, 1):.2f} of real) |"
         )
     if "env" not in args.skip:
         report["env"] = ev = bench_env(policy, test, args.episodes)
@@ -491,22 +540,24 @@ def main(argv=None) -> int:
             print(f"| {c} | {r['success']}/{r['n']} | {lo:.2f}-{hi:.2f} |")
     if "words" not in args.skip:
         seqs = pick(test, args.words, seed=2)
-        report["words"] = w = bench_words(policy, test, seqs)
+        report["words"] = ws = bench_words(policy, test, seqs, args.rerank)
         print("\n## Does the motion do what the words say (decoded joint, fingertip side)")
-        print(
-            f"direction right: {w['direction']['ok']}/{w['direction']['n']} "
-            f"({w['direction']['rate']:.2f}; target 0.95)"
-        )
-        print(
-            f"within 5 deg / 1 cm of the amount: {w['amount']['ok']}/{w['amount']['n']} "
-            f"({w['amount']['rate']:.2f}; target 0.80), median error "
-            f"{w['amount']['median_error_deg_or_cm']:.1f} deg or cm"
-        )
-        print(
-            f"named side held: {w['side']['ok']}/{w['side']['n']} ({w['side']['rate']:.2f}; "
-            "target 0.90); the measure agrees with the real sequences' instructions in "
-            f"{w['side_real']['ok']}/{w['side_real']['n']}"
-        )
+        for mode, w in ws.items():
+            print(f"{mode}:")
+            print(
+                f"  direction right: {w['direction']['ok']}/{w['direction']['n']} "
+                f"({w['direction']['rate']:.2f}; target 0.95)"
+            )
+            print(
+                f"  within 5 deg / 1 cm of the amount: {w['amount']['ok']}/{w['amount']['n']} "
+                f"({w['amount']['rate']:.2f}; target 0.80), median error "
+                f"{w['amount']['median_error_deg_or_cm']:.1f} deg or cm"
+            )
+            print(
+                f"  named side held: {w['side']['ok']}/{w['side']['n']} "
+                f"({w['side']['rate']:.2f}; target 0.90); the measure agrees with the real "
+                f"sequences' instructions in {w['side_real']['ok']}/{w['side_real']['n']}"
+            )
     if "scale" not in args.skip and "speed" in report:
         report["scale"] = sc = bench_scale(report["speed"], train, config)
         print(

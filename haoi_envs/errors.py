@@ -14,6 +14,9 @@ from collections.abc import Iterable
 class HaoiError(Exception):
     """Root of every error raised by haoi."""
 
+    exit_code: int = 2
+    """Exit status of the ``haoi`` command when this error ends it."""
+
 
 class InvalidChoiceError(HaoiError, ValueError):
     """A value that is not one of the valid choices.
@@ -41,6 +44,19 @@ class InvalidArgumentError(HaoiError, ValueError):
 
 class SimulationError(HaoiError, RuntimeError):
     """The physics diverged or produced a non-finite state."""
+
+
+class OutputPathError(InvalidArgumentError):
+    """An output path that would replace an input or an existing file, or cannot be created."""
+
+
+class RunInterruptedError(HaoiError):
+    """A long run stopped by Ctrl-C; the message says what was kept and how to resume.
+
+    The ``haoi`` command exits with status 130, like a shell's for SIGINT.
+    """
+
+    exit_code = 130
 
 
 def format_choices(choices: Iterable[object], limit: int = 40) -> str:

@@ -25,6 +25,10 @@ CONTACT_DEFAULTS = (
 )
 """Hand-object contact parameters measured to give at most 1 mm penetration."""
 
+SKY_TOP = ".98 .99 1"
+SKY_HORIZON = ".80 .86 .93"
+"""RGB of the sky gradient behind every scene (zenith, horizon): a light background in renders."""
+
 
 @dataclass(frozen=True)
 class MjcfFragment:
@@ -95,6 +99,9 @@ def compose_scene(
     sections = {
         "default": join("default"),
         "asset": (
+            # a light sky behind the scene (the renders' background; black without it)
+            f'<texture name="sky" type="skybox" builtin="gradient" rgb1="{SKY_TOP}" '
+            f'rgb2="{SKY_HORIZON}" width="32" height="256"/>'
             '<texture name="grid" type="2d" builtin="checker" rgb1=".82 .82 .80" '
             'rgb2=".74 .74 .72" '
             'width="256" height="256"/>'

@@ -119,8 +119,10 @@ def save_image(path: str | os.PathLike, image: np.ndarray) -> None:
     """Writes a PNG atomically (temporary file, then rename)."""
     import imageio.v3 as iio
 
+    from haoi_envs.cli.outputs import make_dirs
+
     path = os.fspath(path)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    make_dirs(os.path.dirname(os.path.abspath(path)), "folder of the image")
     tmp = f"{path}.tmp{os.getpid()}.png"
     iio.imwrite(tmp, image)
     os.replace(tmp, path)

@@ -6,11 +6,12 @@ import argparse
 import json
 from dataclasses import asdict
 
+from haoi_envs.cli.outputs import add_overwrite_argument, check_output
 from policies.tokenizer.config import DEFAULT_SEARCH, VARIANTS, TokenizerConfig
 
 
 def register(subparsers) -> None:
-    """Adds ``train tokenizer`` and ``train lm``."""
+    """Adds ``train tokenizer``, ``train lm`` and ``train evaluator``."""
     p = subparsers.add_parser("train", help="train the policies' models")
     sub = p.add_subparsers(dest="train_command", metavar="MODEL", required=True)
     t = sub.add_parser("tokenizer", help="train the hierarchical VQ-VAE tokenizer <g, l, r, j>")
@@ -62,6 +63,9 @@ def register(subparsers) -> None:
     lm = sub.add_parser("lm", help="train the manipulation language model on a frozen tokenizer")
     add_train_lm_arguments(lm)
     lm.set_defaults(func=train_lm_from_args)
+    from policies.evaluator.cli import add_train_evaluator
+
+    add_train_evaluator(sub)
 
 
 def _train_defaults() -> dict:
@@ -109,7 +113,7 @@ def run_train_tokenizer(args: argparse.Namespace) -> int:
 
 
 def register_eval(subparsers) -> None:
-    """Adds ``eval tokenizer``."""
+    """Adds ``eval tokenizer`` and ``eval generation``."""
     p = subparsers.add_parser("eval", help="evaluate the policies' trained models")
     sub = p.add_subparsers(dest="eval_command", metavar="MODEL", required=True)
     t = sub.add_parser(
@@ -135,7 +139,11 @@ def register_eval(subparsers) -> None:
     )
     t.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     t.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    add_overwrite_argument(t, "an existing --video file")
     t.set_defaults(func=run_eval_tokenizer)
+    from policies.evaluator.cli import add_eval_generation
+
+    add_eval_generation(sub)
 
 
 def run_eval_tokenizer(args: argparse.Namespace) -> int:
@@ -145,6 +153,8 @@ def run_eval_tokenizer(args: argparse.Namespace) -> int:
     from policies.tokenizer import FrameTable, Tokenizer, evaluate
     from policies.tokenizer.trainer import pick_device
 
+    if args.video:
+        check_output(args.video, overwrite=args.overwrite, what="video")
     tok = Tokenizer.load(args.run, device=pick_device(args.device))
     ds = HaoiLangDataset(args.data, split=args.split)
     if len(ds) == 0:

@@ -233,3 +233,26 @@ def test_bad_inputs():
     with pytest.raises(InvalidArgumentError, match="front"):
         location_of((0, 0, 0), SCREEN_BOUNDS, front=(0, 0, 1))
     assert np.isclose(screen(0.0, 5.0).fraction, 1.0)
+
+
+def test_every_verb_of_the_tables_is_spelled_right():
+    from haoi_envs.data import captions as c
+
+    expected = {
+        "bring": ("brings", "brought"), "close": ("closes", "closed"), "draw": ("draws", "drawn"),
+        "flip": ("flips", "flipped"), "fold": ("folds", "folded"), "lift": ("lifts", "lifted"),
+        "lower": ("lowers", "lowered"), "open": ("opens", "opened"),
+        "press": ("presses", "pressed"), "pull": ("pulls", "pulled"),
+        "push": ("pushes", "pushed"), "raise": ("raises", "raised"), "roll": ("rolls", "rolled"),
+        "shut": ("shuts", "shut"), "slide": ("slides", "slid"), "spread": ("spreads", "spread"),
+        "squeeze": ("squeezes", "squeezed"), "swing": ("swings", "swung"),
+        "tilt": ("tilts", "tilted"), "unfold": ("unfolds", "unfolded"),
+    }  # fmt: skip
+    heads = {h for table in (c._GENERIC_VERBS, c._NOUN_VERBS, c._MOTION_VERBS)
+             for verbs in table.values() for h, _ in verbs}  # fmt: skip
+    assert heads == set(expected)
+    assert {h: conjugate(h) for h in heads} == expected
+    assert conjugate("grip") == ("grips", "gripped") and conjugate("tow") == ("tows", "towed")
+    texts = [caption(screen(0.0, 1.2), seed=s) for s in range(200)]
+    flipped = [t for t in texts if "flip" in t]
+    assert flipped and not any("fliped" in t for t in flipped)

@@ -22,7 +22,28 @@ def _build(out, *extra):
     return _run(["data", "build", "--categories", "box", "stapler", "--instances-per-category",
                  "3", "--grasps-per-instance", "4", "--frames", "5", "--seed", "1", "--out",
                  str(out), "--generator", "test_data_fakes:fake_generator", "--no-progress",
-                 *extra])  # fmt: skip
+                 "--workers", "1", *extra])  # fmt: skip
+
+
+def test_workers_default_to_the_cores_available(monkeypatch):
+    import os
+
+    from haoi_envs.data import cli
+
+    def parse(argv):
+        parser = argparse.ArgumentParser(prog="haoi")
+        register(parser.add_subparsers(dest="command"))
+        return parser.parse_args(argv)
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 2, 5}, raising=False)
+    assert cli.available_cpus() == 3
+    assert parse(["data", "build", "--out", "x"]).workers == 3
+    assert parse(["data", "build", "--out", "x", "--workers", "1"]).workers == 1
+    monkeypatch.delattr(os, "sched_getaffinity")  # no affinity mask (macOS, Windows)
+    monkeypatch.setattr(os, "cpu_count", lambda: 6)
+    assert parse(["data", "build", "--out", "x"]).workers == 6
+    monkeypatch.setattr(os, "cpu_count", lambda: None)
+    assert cli.available_cpus() == 1
 
 
 def test_build_prints_a_summary_table(tmp_path, capsys):
@@ -61,3 +82,33 @@ def test_bad_arguments_exit_with_usage():
         _run(["data", "build", "--out", "x", "--backend", "slurm"])
     with pytest.raises(SystemExit):
         _run(["data"])
+
+
+def test_stats_names_a_truncated_shard_without_verify(tmp_path, capsys):
+    _build(tmp_path)
+    capsys.readouterr()
+    assert _run(["data", "stats", str(tmp_path)]) == 0
+    assert "SHA-256 not checked: --verify checks it" in capsys.readouterr().out
+    p = tmp_path / "stapler" / "stapler-002.h5"
+    p.write_bytes(p.read_bytes()[: p.stat().st_size // 2])
+    for extra in ([], ["--json"], ["--verify"]):
+        with pytest.raises(CorruptShardError, match=r"stapler-002\.h5.*truncated"):
+            _run(["data", "stats", str(tmp_path), *extra])
+    assert json.loads((tmp_path / "manifest.json").read_text())["stats"]  # left as it was
+
+
+def test_show_never_writes_over_the_dataset_or_an_existing_video(tmp_path):
+    from haoi_envs.errors import OutputPathError
+
+    _build(tmp_path)
+    manifest = tmp_path / "manifest.json"
+    before = manifest.read_bytes()
+    shard = next((tmp_path / "box").glob("*.h5"))
+    for out in (manifest, shard):
+        with pytest.raises(OutputPathError, match="is also an input"):
+            _run(["data", "show", str(tmp_path), "--out", str(out), "--overwrite"])
+    video = tmp_path / "old.gif"
+    video.write_bytes(b"an earlier video")
+    with pytest.raises(OutputPathError, match="already exists; pass --overwrite"):
+        _run(["data", "show", str(tmp_path), "--out", str(video)])
+    assert manifest.read_bytes() == before and video.read_bytes() == b"an earlier video"

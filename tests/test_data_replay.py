@@ -11,7 +11,7 @@ import pytest
 from haoi_envs.data.build import BuildConfig, build_dataset
 from haoi_envs.data.cli import register
 from haoi_envs.data.dataset import HaoiLangDataset
-from haoi_envs.data.replay import draw_caption, replay_frames, write_video
+from haoi_envs.data.replay import caption_band_height, draw_caption, replay_frames, write_video
 from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
 
 
@@ -68,18 +68,38 @@ def test_show_renders_the_sequence_with_its_caption(root, tmp_path, capsys, ext)
     rec = HaoiLangDataset(root, split=None).record(0)
     assert rec.caption in printed and str(out) in printed
     frames = iio.imread(out, index=None)
+    band = caption_band_height(128, rec.caption, rec.instruction)
+    height = 96 + band + (-(96 + band) % 8)  # the scene, then the caption band below it
     if ext == ".mp4":
-        assert frames.shape[:3] == (16, 96, 128)
+        assert frames.shape[:3] == (16, height, 128)
     else:  # Pillow merges identical consecutive GIF frames
-        assert 1 <= frames.shape[0] <= 16 and frames.shape[1:3] == (96, 128)
+        assert 1 <= frames.shape[0] <= 16 and frames.shape[1:3] == (height, 128)
 
 
-def test_caption_band_is_drawn():
+def test_caption_band_is_added_below_the_frames_not_over_them():
     frames = np.full((2, 96, 128, 3), 200, np.uint8)
     out = draw_caption(frames, "The hand opens the lid.", "Please open the lid.")
-    assert out.shape == frames.shape
-    assert np.abs(out[:, -20:].astype(int) - 200).max() > 50  # the dark band with text
-    np.testing.assert_array_equal(out[:, :10], frames[:, :10])  # the top is untouched
+    band = caption_band_height(128, "The hand opens the lid.", "Please open the lid.")
+    assert out.shape == (2, 96 + band, 128, 3) and band > 20
+    np.testing.assert_array_equal(out[:, :96], frames)  # the whole frame is untouched
+    text = out[:, 96:].astype(int)
+    assert text.max() > 150 and np.median(text) < 10  # light text on a black band
+    above = draw_caption(frames, "The hand opens the lid.", where="above", lines=4)
+    assert above.shape[1] == 96 + caption_band_height(128, "x", lines=4)
+    np.testing.assert_array_equal(above[:, -96:], frames)
+    over = draw_caption(frames, "The hand opens the lid.", where="over")
+    assert over.shape == frames.shape and np.abs(over[:, -10:].astype(int) - 200).max() > 50
+    with pytest.raises(InvalidChoiceError, match="'below', 'above', 'over'"):
+        draw_caption(frames, "x", where="top")
+
+
+def test_replay_frames_leave_the_scene_uncovered(root):
+    rec = HaoiLangDataset(root, split=None).record(0)
+    out = replay_frames(rec, width=160, height=240)
+    band = caption_band_height(160, rec.caption, rec.instruction)
+    assert out.shape == (16, 240, 160, 3) and 0 < band <= 120
+    scene = replay_frames(rec, width=160, height=240 - band, caption=False)
+    np.testing.assert_array_equal(out[:, : 240 - band], scene)
 
 
 def test_bad_video_paths_and_indices(root, tmp_path):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pickle
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import mujoco
@@ -14,28 +15,42 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import haoi_envs  # noqa: F401
 from haoi_envs.constants import CATEGORIES
-from haoi_envs.envs.registration import env_id, registered_ids
+from haoi_envs.envs.registration import articulated_id, env_id, registered_ids
 from haoi_envs.errors import HaoiError, InvalidArgumentError, InvalidChoiceError
 
-IDS = registered_ids()
+IDS = registered_ids(articulated=True)
+TINY_CABINET = Path(__file__).parent / "data" / "tiny_cabinet.xml"
+"""A small imported MJCF object (primitives only) for the ``Articulated-<Hand>-v0`` ids."""
+
+
+def _make_kwargs(env_name: str) -> dict:
+    """The tiny imported object for the ids that need ``object=``; nothing for the others."""
+    return {"object": str(TINY_CABINET)} if "/Articulated-" in env_name else {}
+
+
+def _make(env_name: str) -> gym.Env:
+    return gym.make(env_name, **_make_kwargs(env_name))
 
 
 def test_every_category_registered_for_the_mano_hand():
     ids = registered_ids("MANO")
     assert ids == [env_id(c) for c in CATEGORIES]
+    assert registered_ids("MANO", articulated=True) == [*ids, "haoi_envs/Articulated-MANO-v0"]
+    assert articulated_id("Shadow") == "haoi_envs/Articulated-Shadow-v0"
+    assert articulated_id("MANO") in gym.registry and articulated_id("Shadow") in gym.registry
     assert "haoi_envs/Laptop-MANO-v0" in gym.registry
     assert gym.spec("haoi_envs/Laptop-MANO-v0").max_episode_steps == 200
 
 
 @pytest.mark.parametrize("env_name", IDS)
 def test_gymnasium_and_sb3_check_env(env_name):
-    env = gym.make(env_name)
+    env = _make(env_name)
     with warnings.catch_warnings():
         warnings.simplefilter("error", category=UserWarning)
         # Unbounded observations are the MuJoCo-environment convention (as in gymnasium's own).
         warnings.filterwarnings("ignore", message=".*infinity.*", category=UserWarning)
         gym_check_env(env.unwrapped, skip_render_check=True)
-    sb3_check_env(gym.make(env_name).unwrapped, warn=True)
+    sb3_check_env(_make(env_name).unwrapped, warn=True)
     env.close()
 
 
@@ -52,10 +67,10 @@ def _rollout(env, seed, steps=8):
 
 @pytest.mark.parametrize("env_name", IDS)
 def test_deterministic_under_seed_and_pickles(env_name):
-    a = _rollout(gym.make(env_name), 7)
-    b = _rollout(gym.make(env_name), 7)
+    a = _rollout(_make(env_name), 7)
+    b = _rollout(_make(env_name), 7)
     np.testing.assert_array_equal(a, b)
-    env = gym.make(env_name).unwrapped
+    env = _make(env_name).unwrapped
     env2 = pickle.loads(pickle.dumps(env))
     np.testing.assert_array_equal(_rollout(env2, 7), a)
     assert type(env2) is type(env) and env2.category == env.category
@@ -63,7 +78,7 @@ def test_deterministic_under_seed_and_pickles(env_name):
 
 @pytest.mark.parametrize("env_name", IDS)
 def test_one_second_of_random_control_is_finite_and_warning_free(env_name):
-    env = gym.make(env_name).unwrapped
+    env = _make(env_name).unwrapped
     obs, info = env.reset(seed=0)
     env.action_space.seed(0)
     n = round(1.0 / (env.model.opt.timestep * env.frame_skip))
@@ -81,7 +96,7 @@ def test_one_second_of_random_control_is_finite_and_warning_free(env_name):
 
 @pytest.mark.parametrize("env_name", IDS)
 def test_every_model_element_is_named(env_name):
-    m = gym.make(env_name).unwrapped.model
+    m = _make(env_name).unwrapped.model
     kinds = {
         mujoco.mjtObj.mjOBJ_BODY: m.nbody,
         mujoco.mjtObj.mjOBJ_JOINT: m.njnt,
@@ -203,10 +218,24 @@ def test_async_vector_env():
 @pytest.mark.slow
 @pytest.mark.parametrize("env_name", IDS)
 def test_async_vector_env_every_id(env_name):
-    envs = gym.make_vec(env_name, num_envs=2, vectorization_mode="async")
-    envs.reset(seed=0)
-    envs.step(envs.action_space.sample())
-    envs.close()
+    kw = _make_kwargs(env_name)
+    envs = gym.make_vec(env_name, num_envs=2, vectorization_mode="async", **kw)
+    single = gym.make(env_name, **kw)
+    try:
+        obs, _ = envs.reset(seed=0)  # sub-environments are seeded 0 and 1
+        one, _ = single.reset(seed=0)
+        assert obs.shape == (2, *single.observation_space.shape)
+        np.testing.assert_allclose(obs[0], one, rtol=1e-6, atol=1e-8)
+        envs.action_space.seed(0)
+        action = envs.action_space.sample()
+        obs, reward, terminated, truncated, _ = envs.step(action)
+        one, r, term, trunc, _ = single.step(action[0])
+        np.testing.assert_allclose(obs[0], one, rtol=1e-6, atol=1e-8)
+        assert reward[0] == pytest.approx(r) and bool(terminated[0]) == term
+        assert np.isfinite(reward).all() and bool(truncated[0]) == trunc
+    finally:
+        envs.close()
+        single.close()
 
 
 def test_rgb_render():
@@ -237,3 +266,80 @@ def test_dm_env_view_steps_the_same_task():
     np.testing.assert_allclose(ts.observation["state"], g_obs, atol=1e-9)
     assert ts.reward == pytest.approx(g_r)
     assert env.observation_spec()["state"].shape == g_obs.shape
+
+
+def test_a_task_that_would_succeed_at_once_is_refused():
+    from haoi_envs.envs.manipulation_task import SUCCESS_TOLERANCE, ManipulationTask
+    from haoi_envs.objects import make_object
+
+    obj = make_object("laptop", 0)
+    lo, hi = (float(v) for v in obj.joint_ranges[0])
+    tol = SUCCESS_TOLERANCE[obj.joint_type]
+    with pytest.raises(InvalidArgumentError, match=r"within the success tolerance.*give a target "
+                       "above"):  # fmt: skip
+        ManipulationTask.make(obj, "open", target=lo + 0.5 * tol)
+    with pytest.raises(InvalidArgumentError, match="give a target below"):
+        ManipulationTask.make(obj, "close", target=hi - 0.5 * tol)  # starts fully open
+    task = ManipulationTask.make(obj, "open", target=lo + 2 * tol)
+    with pytest.raises(InvalidArgumentError, match="would succeed before the hand moves"):
+        ManipulationTask("open", 0, task.start, task.start.copy(), tol, "Open it.")
+    with pytest.raises(InvalidArgumentError, match="within the success tolerance"):
+        gym.make("haoi_envs/Laptop-MANO-v0", target=lo + 0.5 * tol).unwrapped.reset()
+
+
+TWO_JOINT_URDF = """<?xml version="1.0"?>
+<robot name="tiny_chest">
+  <link name="body"><collision><geometry><box size="0.3 0.3 0.3"/></geometry></collision></link>
+  <link name="lid"><collision><origin xyz="0.15 0 0.005"/>
+    <geometry><box size="0.3 0.3 0.01"/></geometry></collision></link>
+  <link name="drawer"><collision><origin xyz="0.01 0 0"/>
+    <geometry><box size="0.02 0.2 0.08"/></geometry></collision></link>
+  <joint name="lid_hinge" type="revolute"><origin xyz="-0.15 0 0.15"/><axis xyz="0 -1 0"/>
+    <parent link="body"/><child link="lid"/><limit lower="0" upper="1.5"/></joint>
+  <joint name="drawer_slide" type="prismatic"><origin xyz="0.15 0 -0.05"/><axis xyz="1 0 0"/>
+    <parent link="body"/><child link="drawer"/><limit lower="0" upper="0.2"/></joint>
+</robot>
+"""
+
+
+def test_articulated_ids_take_an_imported_object(tmp_path):
+    from haoi_envs.objects import load_object
+
+    env = gym.make(articulated_id("MANO"), object=TINY_CABINET, task="close", target=0.2)
+    obs, info = env.reset(seed=0)
+    u = env.unwrapped
+    assert u.obj.name == "tiny_cabinet" and u.category == "custom" and u.instance is None
+    assert info["instruction"] == "Close the door to 11 degrees."
+    assert u.task.goal[0] == pytest.approx(0.2) and u.task.start[0] > 0.2
+    env.step(env.action_space.sample())
+    obj = u.obj
+    env.reset(seed=1)
+    assert u.obj is obj  # an imported object stays across resets
+    # An ArticulatedObject, with its own regions.
+    knob = load_object(TINY_CABINET, {"knob": "knob"})
+    u = gym.make(articulated_id("MANO"), object=knob).unwrapped
+    assert u.obj is knob and u.obj.grasp_regions[0].label == "knob"
+    # A URDF with a revolute and a prismatic joint: joint= picks one, in its own units.
+    urdf = tmp_path / "chest.urdf"
+    urdf.write_text(TWO_JOINT_URDF)
+    u = gym.make(articulated_id("MANO"), object=urdf, joint=1, target=0.1).unwrapped
+    obs, info = u.reset(seed=0)
+    assert u.obj.joint_type == "mixed" and u.task.tolerance == pytest.approx(0.02)
+    assert info["instruction"] == "Open the drawer to 10 centimetres."
+    assert u.observation_space.contains(obs)
+
+
+def test_articulated_ids_refuse_what_does_not_fit(tmp_path):
+    with pytest.raises(InvalidArgumentError, match=r"no object: pass object=.*'laptop'"):
+        gym.make(articulated_id("MANO"))
+    with pytest.raises(InvalidArgumentError, match="Articulated-<Hand>-v0 id"):
+        gym.make("haoi_envs/Laptop-MANO-v0", object=TINY_CABINET)
+    with pytest.raises(InvalidArgumentError, match="object must be a path"):
+        gym.make(articulated_id("MANO"), object=3)
+    with pytest.raises(InvalidChoiceError, match="joint index"):
+        gym.make(articulated_id("MANO"), object=TINY_CABINET, joint=1)
+    note = tmp_path / "notes.txt"
+    note.write_text("not a model\n")
+    with pytest.raises(HaoiError, match=r"notes.txt is not an XML URDF or MJCF file") as e:
+        gym.make(articulated_id("MANO"), object=note)
+    assert "\n" not in str(e.value)

@@ -8,9 +8,9 @@ import pytest
 import torch
 import trimesh
 
-from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
+from haoi_envs.errors import HaoiError, InvalidArgumentError, InvalidChoiceError
 from haoi_envs.mjcf import compose_scene
-from haoi_envs.objects import load_mjcf, load_urdf
+from haoi_envs.objects import load_mjcf, load_object, load_urdf
 from haoi_envs.objects.primitive_mesh import primitive_mesh
 
 URDF = """<?xml version="1.0"?>
@@ -244,11 +244,83 @@ def test_mjcf_import_bodies_joints_meshes(mjcf_path):
 def test_mjcf_errors(mjcf_path, tmp_path):
     with pytest.raises(InvalidChoiceError, match="'frame', 'door'"):
         load_mjcf(mjcf_path, ["handle"])
+    ball = tmp_path / "ball.xml"
+    ball.write_text(MJCF.replace('type="slide" axis="1 0 0" range="0 0.3"', 'type="ball"'))
+    with pytest.raises(InvalidArgumentError, match="'drawer': ball joint not supported"):
+        load_mjcf(ball, [])
+
+
+def test_a_free_root_body_is_fixed_with_a_note(mjcf_path, tmp_path):
     free = tmp_path / "free.xml"
     free.write_text(
         MJCF.replace(
-            '<body name="frame" pos="0 0 0.3">', '<body name="frame" pos="0 0 0.3"><freejoint/>'
+            '<body name="frame" pos="0 0 0.3">',
+            '<body name="frame" pos="0 0 0.3"><freejoint name="float"/>',
         )
     )
-    with pytest.raises(InvalidArgumentError, match="free"):
-        load_mjcf(free, [])
+    with pytest.warns(
+        UserWarning, match=r"free\.xml: dropped the root's free joint\(s\) \['float'\]"
+    ):
+        obj = load_mjcf(free, ["knob"])
+    assert obj.meta["fixed_base"] == ["float"]
+    ref = load_mjcf(mjcf_path, ["knob"])
+    assert "fixed_base" not in ref.meta
+    assert obj.part_names == ref.part_names
+    np.testing.assert_allclose(obj.bounds(), ref.bounds(), atol=1e-9)
+    np.testing.assert_allclose(obj.joint_origin_world(0), ref.joint_origin_world(0), atol=1e-9)
+    # URDF: a floating joint from the root link (an empty "world" link) is fixed the same way.
+    urdf = tmp_path / "floating.urdf"
+    box = "<collision><geometry><box size='{}'/></geometry></collision>"
+    urdf.write_text(
+        "<robot name='f'><link name='world'/>"
+        f"<link name='a'>{box.format('0.2 0.2 0.2')}</link>"
+        f"<link name='b'>{box.format('0.02 0.2 0.2')}</link>"
+        "<joint name='float' type='floating'><parent link='world'/><child link='a'/></joint>"
+        "<joint name='hinge' type='revolute'><origin xyz='0.1 0 0'/><axis xyz='0 0 1'/>"
+        "<parent link='a'/><child link='b'/><limit lower='0' upper='1'/></joint></robot>"
+    )
+    with pytest.warns(UserWarning, match="free joint"):
+        obj = load_urdf(urdf)
+    assert obj.meta["fixed_base"] == ["float"] and obj.part_names == ["world", "b"]
+
+
+@pytest.mark.parametrize("load", [load_mjcf, load_urdf, load_object])
+def test_a_file_that_is_not_xml_is_a_one_line_error(load, tmp_path):
+    bad = tmp_path / "cabinet.obj"
+    bad.write_text("v 0 0 0\nv 1 0 0\nf 1 2 1\n")
+    with pytest.raises(InvalidArgumentError, match=r"cabinet.obj is not an XML .*file") as e:
+        load(bad)
+    assert isinstance(e.value, HaoiError) and "\n" not in str(e.value)
+    with pytest.raises(InvalidArgumentError, match="not found"):
+        load(tmp_path / "missing.xml")
+
+
+def test_xml_of_the_wrong_kind_and_mujoco_errors_are_one_line(mjcf_path, urdf_path, tmp_path):
+    with pytest.raises(InvalidArgumentError, match=r"<robot>, found <mujoco> \(an MJCF file"):
+        load_urdf(mjcf_path)
+    with pytest.raises(InvalidArgumentError, match=r"<mujoco>, found <robot> \(a URDF file"):
+        load_mjcf(urdf_path)
+    other = tmp_path / "scene.xml"
+    other.write_text("<scene><item/></scene>")
+    with pytest.raises(InvalidChoiceError, match="valid values: 'robot', 'mujoco'"):
+        load_object(other)
+    broken = tmp_path / "broken.xml"
+    broken.write_text(MJCF.replace('type="box" size="0.2 0.25 0.3"', 'type="box" size="oops"'))
+    with pytest.raises(InvalidArgumentError, match="MuJoCo cannot compile it") as e:
+        load_mjcf(broken)
+    assert "\n" not in str(e.value)
+
+
+def test_load_object_reads_either_format_with_default_regions(mjcf_path, urdf_path):
+    mj, ur = load_object(mjcf_path), load_object(urdf_path)
+    assert mj.meta["format"] == "mjcf" and ur.meta["format"] == "urdf"
+    # no graspable names: one region per moving part, the part's box, facing out
+    assert [(r.name, r.part, r.label) for r in ur.grasp_regions] == [
+        ("link_door", "link_door", "outer face"),
+        ("link_drawer", "link_drawer", "outer face"),
+    ]
+    for r in ur.grasp_regions:  # approached from the face that leads as it opens: +x, both
+        t = ur.part_pose(r.part)
+        np.testing.assert_allclose(t[:3, :3] @ r.approach, [1, 0, 0], atol=1e-9)
+    assert [p.noun for p in mj.parts] == ["base", "door", "drawer"]
+    assert load_object(mjcf_path, ["knob"]).grasp_regions[0].name == "knob"

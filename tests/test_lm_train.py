@@ -205,6 +205,36 @@ def test_policy_proposes_dataset_format_sequences(lm_data, lm_run, tmp_path):
         policy.propose("Open it.", obj, "interpolate")
 
 
+def test_rerank_keeps_the_proposals_closest_to_the_instruction(lm_data, lm_run):
+    from policies.lm.rerank import instruction_score
+
+    policy = TokenPolicy.load(lm_run[0])
+    ds = HaoiLangDataset(lm_data, "test")
+    obj = ds.object(0)
+    j = int(ds.raw(0)["joint"])
+    lo, hi = (float(v) for v in obj.joint_ranges[j])
+    q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
+    deg = np.degrees(lo + 0.5 * (hi - lo))
+    text = f"Open the {obj.category}'s {obj.joints[j].part} to {deg:.0f} degrees."
+    pool = policy.propose(text, obj, n=6, seed=3, joint=j, q_start=q0)
+    scores = [instruction_score(p.arrays, text, obj, j, q0) for p in pool]
+    best = policy.propose(text, obj, n=2, seed=3, joint=j, q_start=q0, rerank=3)
+    got = [instruction_score(p.arrays, text, obj, j, q0) for p in best]
+    assert got == sorted(scores)[:2]  # the two best of the same six draws, best first
+    # a proposal ending on the asked value scores 0; 10 degrees off scores 2 (tolerance 5)
+    target = np.radians(round(deg))
+    arrays = {
+        "object_q": np.full((3, obj.num_joints), target),
+        "keypoints": pool[0].arrays["keypoints"],
+    }
+    assert instruction_score(arrays, text, obj, j, q0) == pytest.approx(0.0, abs=1e-6)
+    arrays["object_q"] = arrays["object_q"] + np.radians(10)
+    if obj.joints[j].type == "revolute" and target + np.radians(10) <= hi:
+        assert instruction_score(arrays, text, obj, j, q0) == pytest.approx(2.0, rel=0.05)
+    with pytest.raises(LMInputError, match="rerank"):
+        policy.propose(text, obj, rerank=0)
+
+
 def test_physics_check_reads_where_the_joint_got_to(lm_data):
     ds = HaoiLangDataset(lm_data, "test")
     item = ds.raw(0)

@@ -57,3 +57,43 @@ def test_physics_replay_reports_the_articulation(retargeted):
     assert "object joint 0" in rep.summary()
     with pytest.raises(Exception, match="source_q must have shape"):
         physics_replay(retargeted, "laptop", src[:-1])
+
+
+def test_cli_refuses_to_write_over_an_input_or_an_existing_video(tmp_path, capsys):
+    import argparse
+
+    from haoi_envs.errors import OutputPathError
+    from robots.replay.cli import register
+
+    parser = argparse.ArgumentParser(prog="haoi")
+    register(parser.add_subparsers(dest="command"))
+
+    def replay(*argv: str) -> int:
+        args = parser.parse_args(["replay", *argv])
+        return args.func(args)
+
+    result = tmp_path / "res.npz"
+    result.write_bytes(b"a retargeting result")
+    video = tmp_path / "old.gif"
+    video.write_bytes(b"an earlier video")
+    q = tmp_path / "q.npy"
+    np.save(q, np.zeros((3, 1)))
+    for argv in ([str(result), str(result)], [str(result), str(q), "--object-q", str(q)]):
+        with pytest.raises(OutputPathError, match="is also an input"):
+            replay(*argv, "--overwrite")
+    with pytest.raises(OutputPathError, match="already exists; pass --overwrite"):
+        replay(str(result), str(video))
+    assert result.read_bytes() == b"a retargeting result"
+    assert video.read_bytes() == b"an earlier video"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["replay", "--help"])
+    assert "--overwrite" in capsys.readouterr().out
+
+
+def test_a_video_under_a_regular_file_is_a_clear_error(tmp_path):
+    from haoi_envs.errors import OutputPathError
+
+    plain = tmp_path / "plain"
+    plain.write_text("x")
+    with pytest.raises(OutputPathError, match="is a file, not a directory"):
+        write_video(plain / "a.gif", [np.zeros((8, 8, 3), np.uint8)])

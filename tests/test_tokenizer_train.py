@@ -14,7 +14,7 @@ import torch
 from test_tokenizer_fixtures import build_fake_dataset, tiny_config
 
 from haoi_envs.data import HaoiLangDataset, SchemaVersionError
-from haoi_envs.errors import HaoiError
+from haoi_envs.errors import HaoiError, OutputPathError, RunInterruptedError
 from policies.cli import register
 from policies.tokenizer import (
     CheckpointError,
@@ -29,6 +29,7 @@ from policies.tokenizer import (
 )
 from policies.tokenizer.checkpoint import LATEST_FILE, META_FILE, MODEL_FILE
 from policies.tokenizer.config import DEFAULT_SEARCH
+from policies.tokenizer.errors import TokenizerInputError
 from policies.tokenizer.trainer import (
     ObjectGroupedSampler,
     batch_indices,
@@ -243,6 +244,7 @@ def test_dataset_of_another_schema_version_is_refused(data_root, tmp_path):
     (root / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(SchemaVersionError, match="999"):
         train_tokenizer(_cfg(str(root), tmp_path / "run"), tiny_config())
+    assert not (tmp_path / "run").exists()  # refused before the run directory was made
 
 
 def test_cli_trains_through_register(data_root, tmp_path, capsys):
@@ -283,7 +285,10 @@ def test_cli_evaluates_a_run_and_writes_the_reconstruction_video(data_root, tmp_
     frames = iio.imread(video, index=None)
     val = HaoiLangDataset(data_root, "val")
     assert frames.shape[0] == val.record(0).num_frames and frames.shape[2] == 2 * 360
-    args = p.parse_args([*base, "--index", "99", "--video", str(video)])
+    args = p.parse_args([*base, "--video", str(video)])
+    with pytest.raises(HaoiError, match="--overwrite"):  # the existing video is kept
+        args.func(args)
+    args = p.parse_args([*base, "--index", "99", "--video", str(tmp_path / "other.gif")])
     with pytest.raises(HaoiError, match="--index 99"):
         args.func(args)
     capsys.readouterr()
@@ -346,3 +351,107 @@ def test_train_tokenizer_example_runs(tmp_path):
                          capture_output=True, text=True, timeout=300)  # fmt: skip
     assert res.returncode == 0, res.stderr[-3000:]
     assert "tokens (20, 4)" in res.stdout and "MPJPE" in res.stdout
+
+
+def test_a_run_refused_during_its_set_up_leaves_no_directory(data_root, tmp_path, monkeypatch):
+    from policies.tokenizer import trainer
+
+    def refuse(config):
+        raise TokenizerInputError("hidden_dim", "refused for the test")
+
+    monkeypatch.setattr(trainer, "TokenizerModel", refuse)
+    with pytest.raises(TokenizerInputError, match="refused for the test"):
+        train_tokenizer(_cfg(data_root, tmp_path / "new"), tiny_config())
+    assert not (tmp_path / "new").exists()
+    (tmp_path / "kept").mkdir()  # a directory that was there before is left alone
+    with pytest.raises(TokenizerInputError):
+        train_tokenizer(_cfg(data_root, tmp_path / "kept"), tiny_config())
+    assert (tmp_path / "kept").is_dir()
+
+
+def test_out_naming_a_file_is_a_one_line_error(data_root, tmp_path):
+    plain = tmp_path / "plain"
+    plain.write_text("x")
+    with pytest.raises(TokenizerInputError, match="existing file, not a run directory"):
+        train_tokenizer(_cfg(data_root, plain), tiny_config())
+    with pytest.raises(OutputPathError, match="is a file, not a directory"):
+        train_tokenizer(_cfg(data_root, plain / "run"), tiny_config())
+    assert plain.read_text() == "x"
+
+
+def test_ctrl_c_names_the_last_checkpoint_to_resume_from(data_root, tmp_path, monkeypatch):
+    from policies.tokenizer import trainer
+    from policies.tokenizer.scalar_log import ScalarLog
+
+    real = trainer.learning_rate
+
+    def interrupt_at(at):
+        def lr(step, cfg):
+            if step == at:
+                raise KeyboardInterrupt
+            return real(step, cfg)
+
+        return lr
+
+    monkeypatch.setattr(ScalarLog, "plot", lambda self, path=None: "")  # a slow picture
+    run = tmp_path / "run"
+    cfg = _cfg(data_root, run, steps=2, val_every=1, batch_size=4, val_frames=4)
+    monkeypatch.setattr(trainer, "learning_rate", interrupt_at(0))
+    with pytest.raises(RunInterruptedError, match="step 0 of 2, before the first checkpoint"):
+        train_tokenizer(cfg, tiny_config())
+    monkeypatch.setattr(trainer, "learning_rate", interrupt_at(1))
+    with pytest.raises(RunInterruptedError) as info:
+        train_tokenizer(cfg, tiny_config())
+    msg = str(info.value)
+    assert "stopped at step 1 of 2" in msg and "step-00000001' (step 1)" in msg
+    assert f"resume from it with 'haoi train tokenizer --data {data_root} --out {run}" in msg
+    assert info.value.exit_code == 130 and "\n" not in msg
+    assert load_checkpoint(run).step == 1  # what the same command resumes from
+
+
+def _two_checkpoints(run):
+    tok = Tokenizer.from_config(tiny_config())
+    return tok, tok.save(run, step=1), tok.save(run, step=2)
+
+
+def test_without_latest_json_the_newest_intact_checkpoint_is_used(tmp_path):
+    run = tmp_path / "run"
+    _, first, second = _two_checkpoints(run)
+    (run / LATEST_FILE).unlink()
+    with pytest.warns(UserWarning, match="no latest.json: using its newest intact checkpoint"):
+        assert load_checkpoint(run).step == 2
+    with open(Path(second) / MODEL_FILE, "r+b") as f:  # the newest is damaged
+        f.seek(100)
+        f.write(b"\xff\xfe")
+    with pytest.warns(UserWarning, match="step-00000001"):
+        assert load_checkpoint(run).path == first
+    os.remove(Path(first) / MODEL_FILE)
+    with pytest.raises(CheckpointError, match="none of its 2 checkpoints verifies"):
+        load_checkpoint(run)
+
+
+def test_a_killed_save_leaves_nothing_stale(tmp_path):
+    run = tmp_path / "run"
+    tok, _, _ = _two_checkpoints(run)
+    root = run / "checkpoints"
+    old, fresh = root / ".tmp-step-00000003-killed", root / ".tmp-step-00000003-saving"
+    for d in (old, fresh):
+        d.mkdir()
+        (d / MODEL_FILE).write_bytes(b"half a file")
+    os.utime(old, (0, 0))
+    (run / f"{LATEST_FILE}.tmp-12345").write_text("{")
+    load_checkpoint(run)  # a load removes the stale one; a young one may be a save in progress
+    assert not old.exists() and fresh.exists()
+    tok.save(run, step=3)  # the run's writer removes every temporary left
+    assert sorted(p.name for p in root.iterdir()) == ["step-00000002", "step-00000003"]
+    assert not list(run.glob("*.tmp-*"))
+
+
+def test_checkpoints_follow_the_umask(tmp_path):
+    old = os.umask(0o022)
+    try:
+        ck = Tokenizer.from_config(tiny_config()).save(tmp_path / "run")
+    finally:
+        os.umask(old)
+    assert os.stat(ck).st_mode & 0o777 == 0o755
+    assert os.stat(Path(ck) / MODEL_FILE).st_mode & 0o777 == 0o644

@@ -12,7 +12,7 @@ import argparse
 import sys
 from importlib.metadata import entry_points
 
-from haoi_envs.errors import HaoiError
+from haoi_envs.errors import HaoiError, RunInterruptedError
 
 GROUP = "haoi.commands"
 
@@ -42,9 +42,15 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
+    except RunInterruptedError as e:
+        print(f"haoi {args.command}: interrupted: {e}", file=sys.stderr)
+        return e.exit_code
     except HaoiError as e:
         print(f"haoi {args.command}: error: {e}", file=sys.stderr)
-        return 2
+        return e.exit_code
+    except KeyboardInterrupt:
+        print(f"haoi {args.command}: interrupted", file=sys.stderr)
+        return RunInterruptedError.exit_code
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from haoi_envs.cli.outputs import add_overwrite_argument, check_output
 from haoi_envs.constants import CATEGORIES
 
 
@@ -15,7 +16,9 @@ def register(subparsers) -> None:
     """Adds ``objects list`` and ``objects show``."""
     p = subparsers.add_parser("objects", help="list the articulated objects, render an instance")
     sub = p.add_subparsers(dest="objects_command", metavar="ACTION", required=True)
-    ls = sub.add_parser("list", help="categories, variants, instance counts and size ranges")
+    ls = sub.add_parser(
+        "list", help="categories, variants, instance counts and size ranges (over every instance)"
+    )
     ls.add_argument("--json", action="store_true", help="print JSON instead of a table")
     ls.set_defaults(func=cmd_list)
     sh = sub.add_parser("show", help="render one instance to a PNG and print its joints and sizes")
@@ -25,6 +28,7 @@ def register(subparsers) -> None:
     sh.add_argument("--open", type=float, default=0.6, help="joint state, fraction of its range")
     sh.add_argument("--out", default=None, help="PNG path (default: out/<category>_<i>.png)")
     sh.add_argument("--size", type=int, default=480, help="image width and height, pixels")
+    add_overwrite_argument(sh, "an existing PNG")
     sh.set_defaults(func=cmd_show)
 
 
@@ -34,8 +38,9 @@ def cmd_list(args: argparse.Namespace) -> int:
     rows = []
     for c in CATEGORIES:
         for v in variants(c):
+            # every instance (cheap: no meshes are built), so the ranges are the true ones
             sizes = np.array(
-                [make_object(c, i, variant=v).size_m for i in range(0, INSTANCES_PER_CATEGORY, 4)]
+                [make_object(c, i, variant=v).size_m for i in range(INSTANCES_PER_CATEGORY)]
             )
             obj = make_object(c, 0, variant=v)
             rows.append(
@@ -52,7 +57,10 @@ def cmd_list(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(rows, indent=1))
         return 0
-    print(f"{'category':<11}{'variant':<9}{'n':>4}  {'joint':<10}{'J':>2}  size range x*y*z (cm)")
+    print(
+        f"{'category':<11}{'variant':<9}{'n':>4}  {'joint':<10}{'J':>2}  "
+        "size range x*y*z over all n instances (cm)"
+    )
     for r in rows:
         lo, hi = r["size_min_cm"], r["size_max_cm"]
         rng = " x ".join(f"{a:.1f}-{b:.1f}" for a, b in zip(lo, hi, strict=True))
@@ -68,9 +76,10 @@ def cmd_show(args: argparse.Namespace) -> int:
     from haoi_envs.render import render_object, save_image
 
     obj = make_object(args.category, args.instance, variant=args.variant)
+    out = args.out or f"out/{args.category}_{args.instance}.png"
+    check_output(out, overwrite=args.overwrite, what="image file")
     q = obj.joint_ranges[:, 0] + args.open * (obj.joint_ranges[:, 1] - obj.joint_ranges[:, 0])
     img = render_object(obj, q, size=args.size)
-    out = args.out or f"out/{args.category}_{args.instance}.png"
     save_image(out, img)
     d = obj.describe()
     print(f"{obj.name}: {obj.category} instance {obj.instance}, variant {obj.variant}")

@@ -388,12 +388,30 @@ def action_verbs(joint_type: str, direction: str, part_noun: str, motion_dir: st
     return tuple(dict.fromkeys(verbs))
 
 
+_VOWELS = "aeiou"
+
+
 def conjugate(head: str) -> tuple[str, str]:
-    """Third person singular and past participle of a verb head."""
+    """Third person singular and past participle of a verb head ("flip" -> "flips", "flipped").
+
+    A one-syllable head that ends in one vowel and one consonant doubles the consonant before
+    "-ed" ("flip", "grip", "tug"); "w", "x" and "y" never double.
+    """
     if head in _IRREGULAR:
         return _IRREGULAR[head]
     third = head + ("es" if head.endswith(("sh", "ch", "ss", "x")) else "s")
-    pp = head + ("d" if head.endswith("e") else "ed")
+    if head.endswith("e"):
+        pp = head + "d"
+    elif (
+        len(head) >= 3
+        and head[-1] not in _VOWELS + "wxy"
+        and head[-2] in _VOWELS
+        and head[-3] not in _VOWELS
+        and sum(ch in _VOWELS for ch in head) == 1
+    ):
+        pp = head + head[-1] + "ed"
+    else:
+        pp = head + "ed"
     return third, pp
 
 

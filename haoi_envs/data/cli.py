@@ -11,7 +11,17 @@ import json
 import os
 import sys
 
+from haoi_envs.cli.outputs import add_overwrite_argument, check_output
 from haoi_envs.constants import CATEGORIES
+
+
+def available_cpus() -> int:
+    """CPU cores this process may run on: its affinity mask where the OS has one (Linux; a
+    container or ``taskset`` limits it), else ``os.cpu_count()``; at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # macOS and Windows have no affinity mask
+        return max(1, os.cpu_count() or 1)
 
 
 def register(subparsers) -> None:
@@ -36,12 +46,14 @@ def register(subparsers) -> None:
         help="grasp points (one attempt each) per instance (default 200)",
     )
     b.add_argument("--frames", type=int, default=100, help="frames per sequence (default 100)")
+    cores = available_cpus()
     b.add_argument(
         "--workers",
         type=int,
-        default=1,
+        default=cores,
         metavar="W",
-        help="worker processes (local) or tasks in flight (ray)",
+        help=f"worker processes (local) or tasks in flight (ray); default: the {cores} CPU "
+        "cores this process may use",
     )
     b.add_argument("--seed", type=int, default=0, metavar="S")
     b.add_argument("--out", required=True, metavar="DIR", help="output directory")
@@ -76,10 +88,18 @@ def register(subparsers) -> None:
     )
     b.set_defaults(func=cmd_build)
 
-    s = sub.add_parser("stats", help="print a dataset's statistics per category")
+    s = sub.add_parser(
+        "stats",
+        help="print a dataset's statistics per category",
+        description="Prints the manifest's statistics after checking that every shard it lists "
+        "is there with the size it lists (--verify: and the SHA-256); a damaged shard is an "
+        "error that names it.",
+    )
     s.add_argument("dir", metavar="DIR")
     s.add_argument("--json", action="store_true", help="print the statistics as JSON")
-    s.add_argument("--verify", action="store_true", help="check every shard's SHA-256 too")
+    s.add_argument(
+        "--verify", action="store_true", help="check every shard's SHA-256 too, not only its size"
+    )
     s.set_defaults(func=cmd_stats)
 
     sh = sub.add_parser("show", help="render one sequence with its caption to MP4 or GIF")
@@ -91,9 +111,11 @@ def register(subparsers) -> None:
         choices=("train", "val", "test"),
         help="split to index into (default: all sequences)",
     )
-    sh.add_argument("--out", required=True, metavar="FILE", help="output .mp4 or .gif")
+    sh.add_argument("--out", required=True, metavar="FILE",
+                    help="output .mp4 or .gif (an existing file needs --overwrite)")  # fmt: skip
     sh.add_argument("--size", type=int, default=480, help="image width, pixels")
     sh.add_argument("--fps", type=int, default=25)
+    add_overwrite_argument(sh, "an existing video file")
     sh.set_defaults(func=cmd_show)  # fmt: skip
 
 
@@ -128,37 +150,66 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 
 def cmd_stats(args: argparse.Namespace) -> int:
-    from haoi_envs.data.errors import CorruptShardError
     from haoi_envs.data.manifest import format_stats_table, load_manifest
-    from haoi_envs.data.shard import sha256_file
 
     m = load_manifest(args.dir)
-    if args.verify:
-        for s in m.shards:
-            path = os.path.join(args.dir, s.file)
-            if not os.path.isfile(path):
-                raise CorruptShardError(path, "file is missing")
-            if sha256_file(path) != s.sha256:
-                raise CorruptShardError(path, "SHA-256 does not match the manifest")
+    check_shards(args.dir, m, sha256=args.verify)
+    checked = "sha256" if args.verify else "size"
     if args.json:
-        print(json.dumps({"stats": m.stats, "splits": m.splits, "build": m.build}, indent=1))
+        print(json.dumps({"stats": m.stats, "splits": m.splits, "build": m.build,
+                          "shards_checked": checked}, indent=1))  # fmt: skip
         return 0
     print(format_stats_table(m.stats))
     sp = m.stats.get("total", {}).get("splits", {})
     print("instances per split: " + ", ".join(f"{k} {v}" for k, v in sp.items()))
     if args.verify:
         print(f"all {len(m.shards)} shards verified")
+    else:
+        print(f"all {len(m.shards)} shards present with their sizes (SHA-256 not checked: "
+              "--verify checks it)")  # fmt: skip
     if not m.build.get("complete", True):
         print(f"incomplete build; failed: {', '.join(m.build.get('failed', []))}", file=sys.stderr)
     return 0
 
 
+def check_shards(root: str, manifest, sha256: bool = False) -> None:
+    """Checks that every shard of a manifest is there, with its size (and SHA-256).
+
+    Args:
+        root: the dataset directory.
+        manifest: its :class:`~haoi_envs.data.manifest.Manifest`.
+        sha256: also compare each shard's SHA-256 (reads every byte).
+
+    Raises:
+        CorruptShardError: the first shard that is missing, of another size (truncated or
+            replaced) or with another digest, named.
+    """
+    from haoi_envs.data.errors import CorruptShardError
+    from haoi_envs.data.shard import sha256_file
+
+    for s in manifest.shards:
+        path = os.path.join(root, s.file)
+        if not os.path.isfile(path):
+            raise CorruptShardError(path, "file is missing")
+        size = os.path.getsize(path)
+        if size != s.bytes:
+            raise CorruptShardError(
+                path, f"it is {size} bytes, the manifest says {s.bytes} (truncated or replaced)"
+            )
+        if sha256 and sha256_file(path) != s.sha256:
+            raise CorruptShardError(path, "SHA-256 does not match the manifest")
+
+
 def cmd_show(args: argparse.Namespace) -> int:
     from haoi_envs.data.dataset import HaoiLangDataset
+    from haoi_envs.data.manifest import MANIFEST_NAME
     from haoi_envs.data.replay import render_sequence
     from haoi_envs.errors import InvalidArgumentError
 
     ds = HaoiLangDataset(args.dir, split=args.split, verify=False)
+    inputs = [os.path.join(args.dir, MANIFEST_NAME)]
+    inputs += [os.path.join(args.dir, s.file) for s in ds.manifest.shards]
+    check_output(args.out, inputs=inputs, overwrite=args.overwrite, what="video file")
     if not -len(ds) <= args.index < len(ds):
         raise InvalidArgumentError(
             f"--index {args.index} is out of range: the {args.split or 'whole'} split holds "

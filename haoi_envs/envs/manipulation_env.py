@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+import os
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import mujoco
@@ -16,6 +18,9 @@ from haoi_envs.envs.embodiment import Embodiment
 from haoi_envs.envs.manipulation_scene import ManipulationScene
 from haoi_envs.envs.manipulation_task import ManipulationTask
 from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError, check_choice
+
+if TYPE_CHECKING:
+    from haoi_envs.objects import ArticulatedObject
 
 OBS_MODES = ("state", "state+points")
 RENDER_MODES = ("rgb_array", "human")
@@ -86,7 +91,7 @@ class ManipulationEnv(gym.Env, EzPickle):
     then truncated and the last finite observation returned), and the reward parts.
 
     Args:
-        category: object category (``haoi_envs.constants.CATEGORIES``).
+        category: object category (``haoi_envs.constants.CATEGORIES``); ``None`` with ``object``.
         instance: instance index, or ``None`` for a new random instance at each reset.
         variant: object variant (cabinet: door/drawer; dishwasher: door/rack).
         task: ``"open"`` or ``"close"``.
@@ -100,6 +105,12 @@ class ManipulationEnv(gym.Env, EzPickle):
         width: rendered image width, pixels.
         height: rendered image height, pixels.
         terminate_on_success: end the episode when the task succeeds.
+        object: an imported object instead of a category's (the ``Articulated-<Hand>-v0`` ids):
+            a path to a URDF or MJCF file (:func:`haoi_envs.objects.load_object`), or an
+            :class:`~haoi_envs.objects.ArticulatedObject`. ``category``, ``instance`` and
+            ``variant`` then do not apply (pass ``category=None``).
+        graspable: with a file ``object``, the links or bodies whose boxes become grasp regions
+            (or ``{name: label}``); ``None``: one region per moving part.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}  # noqa: RUF012
@@ -107,7 +118,7 @@ class ManipulationEnv(gym.Env, EzPickle):
     def __init__(
         self,
         embodiment: Embodiment,
-        category: str = "laptop",
+        category: str | None = "laptop",
         instance: int | None = 0,
         variant: str | None = None,
         task: str = "open",
@@ -120,6 +131,8 @@ class ManipulationEnv(gym.Env, EzPickle):
         width: int = 480,
         height: int = 480,
         terminate_on_success: bool = False,
+        object: str | os.PathLike | ArticulatedObject | None = None,
+        graspable: list[str] | Mapping[str, str] | None = None,
     ):
         from haoi_envs.objects import INSTANCES_PER_CATEGORY, variants
 
@@ -127,13 +140,24 @@ class ManipulationEnv(gym.Env, EzPickle):
             self, category=category, instance=instance, variant=variant, task=task,
             target=target, joint=joint, obs_mode=obs_mode, num_points=num_points,
             frame_skip=frame_skip, render_mode=render_mode, width=width, height=height,
-            terminate_on_success=terminate_on_success,
+            terminate_on_success=terminate_on_success, object=object, graspable=graspable,
         )  # fmt: skip
-        check_choice("category", category, CATEGORIES)
-        if instance is not None:
-            check_choice("instance", instance, list(range(INSTANCES_PER_CATEGORY)))
-        if variant is not None:
-            check_choice(f"variant of {category}", variant, variants(category))
+        imported = None
+        if object is not None:
+            imported = self._imported_object(object, category, variant, graspable)
+            category, instance, variant = imported.category, None, None
+        elif category is None:
+            raise InvalidArgumentError(
+                "no object: pass object= (a URDF or MJCF path, or an ArticulatedObject) to an "
+                "Articulated-<Hand>-v0 id, or category= (one of "
+                f"{', '.join(map(repr, CATEGORIES))})"
+            )
+        else:
+            check_choice("category", category, CATEGORIES)
+            if instance is not None:
+                check_choice("instance", instance, list(range(INSTANCES_PER_CATEGORY)))
+            if variant is not None:
+                check_choice(f"variant of {category}", variant, variants(category))
         check_choice("task", task, ("open", "close"))
         check_choice("obs_mode", obs_mode, OBS_MODES)
         if render_mode is not None:
@@ -150,7 +174,8 @@ class ManipulationEnv(gym.Env, EzPickle):
         self.terminate_on_success = terminate_on_success
         self._renderer = None
         self._viewer = None
-        self._load(self._make_object(instance, None))
+        self._imported = imported is not None
+        self._load(imported if imported is not None else self._make_object(instance, None))
         nu = len(self.scene.actuator_ids)
         self.action_space = spaces.Box(-1.0, 1.0, (nu,), np.float32)
         state = spaces.Box(-np.inf, np.inf, (self._obs_size,), np.float64)
@@ -166,6 +191,32 @@ class ManipulationEnv(gym.Env, EzPickle):
             )
 
     # ------------------------------------------------------------------ construction
+    @staticmethod
+    def _imported_object(obj, category, variant, graspable) -> ArticulatedObject:
+        """The ``object=`` argument as an :class:`ArticulatedObject` (loading a file)."""
+        from haoi_envs.objects import ArticulatedObject, load_object
+
+        if category is not None or variant is not None:
+            given, value = ("category", category) if category is not None else ("variant", variant)
+            raise InvalidArgumentError(
+                f"{given}={value!r} and object= both "
+                "given: an imported object has no category or variant; use an "
+                "Articulated-<Hand>-v0 id (e.g. haoi_envs/Articulated-MANO-v0) for object=, or "
+                "pass category=None"
+            )
+        if isinstance(obj, ArticulatedObject):
+            if graspable is not None:
+                raise InvalidArgumentError(
+                    "graspable= applies to an object file; an ArticulatedObject has its regions"
+                )
+            return obj
+        if not isinstance(obj, str | os.PathLike):
+            raise InvalidArgumentError(
+                "object must be a path to a URDF or MJCF file or an ArticulatedObject, got "
+                f"{type(obj).__name__}"
+            )
+        return load_object(obj, graspable)
+
     def _make_object(self, instance: int | None, rng: np.random.Generator | None):
         from haoi_envs.objects import make_object
 
@@ -183,6 +234,11 @@ class ManipulationEnv(gym.Env, EzPickle):
         old = getattr(self, "scene", None)
         if old is not None and old.obj is obj:
             return
+        if not obj.grasp_regions:
+            raise InvalidArgumentError(
+                f"object {obj.name!r} has no grasp region, so the hand has nowhere to start; "
+                "import it with graspable= names or None (one region per moving part)"
+            )
         self.obj = obj
         self.scene = ManipulationScene(obj, self.embodiment)
         self.model = self.scene.model
@@ -229,7 +285,7 @@ class ManipulationEnv(gym.Env, EzPickle):
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        if self.instance is None:
+        if self.instance is None and not self._imported:
             self._load(self._make_object(None, self.np_random))
         m, d, s = self.model, self.data, self.scene
         mujoco.mj_resetData(m, d)

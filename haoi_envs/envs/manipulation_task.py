@@ -37,6 +37,23 @@ class ManipulationTask:
     tolerance: float
     instruction: str
 
+    def __post_init__(self) -> None:
+        start, goal = np.asarray(self.start), np.asarray(self.goal)
+        if start.shape != goal.shape or start.ndim != 1:
+            raise InvalidArgumentError(
+                f"a task's start and goal must be (J,) arrays of one shape, got {start.shape} "
+                f"and {goal.shape}"
+            )
+        check_choice("joint index", self.joint, list(range(len(start))))
+        distance = abs(float(goal[self.joint]) - float(start[self.joint]))
+        if not distance > self.tolerance:
+            raise InvalidArgumentError(
+                f"the {self.kind!r} task's goal {float(goal[self.joint]):.4g} for joint "
+                f"{self.joint} is within its success tolerance {self.tolerance:.4g} of the start "
+                f"{float(start[self.joint]):.4g}: it would succeed before the hand moves; give a "
+                f"goal more than {self.tolerance:.4g} from the start"
+            )
+
     @classmethod
     def make(cls, obj, kind: str = "open", target: float | None = None, joint: int = 0):
         """Builds a task for an object.
@@ -50,7 +67,8 @@ class ManipulationTask:
 
         Raises:
             InvalidChoiceError: unknown ``kind`` or ``joint``.
-            InvalidArgumentError: ``target`` outside the joint range or on the wrong side.
+            InvalidArgumentError: ``target`` outside the joint range, on the wrong side, or
+                within the success tolerance of the start (the task would succeed at once).
         """
         check_choice("task", kind, TASKS)
         check_choice("joint index", joint, list(range(obj.num_joints)))
@@ -78,7 +96,16 @@ class ManipulationTask:
                 )
         goal = start.copy()
         goal[joint] = goal_v
-        tol = SUCCESS_TOLERANCE[obj.joint_type]
+        tol = SUCCESS_TOLERANCE[obj.joints[joint].type]  # an imported object may mix types
+        if not abs(goal_v - start[joint]) > tol:
+            side, bound = ("above", start[joint] + tol) if kind == "open" else (
+                "below", start[joint] - tol)  # fmt: skip
+            raise InvalidArgumentError(
+                f"target {goal_v:.4g} for joint {joint} ({obj.joints[joint].name}) is within the "
+                f"success tolerance {tol:.4g} of the {kind!r} task's start {start[joint]:.4g}: "
+                f"the task would succeed before the hand moves; give a target {side} "
+                f"{bound:.4g} (the joint's range is [{lo:.4g}, {hi:.4g}])"
+            )
         return cls(kind, joint, start, goal, tol, instruction(obj, kind, joint, goal_v, lo))
 
 
@@ -97,4 +124,4 @@ def instruction(obj, kind: str, joint: int, goal: float, closed: float) -> str:
     if kind == "close" and goal <= closed:
         return f"Close {what} fully."
     verb = "Open" if kind == "open" else "Close"
-    return f"{verb} {what} to {format_joint_value(obj.joint_type, goal)}."
+    return f"{verb} {what} to {format_joint_value(obj.joints[joint].type, goal)}."

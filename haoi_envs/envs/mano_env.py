@@ -13,5 +13,5 @@ class ManoManipulationEnv(ManipulationEnv):
         "``nf = 21``: the action has 27 entries.\n\n" + (ManipulationEnv.__doc__ or "")
     )
 
-    def __init__(self, category: str = "laptop", **kwargs):
+    def __init__(self, category: str | None = "laptop", **kwargs):
         super().__init__(ManoEmbodiment(), category=category, **kwargs)

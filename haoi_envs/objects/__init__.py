@@ -7,6 +7,7 @@ convention (q = 0 closed, range ``(0, q_max)``) and the signed-distance sign (ne
 from __future__ import annotations
 
 from haoi_envs.objects.articulated_object import ArticulatedObject
+from haoi_envs.objects.file_import import load_object
 from haoi_envs.objects.grasp_region import GRASP_REGION_MARGIN, GraspRegion
 from haoi_envs.objects.joint_spec import JointSpec
 from haoi_envs.objects.mass_properties import PartMassProperties
@@ -37,6 +38,7 @@ __all__ = [
     "instance_seed",
     "list_categories",
     "load_mjcf",
+    "load_object",
     "load_urdf",
     "make_object",
     "variants",

@@ -9,9 +9,19 @@ unlimited slide is an error). An override ``(closed, open)`` in file values repl
 (``open < closed`` flips the axis). The part's rest pose is the file pose at ``theta = closed``, so
 the part frame at q = 0 is the file's link frame moved to the closed state. The mapping of each
 joint is kept in ``obj.meta["joint_map"]`` as ``{name: (closed, sign)}``.
+
+Grasp regions are the oriented bounding boxes of named links or bodies; without names
+(``None``) each moving part gets one, the box of the whole part, named after the part, labelled
+:data:`DEFAULT_REGION_LABEL` and approached from the face that leads as the part opens (a drawer's
+front, a door's or lid's outer face).
 """
 
 from __future__ import annotations
+
+import os
+import warnings
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -36,6 +46,32 @@ PLACEHOLDER_RADIUS = 0.002
 
 DEFAULT_DENSITY = 300.0
 """Default density of imported parts without a mass, kg/m^3 (hollow furniture-like objects)."""
+
+DEFAULT_REGION_LABEL = "outer face"
+"""Label of the grasp region a moving part gets when no graspable links or bodies are named."""
+
+
+def read_xml(path: str, what: str) -> ET.Element:
+    """The root element of an XML file, with one-line errors for a missing or non-XML file.
+
+    Args:
+        path: the file.
+        what: the format named in errors, e.g. ``"URDF"``.
+
+    Raises:
+        InvalidArgumentError: the file does not exist, or is not XML (the parser's reason, e.g.
+            ``syntax error: line 1, column 0``).
+    """
+    if not os.path.exists(path):
+        raise InvalidArgumentError(f"{what} file not found: {path}")
+    if os.path.isdir(path):
+        raise InvalidArgumentError(f"{what} path is a folder, not a file: {path}")
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as e:
+        raise InvalidArgumentError(f"{path} is not an XML {what} file ({e})") from None
+    except UnicodeDecodeError:
+        raise InvalidArgumentError(f"{path} is not an XML {what} file (binary content)") from None
 
 
 def closed_mapping(
@@ -93,6 +129,24 @@ def placeholder() -> Primitive:
     return Primitive("sphere", np.array([PLACEHOLDER_RADIUS]))
 
 
+def note_fixed_base(path: str, joints: list[str], meta: dict) -> None:
+    """Records (``meta["fixed_base"]``) and warns that free-floating roots were fixed in place.
+
+    Args:
+        path: the imported file (named in the warning).
+        joints: the free (MJCF) or floating (URDF) root joints that were dropped.
+        meta: the object's provenance, updated in place.
+    """
+    if not joints:
+        return
+    meta["fixed_base"] = list(joints)
+    warnings.warn(
+        f"{os.path.basename(path)}: dropped the root's free joint(s) {joints}; the base is fixed "
+        "where the file places it (recorded in obj.meta['fixed_base'])",
+        stacklevel=3,
+    )
+
+
 def default_joint_physics(
     jtype: str, mass: float, com_world: np.ndarray, axis_world: np.ndarray, origin_world: np.ndarray
 ) -> dict[str, float]:
@@ -121,6 +175,7 @@ def obb_region(
     prims: list[Primitive],
     part_pose: np.ndarray,
     centre_world: np.ndarray,
+    toward: np.ndarray | None = None,
 ) -> GraspRegion:
     """The oriented bounding box of some primitives as a grasp region.
 
@@ -129,10 +184,12 @@ def obb_region(
         prims: the primitives (part frame) of the named link or body.
         part_pose: ``(4, 4)`` pose of the part at q = 0.
         centre_world: ``(3,)`` centre of the object's bounds at q = 0.
+        toward: ``(3,)`` object-frame direction the approach should face; ``None``: away from
+            ``centre_world``.
 
     Returns:
-        A region whose approach is the box face normal pointing most away from the object's
-        centre.
+        A region whose approach is the box face normal pointing most along ``toward`` (by
+        default, most away from the object's centre).
     """
     import trimesh
 
@@ -141,7 +198,7 @@ def obb_region(
     box_pose = np.linalg.inv(to_origin)  # OBB frame in the part frame
     rot, centre = box_pose[:3, :3], box_pose[:3, 3]
     c_world = part_pose[:3, :3] @ centre + part_pose[:3, 3]
-    away = c_world - centre_world
+    away = c_world - centre_world if toward is None else np.asarray(toward, float)
     if np.linalg.norm(away) < 1e-9:
         away = np.array([1.0, 0.0, 0.0])
     best, best_dot = 0, -np.inf
@@ -160,13 +217,18 @@ def obb_region(
     )
 
 
-def region_labels(names, what: str, valid: list[str]) -> dict[str, str]:
-    """``{name: label}`` from a list (label ``"handle"``) or a mapping, validated.
+def region_labels(names, what: str, valid: list[str]) -> dict[str, str] | None:
+    """``{name: label}`` from a list (label ``"handle"``) or a mapping, validated; ``None`` stays
+    ``None`` (one region per moving part, see the module docstring).
 
     Raises:
         InvalidChoiceError: an unknown link or body name (lists the valid names).
     """
-    labels = dict(names) if isinstance(names, dict) else {n: "handle" for n in names}
+    if names is None:
+        return None
+    if isinstance(names, str):
+        names = [names]
+    labels = dict(names) if isinstance(names, Mapping) else {n: "handle" for n in names}
     for n in labels:
         if n not in valid:
             raise InvalidChoiceError(what, n, valid)
@@ -197,13 +259,16 @@ def assemble(
     *,
     category: str,
     name: str,
-    labels: dict[str, str],
+    labels: dict[str, str] | None,
     overrides: dict[str, tuple[float, float]] | None,
     density: float,
     recentre: bool,
     meta: dict,
 ):
     """Builds the :class:`ArticulatedObject` of imported parts (mapping, physics, regions).
+
+    ``labels`` maps link or body names to region labels; ``None`` gives each moving part one
+    region (the oriented box of the whole part, labelled :data:`DEFAULT_REGION_LABEL`).
 
     Raises:
         InvalidChoiceError: an override for an unknown joint.
@@ -248,7 +313,7 @@ def assemble(
                 tuple(prims),
                 mass=it.mass,
                 density=None if it.mass is not None else density,
-                noun="base" if it.parent is None else "part",
+                noun="base" if it.parent is None else it.name.replace("_", " "),
             )
         )
     parts = tuple(parts)
@@ -258,13 +323,14 @@ def assemble(
     mp = probe.mass_properties()
     poses = probe.part_poses()
     final_joints = []
+    opening = {}  # part -> how its centre of mass moves as q grows (object frame)
     by_name = {it.joint["name"]: it.joint for it in items if it.joint is not None}
     for k, spec in enumerate(joints):
         p = probe.part_index(spec.part)
         com = poses[p, :3, :3] @ mp[p].com + poses[p, :3, 3]
-        phys = default_joint_physics(
-            spec.type, mp[p].mass, com, probe.joint_axis_world(k), probe.joint_origin_world(k)
-        )
+        axis, origin = probe.joint_axis_world(k), probe.joint_origin_world(k)
+        opening[spec.part] = axis if spec.type == "prismatic" else np.cross(axis, com - origin)
+        phys = default_joint_physics(spec.type, mp[p].mass, com, axis, origin)
         for key in ("damping", "frictionloss", "armature", "stiffness"):
             v = by_name[spec.name].get(key)
             if v is not None and (v > 0 or key == "stiffness"):
@@ -274,7 +340,16 @@ def assemble(
     centre = 0.5 * (b[0] + b[1])
     owner = {ln: it.name for it in items for ln in it.links}
     regions = []
-    for link, label in labels.items():
+    if labels is None:
+        for it in items:
+            if it.joint is not None:
+                prims = it.primitives or [placeholder()]
+                pose, toward = poses[probe.part_index(it.name)], opening[it.name]
+                region = obb_region(
+                    it.name, it.name, DEFAULT_REGION_LABEL, prims, pose, centre, toward
+                )
+                regions.append(region)
+    for link, label in (labels or {}).items():
         part = owner[link]
         prims = items[[it.name for it in items].index(part)].links[link] or [placeholder()]
         regions.append(obb_region(link, part, label, prims, poses[probe.part_index(part)], centre))

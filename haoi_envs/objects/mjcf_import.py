@@ -2,13 +2,15 @@
 
 The file is compiled with MuJoCo (so defaults, ``childclass``, ``fromto`` and Euler angles are
 resolved the way MuJoCo resolves them) and read back from the ``MjModel``. Supported: bodies with
-no joint (merged into their parent's part; jointless bodies attached to the world form the base)
-or one ``hinge`` / ``slide`` joint (free and ball joints, and bodies with several joints, are
-errors); geoms ``box``, ``cylinder``, ``capsule``, ``sphere`` and ``mesh`` (mesh files are
+no joint (merged into their parent's part; jointless bodies attached to the world form the base) or
+one ``hinge`` / ``slide`` joint (ball joints, and bodies with several joints, are errors; a free
+joint of a body attached to the world, as of an object resting on a table in a scene, is dropped
+with a warning and ``obj.meta["fixed_base"]``: the body becomes part of the fixed base, where the
+file places it); geoms ``box``, ``cylinder``, ``capsule``, ``sphere`` and ``mesh`` (mesh files are
 re-read with trimesh, placed with MuJoCo's mesh offset undone). When the model has collision geoms
 (``contype`` or ``conaffinity`` non-zero) only those are used, otherwise all geoms; geoms of the
-worldbody itself (floors) are ignored, as are planes. Part masses are MuJoCo's body masses.
-Joint damping, frictionloss, armature and stiffness are kept when non-zero, else the defaults of
+worldbody itself (floors) are ignored, as are planes. Part masses are MuJoCo's body masses. Joint
+damping, frictionloss, armature and stiffness are kept when non-zero, else the defaults of
 :mod:`haoi_envs.objects.import_common`; ranges follow that module's closed-convention mapping
 (``ref`` is honoured: file values are joint positions). With ``recentre`` (default) the object is
 shifted so its closed footprint is centred on the origin and its bottom is at z = 0.
@@ -29,16 +31,18 @@ from haoi_envs.objects.import_common import (
     ImportedPart,
     assemble,
     joint_motion,
+    note_fixed_base,
     primitive_from_pose,
+    read_xml,
     region_labels,
 )
 from haoi_envs.objects.transforms import invert_pose, pose_matrix
 
 
-def _mesh_dir(path: str) -> str:
-    """The folder MuJoCo resolves relative mesh files against."""
+def _mesh_dir(path: str, root: ET.Element) -> str:
+    """The folder MuJoCo resolves relative mesh files against (``root``: the file's root)."""
     base = os.path.dirname(path)
-    comp = ET.parse(path).getroot().find("compiler")
+    comp = root.find("compiler")
     if comp is not None:
         d = comp.get("meshdir") or comp.get("assetdir")
         if d:
@@ -48,7 +52,7 @@ def _mesh_dir(path: str) -> str:
 
 def load_mjcf(
     path: str | os.PathLike,
-    graspable_bodies: list[str] | Mapping[str, str],
+    graspable_bodies: list[str] | Mapping[str, str] | None = None,
     category: str = "custom",
     joint_range_override: Mapping[str, tuple[float, float]] | None = None,
     *,
@@ -60,7 +64,8 @@ def load_mjcf(
     Args:
         path: the ``.xml`` file.
         graspable_bodies: body names whose oriented bounding boxes become grasp regions
-            (label ``"handle"``), or a mapping ``{body: label}``.
+            (label ``"handle"``), or a mapping ``{body: label}``; ``None``: one region per moving
+            part (see :mod:`haoi_envs.objects.import_common`).
         category: the object's category.
         joint_range_override: ``{joint: (closed, open)}`` in file joint values (rad or m).
         recentre: shift so the closed footprint is centred and the bottom is at z = 0.
@@ -68,16 +73,28 @@ def load_mjcf(
 
     Raises:
         InvalidChoiceError: an unknown graspable body (lists the bodies) or override joint.
-        InvalidArgumentError: unsupported joints or geoms, or no movable joint.
+        InvalidArgumentError: unsupported joints or geoms, no movable joint, or a file that is
+            not XML, not MJCF, or that MuJoCo cannot compile (its reason, on one line).
+
+    Warns:
+        UserWarning: a free root joint was dropped and the base fixed (``obj.meta["fixed_base"]``).
     """
     import mujoco
     import trimesh
 
     path = os.path.abspath(os.fspath(path))
-    if not os.path.exists(path):
-        raise InvalidArgumentError(f"MJCF file not found: {path}")
-    m = mujoco.MjModel.from_xml_path(path)
-    mesh_dir = _mesh_dir(path)
+    xml_root = read_xml(path, "MJCF")
+    if xml_root.tag != "mujoco":
+        raise InvalidArgumentError(
+            f"{path}: an MJCF file's root element is <mujoco>, found <{xml_root.tag}>"
+            + (" (a URDF file: use load_urdf)" if xml_root.tag == "robot" else "")
+        )
+    try:
+        m = mujoco.MjModel.from_xml_path(path)
+    except ValueError as e:
+        reason = " ".join(str(e).split())
+        raise InvalidArgumentError(f"{path}: MuJoCo cannot compile it: {reason}") from None
+    mesh_dir = _mesh_dir(path, xml_root)
 
     def nm(kind, i, fallback):
         s = mujoco.mj_id2name(m, kind, i)
@@ -136,11 +153,17 @@ def load_mjcf(
     part_of: dict[int, tuple[int, np.ndarray]] = {0: (0, np.eye(4))}
     base = ImportedPart("base", None, np.eye(4), [], {}, mass=0.0)
     items[0] = base
+    freed = []
     for b in range(1, m.nbody):
         parent = int(m.body_parentid[b])
         root, t_parent = part_of[parent]
+        # a free body's pose at qpos0 is its pos and quat in the file, in the world frame
         t_local = pose_matrix(m.body_pos[b], m.body_quat[b])
         nj = int(m.body_jntnum[b])
+        free = nj == 1 and int(m.jnt_type[m.body_jntadr[b]]) == mujoco.mjtJoint.mjJNT_FREE
+        if free and parent == 0:
+            freed.append(nm(mujoco.mjtObj.mjOBJ_JOINT, int(m.body_jntadr[b]), body_names[b]))
+            nj = 0
         if nj > 1:
             raise InvalidArgumentError(f"body {body_names[b]!r} has {nj} joints (one supported)")
         if nj == 0:
@@ -150,8 +173,10 @@ def load_mjcf(
             j = int(m.body_jntadr[b])
             jt = int(m.jnt_type[j])
             if jt not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                kind = "free" if jt == mujoco.mjtJoint.mjJNT_FREE else "ball"
                 raise InvalidArgumentError(
-                    f"body {body_names[b]!r}: free and ball joints are not supported"
+                    f"body {body_names[b]!r}: {kind} joint not supported (hinge and slide; a free "
+                    "joint only on a body attached to the world, whose base is then fixed)"
                 )
             jtype = "revolute" if jt == mujoco.mjtJoint.mjJNT_HINGE else "prismatic"
             ref = float(m.qpos0[m.jnt_qposadr[j]])
@@ -180,6 +205,8 @@ def load_mjcf(
         item.links[body_names[b]] = prims
         item.primitives += prims
         item.mass += float(m.body_mass[b])
+    meta = {"source": path, "format": "mjcf"}
+    note_fixed_base(path, freed, meta)
     ordered = list(items.values())
     for it in ordered:
         if not it.mass or it.mass <= 0:
@@ -192,5 +219,5 @@ def load_mjcf(
         overrides=joint_range_override,
         density=DEFAULT_DENSITY,
         recentre=recentre,
-        meta={"source": path, "format": "mjcf"},
+        meta=meta,
     )

@@ -3,7 +3,9 @@
 Supported: links with ``<collision>`` geometry (``<visual>`` when a link has no collision
 element): ``mesh`` (OBJ/STL/PLY/... via trimesh, with ``scale``), ``box``, ``cylinder``,
 ``sphere``; joints ``revolute``, ``continuous``, ``prismatic`` and ``fixed`` with ``origin``
-(xyz, rpy), ``axis``, ``limit`` and ``dynamics`` (damping, friction); ``<inertial><mass>``.
+(xyz, rpy), ``axis``, ``limit`` and ``dynamics`` (damping, friction); ``<inertial><mass>``. A
+``floating`` joint from the root link (a free base) is taken as fixed, with a warning and
+``obj.meta["fixed_base"]``; one anywhere else is an error.
 Links joined by fixed joints are merged into one part, placed in the frame of the upper link.
 Mesh paths are resolved against the URDF's folder (``package://pkg/`` is dropped). Meshes that
 are not watertight (common in PartNet-Mobility) are closed by hole filling or replaced by their
@@ -27,7 +29,9 @@ from haoi_envs.objects.import_common import (
     DEFAULT_DENSITY,
     ImportedPart,
     assemble,
+    note_fixed_base,
     primitive_from_pose,
+    read_xml,
     region_labels,
 )
 from haoi_envs.objects.transforms import rpy_to_matrix
@@ -93,7 +97,7 @@ def _geometry(el: ET.Element, base_dir: str, cache: dict) -> list:
 
 def load_urdf(
     path: str | os.PathLike,
-    graspable_links: list[str] | Mapping[str, str],
+    graspable_links: list[str] | Mapping[str, str] | None = None,
     category: str = "custom",
     joint_range_override: Mapping[str, tuple[float, float]] | None = None,
     *,
@@ -106,7 +110,8 @@ def load_urdf(
     Args:
         path: the ``.urdf`` file.
         graspable_links: link names whose oriented bounding boxes become grasp regions (label
-            ``"handle"``), or a mapping ``{link: label}``.
+            ``"handle"``), or a mapping ``{link: label}``; ``None``: one region per moving part
+            (see :mod:`haoi_envs.objects.import_common`).
         category: the object's category.
         joint_range_override: ``{joint: (closed, open)}`` in the file's joint values (rad or m),
             replacing the limits (see :mod:`haoi_envs.objects.import_common`).
@@ -116,12 +121,19 @@ def load_urdf(
 
     Raises:
         InvalidChoiceError: an unknown graspable link (lists the links) or override joint.
-        InvalidArgumentError: unsupported joint types or geometry, missing files, no joints.
+        InvalidArgumentError: unsupported joint types or geometry, missing files, no joints, a
+            file that is not XML or not a URDF.
+
+    Warns:
+        UserWarning: a floating root joint was taken as fixed (``obj.meta["fixed_base"]``).
     """
     path = os.path.abspath(os.fspath(path))
-    if not os.path.exists(path):
-        raise InvalidArgumentError(f"URDF file not found: {path}")
-    root = ET.parse(path).getroot()
+    root = read_xml(path, "URDF")
+    if root.tag != "robot":
+        raise InvalidArgumentError(
+            f"{path}: a URDF's root element is <robot>, found <{root.tag}>"
+            + (" (an MJCF file: use load_mjcf)" if root.tag == "mujoco" else "")
+        )
     base_dir = os.path.dirname(path)
     cache: dict = {}
     links: dict[str, dict] = {}
@@ -138,7 +150,7 @@ def load_urdf(
     joints = []
     for j in root.findall("joint"):
         jt = j.get("type")
-        if jt not in SUPPORTED_JOINTS:
+        if jt not in (*SUPPORTED_JOINTS, "floating"):
             raise InvalidArgumentError(
                 f"joint {j.get('name')!r}: unsupported type {jt!r} (supported: {SUPPORTED_JOINTS})"
             )
@@ -173,6 +185,18 @@ def load_urdf(
     roots = [n for n in link_names if n not in children]
     if len(roots) != 1:
         raise InvalidArgumentError(f"URDF must have exactly one root link, found {roots}")
+    freed = []
+    for j in joints:
+        if j["utype"] == "floating":
+            if j["parent"] != roots[0]:
+                raise InvalidArgumentError(
+                    f"joint {j['name']!r}: unsupported type 'floating' below the root link "
+                    f"(supported: {SUPPORTED_JOINTS}; a floating root joint is fixed)"
+                )
+            j["utype"] = "fixed"
+            freed.append(j["name"])
+    meta = {"source": path, "format": "urdf"}
+    note_fixed_base(path, freed, meta)
     by_parent: dict[str, list[dict]] = {}
     for j in joints:
         by_parent.setdefault(j["parent"], []).append(j)
@@ -224,5 +248,5 @@ def load_urdf(
         overrides=joint_range_override,
         density=density,
         recentre=recentre,
-        meta={"source": path, "format": "urdf"},
+        meta=meta,
     )

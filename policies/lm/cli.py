@@ -175,6 +175,14 @@ def register_generate(subparsers) -> None:
     g.add_argument("--temperature", type=float, default=1.0)
     g.add_argument("--top-k", type=int, default=0)
     g.add_argument("--top-p", type=float, default=0.95)
+    g.add_argument(
+        "--rerank",
+        type=int,
+        default=1,
+        metavar="R",
+        help="sample R x n and keep the n most consistent with the instruction's stated amount "
+        "and side (default 1: as sampled)",
+    )
     g.add_argument("--out", required=True, metavar="DIR", help="output directory")
     g.add_argument("--overwrite", action="store_true", help="replace existing sample files")
     g.add_argument("--video", action="store_true", help="render each sample with the object")
@@ -232,6 +240,7 @@ def run_generate(args: argparse.Namespace) -> int:
         seed=args.seed,
         joint=args.joint,
         sampling=sampling,
+        rerank=args.rerank,
     )
     os.makedirs(args.out, exist_ok=True)
     rows = []

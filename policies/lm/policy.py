@@ -201,6 +201,7 @@ class TokenPolicy:
         q_start: np.ndarray | None = None,
         sampling: SamplingConfig = DEFAULT_SAMPLING,
         shape: np.ndarray | None = None,
+        rerank: int = 1,
     ) -> list[GeneratedSequence]:
         """Proposes n trajectories for an instruction and an object.
 
@@ -218,6 +219,10 @@ class TokenPolicy:
                 ``object_q`` row, else all joints closed).
             sampling: temperature, top-k, top-p, cache.
             shape: (10,) hand shape (default: the mean hand).
+            rerank: sample ``rerank * n`` proposals and return the ``n`` most consistent with
+                the instruction's stated amount and side (:mod:`policies.lm.rerank`), best
+                first; 1 (the default): the samples as drawn. Useless with greedy decoding
+                (every sample is the same).
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
@@ -230,6 +235,9 @@ class TokenPolicy:
             raise LMInputError("instruction", f"must be a non-empty sentence, got {instruction!r}")
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise LMInputError("n", f"must be a positive integer, got {n!r}")
+        if isinstance(rerank, bool) or not isinstance(rerank, int) or rerank < 1:
+            raise LMInputError("rerank", f"must be a positive integer, got {rerank!r}")
+        n_out, n = n, n * rerank
         j = moved_joint(obj, joint)
         if q_start is None and isinstance(context, Mapping) and OBJECT_Q in context:
             q_start = np.asarray(context[OBJECT_Q])[0]
@@ -270,7 +278,12 @@ class TokenPolicy:
             if len(out) < 2:
                 out = torch.cat([out, out])[:2] if len(out) else ctx[:1].repeat(2, 1)
             result.append(self.to_sequence(out, obj, j, q0, instruction, task, shape))
-        return result
+        if rerank > 1:
+            from policies.lm.rerank import instruction_score
+
+            scores = [instruction_score(r.arrays, instruction, obj, j, q0) for r in result]
+            result = [result[k] for k in np.argsort(scores, kind="stable")]
+        return result[:n_out]
 
     def _start_tokens(self, obj, joint: int, q0: np.ndarray) -> torch.Tensor:
         """Tokens of one frame at the start state (only its <j> is read by the prompt)."""
@@ -361,9 +374,15 @@ class TokenPolicy:
 
     # ------------------------------------------------------------------ environments
     def plan_for_env(
-        self, env, seed: int | None = None, n: int = 1, sampling: SamplingConfig = PLAN_SAMPLING
+        self,
+        env,
+        seed: int | None = None,
+        n: int = 1,
+        sampling: SamplingConfig = PLAN_SAMPLING,
+        rerank: int = 1,
     ) -> list[GeneratedSequence]:
-        """Proposes plans for a (reset) MANO-like environment's own instruction and object."""
+        """Proposes plans for a (reset) MANO-like environment's own instruction and object
+        (``rerank``: see :meth:`propose`)."""
         u = env.unwrapped
         return self.propose(
             u.task.instruction,
@@ -374,6 +393,7 @@ class TokenPolicy:
             joint=u.task.joint,
             q_start=u.task.start,
             sampling=sampling,
+            rerank=rerank,
         )
 
     def run_episode(
@@ -383,12 +403,14 @@ class TokenPolicy:
         max_steps: int | None = None,
         hold_steps: int = 15,
         sampling: SamplingConfig = PLAN_SAMPLING,
+        rerank: int = 1,
     ) -> dict:
         """Runs one episode: plan from the env's instruction, reset with the hand at the plan's
         first frame, track the plan.
 
         A controller acts on its likeliest plan: by default the plan is decoded greedily
-        (:data:`PLAN_SAMPLING`); pass a sampling configuration for varied plans.
+        (:data:`PLAN_SAMPLING`); pass a sampling configuration for varied plans, and ``rerank``
+        to plan with the most instruction-consistent of several samples.
 
         The plan's hand configurations are turned into actuator targets
         (``env.actuator_targets``) and into actions (``env.tracking_action``); the plan advances
@@ -404,7 +426,7 @@ class TokenPolicy:
         from policies.lm.tracking import PlanTracker
 
         env.reset(seed=seed)
-        plan = self.plan_for_env(env, seed=seed, sampling=sampling)[0]
+        plan = self.plan_for_env(env, seed=seed, sampling=sampling, rerank=rerank)[0]
         # The same seed gives the same object and task; the hand starts at the plan's first
         # frame (a free approach from the env's standoff pose sweeps through the object).
         env.reset(seed=seed, options={"hand_qpos": plan.arrays[HAND_QPOS][0]})

@@ -107,10 +107,12 @@ def render_reconstruction(
     fps: int = 25,
 ) -> str:
     """Writes the recorded sequence beside its reconstruction (MP4 or GIF); returns the path."""
-    from haoi_envs.data.replay import draw_caption, replay_frames, write_video
+    from haoi_envs.data.replay import caption_lines, draw_caption, replay_frames, write_video
 
     left = replay_frames(record, width=width, caption=False)
     right = replay_frames(decoded_record(record, obj, rec), width=width, caption=False)
-    left = draw_caption(left, "recorded", record.caption)
-    right = draw_caption(right, "from tokens", rec.summary())
+    texts = (("recorded", record.caption), ("from tokens", rec.summary()))
+    lines = max(caption_lines(width, *t) for t in texts)  # one band height for both sides
+    left = draw_caption(left, *texts[0], lines=lines)
+    right = draw_caption(right, *texts[1], lines=lines)
     return write_video(path, np.concatenate([left, right], axis=2), fps=fps)

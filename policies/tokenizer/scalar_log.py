@@ -66,36 +66,68 @@ class ScalarLog:
             self._tb.flush()
 
     def plot(self, path: str | None = None) -> str:
-        """Draws every ``train/`` and ``val/`` loss curve into a PNG (matplotlib Agg)."""
+        """Draws every ``train/`` and ``val/`` curve into a PNG (matplotlib Agg), one small panel
+        a tag (:func:`curves_figure`); returns its path (default ``<run>/loss_curves.png``)."""
         self.flush()
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        series: dict[str, tuple[list, list]] = {}
-        for r in self.read():
-            if r["tag"].startswith(("train/", "val/")):
-                xs, ys = series.setdefault(r["tag"], ([], []))
-                xs.append(r["step"])
-                ys.append(r["value"])
-        fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.5))
-        for tag, (xs, ys) in sorted(series.items()):
-            ax = a if tag.startswith("train/") else b
-            if all(y > 0 for y in ys):
-                ax.semilogy(xs, ys, label=tag)
-            else:
-                ax.plot(xs, ys, label=tag)
-        for ax, title in ((a, "training losses"), (b, "validation metrics")):
-            ax.set_title(title)
-            ax.set_xlabel("step")
-            ax.grid(alpha=0.3)
-            if ax.lines:
-                ax.legend(fontsize=7)
-        fig.tight_layout()
+        fig = curves_figure(self.read())
         out = path or os.path.join(self.run_dir, CURVES_PNG)
         tmp = out + ".tmp.png"
         fig.savefig(tmp, dpi=90)
         plt.close(fig)
         os.replace(tmp, out)
         return out
+
+
+PANEL_COLUMNS = 4
+"""Panels a row in :func:`curves_figure`."""
+
+
+def curves_figure(rows: list[dict]):
+    """A matplotlib figure of the ``train/`` and ``val/`` scalars: one panel per tag, titled with
+    it (training first, its total leading, then validation; a log axis where every value is
+    positive), so no curve hides another and no legend covers them.
+
+    Args:
+        rows: ``{"step", "tag", "value"}`` dicts, as :meth:`ScalarLog.read` returns.
+
+    Returns:
+        The ``matplotlib.figure.Figure`` (one empty panel, "no scalars yet", when none).
+    """
+    import math
+
+    import matplotlib.pyplot as plt
+
+    series: dict[str, tuple[list, list]] = {}
+    for r in rows:
+        if r["tag"].startswith(("train/", "val/")):
+            xs, ys = series.setdefault(r["tag"], ([], []))
+            xs.append(r["step"])
+            ys.append(r["value"])
+    tags = sorted(series, key=lambda t: (not t.startswith("train/"), not t.endswith("/total"), t))
+    cols = max(1, min(PANEL_COLUMNS, len(tags)))
+    nrows = max(1, math.ceil(len(tags) / cols))
+    fig, axes = plt.subplots(nrows, cols, figsize=(3.2 * cols, 2.4 * nrows), squeeze=False)
+    flat = list(axes.ravel())
+    for ax, tag in zip(flat, tags, strict=False):
+        xs, ys = series[tag]
+        colour = "tab:blue" if tag.startswith("train/") else "tab:orange"
+        ax.plot(xs, ys, color=colour, marker="." if len(xs) < 20 else None)
+        if all(y > 0 for y in ys):
+            ax.set_yscale("log")
+        ax.set_title(tag, fontsize=9)
+        ax.tick_params(which="both", labelsize=7)
+        ax.grid(alpha=0.3)
+    for ax in flat[len(tags) :]:
+        ax.axis("off")
+    if not tags:
+        flat[0].text(0.5, 0.5, "no scalars yet", ha="center", va="center")
+    for ax in axes[-1]:
+        ax.set_xlabel("step", fontsize=8)
+    fig.suptitle("training (blue) and validation (orange) scalars", fontsize=10)
+    fig.tight_layout()
+    return fig

@@ -5,13 +5,16 @@ from __future__ import annotations
 import json
 import math
 import os
+import shlex
+import shutil
 import time
 from dataclasses import asdict, dataclass, fields
 
 import torch
 
+from haoi_envs.cli.outputs import make_dirs
 from haoi_envs.data import HaoiLangDataset
-from haoi_envs.errors import check_choice
+from haoi_envs.errors import RunInterruptedError, check_choice
 from policies.tokenizer.checkpoint import (
     flatten_optimizer,
     load_checkpoint,
@@ -188,6 +191,23 @@ class ObjectGroupedSampler:
         return self.order[(self.starts[pick, None] + offs).flatten()]
 
 
+def _interrupted_message(cfg: TrainConfig, step: int, last_ck: str, last_step: int) -> str:
+    """What Ctrl-C kept of a run, and how to resume it."""
+    again = shlex.join(["haoi", "train", "tokenizer", "--data", cfg.data, "--out", cfg.out,
+                        "--steps", str(cfg.steps)])  # fmt: skip
+    if not last_ck:
+        return (
+            f"stopped at step {step} of {cfg.steps}, before the first checkpoint (step "
+            f"{min(cfg.val_every, cfg.steps)}); nothing to resume: run '{again}' (with the same "
+            "other options) to start over"
+        )
+    return (
+        f"stopped at step {step} of {cfg.steps}; the last checkpoint is {last_ck!r} (step "
+        f"{last_step}); resume from it with '{again}' (with the same other options; resuming is "
+        "the default)"
+    )
+
+
 def _load_tables(cfg: TrainConfig, num_points: int) -> tuple[FrameTable, FrameTable | None]:
     train = HaoiLangDataset(cfg.data, split="train", categories=cfg.categories)
     table = FrameTable(train, num_points)
@@ -201,6 +221,10 @@ def _load_tables(cfg: TrainConfig, num_points: int) -> tuple[FrameTable, FrameTa
 def train_tokenizer(cfg: TrainConfig, config: TokenizerConfig | None = None) -> TrainResult:
     """Trains (or resumes training) a tokenizer.
 
+    Everything that can be checked (the run directory, the dataset, the device, a checkpoint
+    to resume) is checked before the run directory is created; if the run is refused later
+    during its set-up, a directory it created is removed again.
+
     Args:
         cfg: the run's arguments.
         config: the tokenizer configuration (default: the paper's); on resume it must match the
@@ -210,11 +234,19 @@ def train_tokenizer(cfg: TrainConfig, config: TokenizerConfig | None = None) -> 
         The :class:`TrainResult`.
 
     Raises:
+        TokenizerInputError: ``cfg.out`` is an existing file, or a bad argument.
         SchemaVersionError, DatasetError: an unusable dataset.
         CheckpointError: a damaged checkpoint, or a configuration other than the checkpoint's.
+        RunInterruptedError: Ctrl-C (``KeyboardInterrupt``) during training; it names the last
+            checkpoint, from which the same call resumes.
     """
-    os.makedirs(cfg.out, exist_ok=True)
-    ck = load_checkpoint(cfg.out) if cfg.resume and resolve_checkpoint(cfg.out) else None
+    if os.path.exists(cfg.out) and not os.path.isdir(cfg.out):
+        raise TokenizerInputError(
+            "out", f"{cfg.out!r} is an existing file, not a run directory; give a new "
+            "directory, or the run directory to resume"
+        )  # fmt: skip
+    exists = os.path.isdir(cfg.out)
+    ck = load_checkpoint(cfg.out) if cfg.resume and exists and resolve_checkpoint(cfg.out) else None
     if ck is not None:
         if config is not None and config != ck.config:
             raise CheckpointError(ck.path, "the run was started with another TokenizerConfig; "
@@ -222,26 +254,33 @@ def train_tokenizer(cfg: TrainConfig, config: TokenizerConfig | None = None) -> 
         config = ck.config
     config = config or TokenizerConfig()
     device = pick_device(cfg.device)
-    torch.manual_seed(cfg.seed)
-    model = TokenizerModel(config).to(device)
-    params = [p for p in model.parameters() if p.requires_grad]
-    opt = torch.optim.Adam(params, lr=cfg.lr)
-    step = 0
-    history: list = []
-    if ck is not None:
-        load_model_state(model, ck.model_state, ck.path)
-        rng = ck.optimizer_state.pop(RNG_KEY, None)
-        unflatten_optimizer(opt, ck.optimizer_state, ck.state["optimizer"])
-        if rng is not None:
-            torch.set_rng_state(rng)
-        step = ck.step
-        history = list(ck.state.get("history", []))
-    with open(os.path.join(cfg.out, TRAIN_CONFIG_FILE), "w") as f:
-        json.dump(asdict(cfg), f, indent=2)
     table, val = _load_tables(cfg, config.num_points)
-    log = ScalarLog(cfg.out, after_step=step if ck is not None else 0)
+    make_dirs(cfg.out, "run directory")
+    try:
+        torch.manual_seed(cfg.seed)
+        model = TokenizerModel(config).to(device)
+        params = [p for p in model.parameters() if p.requires_grad]
+        opt = torch.optim.Adam(params, lr=cfg.lr)
+        step = 0
+        history: list = []
+        if ck is not None:
+            load_model_state(model, ck.model_state, ck.path)
+            rng = ck.optimizer_state.pop(RNG_KEY, None)
+            unflatten_optimizer(opt, ck.optimizer_state, ck.state["optimizer"])
+            if rng is not None:
+                torch.set_rng_state(rng)
+            step = ck.step
+            history = list(ck.state.get("history", []))
+        with open(os.path.join(cfg.out, TRAIN_CONFIG_FILE), "w") as f:
+            json.dump(asdict(cfg), f, indent=2)
+        log = ScalarLog(cfg.out, after_step=step if ck is not None else 0)
+    except BaseException:
+        if not exists:  # refused during set-up: leave no directory behind
+            shutil.rmtree(cfg.out, ignore_errors=True)
+        raise
     metrics: dict[str, float] = dict(history[-1]["metrics"]) if history else {}
     last_ck = ck.path if ck is not None else ""
+    last_step = step
     bar = None
     if cfg.progress:
         from tqdm import tqdm
@@ -254,45 +293,51 @@ def train_tokenizer(cfg: TrainConfig, config: TokenizerConfig | None = None) -> 
             table.object_index, cfg.batch_size, min(cfg.frames_per_object, cfg.batch_size), cfg.seed
         )
     model.train()
-    while step < cfg.steps:
-        if sampler is not None:
-            idx = sampler.indices(step)
-        else:
-            idx = batch_indices(step, len(table), cfg.batch_size, cfg.seed)
-        batch = table.batch(idx)
-        for group in opt.param_groups:
-            group["lr"] = learning_rate(step, cfg)
-        _, loss = model(batch)
-        opt.zero_grad(set_to_none=True)
-        loss.total.backward()
-        if cfg.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
-        opt.step()
-        step += 1
-        frames_done += len(idx)
-        scalars = {"train/total": float(loss.total.detach())}
-        scalars.update({f"train/{k}": float(v.detach()) for k, v in loss.terms.items()})
-        log.add(step, scalars)
+    try:
+        while step < cfg.steps:
+            if sampler is not None:
+                idx = sampler.indices(step)
+            else:
+                idx = batch_indices(step, len(table), cfg.batch_size, cfg.seed)
+            batch = table.batch(idx)
+            for group in opt.param_groups:
+                group["lr"] = learning_rate(step, cfg)
+            _, loss = model(batch)
+            opt.zero_grad(set_to_none=True)
+            loss.total.backward()
+            if cfg.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            opt.step()
+            step += 1
+            frames_done += len(idx)
+            scalars = {"train/total": float(loss.total.detach())}
+            scalars.update({f"train/{k}": float(v.detach()) for k, v in loss.terms.items()})
+            log.add(step, scalars)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(loss=f"{scalars['train/total']:.3g}")
+            if step % cfg.val_every == 0 or step == cfg.steps:
+                if val is not None:
+                    metrics = evaluate(model, val, volume_frames=cfg.volume_frames)
+                    log.add(step, {f"val/{k}": v for k, v in metrics.items() if k != "frames"})
+                    model.train()
+                metrics = dict(metrics)
+                for book, vq in model.codebooks.items():
+                    metrics[f"train_cuc_{book}"] = vq.training_coverage()
+                log.add(step, {f"train/cuc_{book}": metrics[f"train_cuc_{book}"]
+                               for book in model.codebooks})  # fmt: skip
+                history.append({"step": step, "metrics": metrics})
+                tensors, groups = flatten_optimizer(opt)
+                tensors[RNG_KEY] = torch.get_rng_state()
+                train_args = {f.name: getattr(cfg, f.name) for f in fields(cfg)}
+                state = {"optimizer": groups, "history": history, "train_config": train_args}
+                last_ck = save_checkpoint(cfg.out, config, model.state_dict(), step, tensors, state)
+                last_step = step
+                log.plot()
+    except KeyboardInterrupt:
         if bar is not None:
-            bar.update(1)
-            bar.set_postfix(loss=f"{scalars['train/total']:.3g}")
-        if step % cfg.val_every == 0 or step == cfg.steps:
-            if val is not None:
-                metrics = evaluate(model, val, volume_frames=cfg.volume_frames)
-                log.add(step, {f"val/{k}": v for k, v in metrics.items() if k != "frames"})
-                model.train()
-            metrics = dict(metrics)
-            for book, vq in model.codebooks.items():
-                metrics[f"train_cuc_{book}"] = vq.training_coverage()
-            log.add(step, {f"train/cuc_{book}": metrics[f"train_cuc_{book}"]
-                           for book in model.codebooks})  # fmt: skip
-            history.append({"step": step, "metrics": metrics})
-            tensors, groups = flatten_optimizer(opt)
-            tensors[RNG_KEY] = torch.get_rng_state()
-            train_args = {f.name: getattr(cfg, f.name) for f in fields(cfg)}
-            state = {"optimizer": groups, "history": history, "train_config": train_args}
-            last_ck = save_checkpoint(cfg.out, config, model.state_dict(), step, tensors, state)
-            log.plot()
+            bar.close()
+        raise RunInterruptedError(_interrupted_message(cfg, step, last_ck, last_step)) from None
     if bar is not None:
         bar.close()
     dt = time.perf_counter() - t0

@@ -15,5 +15,5 @@ class ShadowManipulationEnv(ManipulationEnv):
         "20 actuator targets, each in [-1, 1].\n\n" + (ManipulationEnv.__doc__ or "")
     )
 
-    def __init__(self, category: str = "laptop", **kwargs):
+    def __init__(self, category: str | None = "laptop", **kwargs):
         super().__init__(ShadowEmbodiment(), category=category, **kwargs)

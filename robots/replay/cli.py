@@ -6,6 +6,7 @@ import argparse
 
 import numpy as np
 
+from haoi_envs.cli.outputs import add_overwrite_argument, check_output
 from haoi_envs.constants import CATEGORIES
 
 
@@ -15,7 +16,7 @@ def register(subparsers) -> None:
         "replay", help="render a retargeted sequence to MP4/GIF; optionally replay it with physics"
     )
     p.add_argument("result", help="retargeting result (.npz from `haoi retarget`)")
-    p.add_argument("out", help="video file (.mp4 or .gif)")
+    p.add_argument("out", help="video file (.mp4 or .gif; an existing file needs --overwrite)")
     p.add_argument("--category", choices=CATEGORIES, default=None, help="object in the scene")
     p.add_argument("--instance", type=int, default=0)
     p.add_argument("--variant", default=None)
@@ -29,6 +30,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--viewer", action="store_true", help="interactive mujoco.viewer (needs a display)"
     )
+    add_overwrite_argument(p, "an existing video file")
     p.set_defaults(func=cmd_replay)
 
 
@@ -37,6 +39,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from robots.replay.video import render_retargeted
     from robots.retarget.result import RetargetResult
 
+    if not args.viewer:
+        check_output(
+            args.out, inputs=(args.result, args.object_q, args.source),
+            overwrite=args.overwrite, what="video file",
+        )  # fmt: skip
     result = RetargetResult.load(args.result)
     obj = None
     if args.category is not None:

@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 from tqdm import tqdm
 
+from haoi_envs.cli.outputs import make_dirs
 from haoi_envs.constants import FINGER_KEYPOINTS
 from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
 from haoi_envs.gl_backend import ensure_gl_backend
@@ -42,7 +43,7 @@ def write_video(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: floa
         raise InvalidChoiceError("video file suffix", suffix, VIDEO_SUFFIXES)
     if len(frames) == 0:
         raise InvalidArgumentError("no frames to write")
-    os.makedirs(os.path.dirname(os.path.abspath(path)) or ".", exist_ok=True)
+    make_dirs(os.path.dirname(os.path.abspath(path)), "folder of the video")
     tmp = f"{path[: -len(suffix)]}.tmp{os.getpid()}{suffix}"
     if suffix == ".gif":
         imageio.mimsave(tmp, list(frames), duration=1000.0 / fps, loop=0)

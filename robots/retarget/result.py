@@ -37,7 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
+from haoi_envs.cli.outputs import apply_umask, make_dirs
 from haoi_envs.constants import KEYPOINT_GROUPS
+from haoi_envs.errors import OutputPathError
 from robots.retarget.errors import RetargetInputError
 
 ARRAY_KEYS: tuple[str, ...] = (
@@ -106,14 +108,23 @@ class RetargetResult:
     def save(self, path: str | os.PathLike) -> Path:
         """Writes the result as ``.npz`` atomically (temporary file, then ``os.replace``).
 
+        An existing file of that name is replaced (the ``haoi retarget`` command refuses one
+        unless ``--overwrite``). The file gets the mode a plain ``open`` would give it (0666 less
+        the umask).
+
         Args:
             path: destination; its folder is created if needed.
 
         Returns:
             The path written.
+
+        Raises:
+            OutputPathError: the path is a directory, or a folder of it is a regular file.
         """
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.is_dir():
+            raise OutputPathError(f"retarget result {str(path)!r} is a directory; give a file path")
+        make_dirs(path.parent, "folder of the retarget result")
         arrays = {k: np.asarray(getattr(self, k)) for k in ARRAY_KEYS}
         arrays.update({k: np.asarray(getattr(self, k), dtype=str) for k in NAME_KEYS})
         arrays.update({k: np.float64(getattr(self, k)) for k in SCALAR_KEYS})
@@ -122,6 +133,7 @@ class RetargetResult:
         try:
             with os.fdopen(fd, "wb") as f:
                 np.savez(f, **arrays)
+            apply_umask(tmp)
             os.replace(tmp, path)
         except BaseException:
             if os.path.exists(tmp):

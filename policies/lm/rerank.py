@@ -1,0 +1,62 @@
+"""Instruction-consistency reranking: sample more, keep the proposals that do what the words say.
+
+The instruction's numbers (:func:`policies.lm.instruction.parse_instruction`) give the joint
+value it asks for and, when it names one, the side to hold. A proposal is scored by how far its
+decoded joint ends from that value, in units of the success tolerance (5 degrees, 1 cm), plus a
+penalty when the hand holds another side than the named one (:func:`grasp_side`);
+:meth:`~policies.lm.policy.TokenPolicy.propose` with ``rerank=R`` samples ``R * n`` proposals and
+keeps the ``n`` best. With no number and no side in the instruction every score is 0 and the
+first samples are kept.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from haoi_envs.data.schema import KEYPOINTS, OBJECT_Q
+from policies.lm.instruction import parse_instruction
+
+SIDE_PENALTY = 2.0
+"""Score added when the hand holds another side than the named one (in tolerance units)."""
+WRONG_WAY_PENALTY = 4.0
+"""Score added when the joint moves against the stated direction and no amount is stated."""
+
+
+def tolerance(joint_type: str) -> float:
+    """The amount tolerance of a joint type: 5 degrees (revolute) or 1 cm (prismatic)."""
+    return math.radians(5.0) if joint_type == "revolute" else 0.01
+
+
+def instruction_score(arrays: dict, instruction: str, obj, joint: int, q0: np.ndarray) -> float:
+    """How far a proposal is from what its instruction says (0: consistent; lower is better).
+
+    Args:
+        arrays: the proposal's dataset-format arrays (``object_q`` (T, J), ``keypoints``).
+        instruction: the instruction.
+        obj: the articulated object.
+        joint: the moved joint.
+        q0: (J,) joint values at the start.
+    """
+    from policies.lm.evaluation import grasp_side
+
+    facts = parse_instruction(instruction)
+    spec = obj.joints[int(joint)]
+    lo, hi = (float(v) for v in obj.joint_ranges[int(joint)])
+    start = float(q0[int(joint)])
+    end = float(np.asarray(arrays[OBJECT_Q])[-1, int(joint)])
+    score = 0.0
+    delta = facts.delta(start, lo, hi)
+    if delta is not None:
+        target = float(np.clip(start + delta, lo, hi))
+        score += abs(end - target) / tolerance(spec.type)
+    elif facts.direction is not None:
+        moved = end - start
+        opens = facts.direction == "open"
+        if (moved < 0) if opens else (moved > 0):
+            score += WRONG_WAY_PENALTY
+    if facts.side is not None:
+        got = grasp_side(np.asarray(arrays[KEYPOINTS]), obj, spec.part, np.asarray(q0))
+        score += SIDE_PENALTY * float(got != facts.side)
+    return score
