@@ -207,8 +207,9 @@ def test_evaluator_learns_and_its_checkpoint_round_trips(ev_data, ev_run):
 
 
 def test_evaluator_resume_equals_an_uninterrupted_run(ev_data, tmp_path):
-    a = train_evaluator(_train_cfg(ev_data, tmp_path / "a", steps=20), TINY)
-    train_evaluator(_train_cfg(ev_data, tmp_path / "b", steps=10), TINY)
+    cfg = replace(TINY, dropout=0.2)  # dropout draws must continue across the resume
+    a = train_evaluator(_train_cfg(ev_data, tmp_path / "a", steps=20), cfg)
+    train_evaluator(_train_cfg(ev_data, tmp_path / "b", steps=10), cfg)
     b = train_evaluator(_train_cfg(ev_data, tmp_path / "b", steps=20), None)
     ma, _ = load_evaluator(a.checkpoint)
     mb, _ = load_evaluator(b.checkpoint)
@@ -410,3 +411,28 @@ def test_eval_generation_keeps_an_existing_report(ev_data, tmp_path, capsys):
     )
     assert code != 0 and "--overwrite" in capsys.readouterr().err
     assert (rep / "results.json").read_text() == "{}"
+
+
+def test_interaction_volume_follows_a_moving_part():
+    from haoi_envs.objects import make_object
+
+    obj = make_object("laptop", 0)
+    lo, hi = obj.joint_ranges[0]
+    k = obj.part_index(obj.joints[0].part)
+    q0 = np.array([[lo + 0.5 * (hi - lo)]])
+    pts = obj.sample_point_cloud(400, q=q0[0], seed=0)
+    screen = pts.points[pts.part_id == k]
+    far = np.linalg.norm(screen - obj.part_poses(q0[0])[k][:3, 3], axis=1)
+    touch = screen[np.argsort(far)[-40:]]  # on the screen's top edge, far from the base
+    one = interaction_volume_cm3(obj, touch[None], q0)
+    assert one > 0
+    # the same contact carried rigidly by the screen over 6 frames of its opening: counted once
+    qs = np.linspace(lo + 0.3 * (hi - lo), lo + 0.7 * (hi - lo), 6)[:, None]
+    p0 = obj.part_poses(q0[0])[k]
+    frames = []
+    for qt in qs:
+        p = obj.part_poses(qt)[k]
+        rel = (touch - p0[:3, 3]) @ p0[:3, :3]
+        frames.append(rel @ p[:3, :3].T + p[:3, 3])
+    moved = interaction_volume_cm3(obj, np.stack(frames), qs)
+    assert moved == pytest.approx(one, rel=0.02)

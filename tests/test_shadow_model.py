@@ -87,8 +87,8 @@ def test_standalone_sizes_and_names(standalone):
 
 def test_every_element_named_and_prefixed(standalone, scene):
     for model, scene_names in (
-        (standalone[0], {"key", "grid", "floor_mat"}),
-        (scene[0], {"key", "grid", "floor_mat", "floor"}),
+        (standalone[0], {"key", "grid", "floor_mat", "sky"}),
+        (scene[0], {"key", "grid", "floor_mat", "floor", "sky"}),
     ):
         for what, count, obj in NAMED_TYPES:
             for i in range(getattr(model, count)):

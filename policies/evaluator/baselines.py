@@ -2,9 +2,10 @@
 
 * :class:`Retrieval`: the training motion of the same category whose instruction is nearest
   (mean-pooled, normalised sentence embedding);
-* :class:`Regressor`: a continuous regressor, instruction + object joint -> keyframe hand
-  parameters and joint change, trained with an L2 loss on the keypoints (through the hand
-  model), the hand parameters and the joint change.
+* :class:`Regressor`: a continuous regressor, instruction + object (the moved joint's axis,
+  origin, type, start and limits, the moved part's and the object's bounds) -> keyframe hand
+  parameters and joint change, trained with an L2 loss on the keypoints (cm^2, through the hand
+  model), the normalised hand parameters and the joint change.
 """
 
 from __future__ import annotations
@@ -81,14 +82,54 @@ class RegressorConfig:
     seed: int = 0
 
 
+OBJECT_DIM = 3 + 3 + 4 + 6 + 6
+"""Object features of the regressor: the moved joint's axis and origin (object frame, m), its
+type and start and limits (rad, or units of 10 cm), the moved part's and the whole object's
+bounds at the start (m)."""
+
+
+def object_features(motions: MotionSet) -> np.ndarray:
+    """(S, :data:`OBJECT_DIM`) float32 features of each motion's object and moved joint."""
+    from haoi_envs.objects import make_object
+
+    objects: dict = {}
+    rows = []
+    for key, j, start, rev in zip(
+        motions.object_keys, motions.joint, motions.start, motions.revolute, strict=True
+    ):
+        key = tuple(key)
+        if key not in objects:
+            objects[key] = make_object(key[0], key[1], variant=key[2] or None)
+        obj = objects[key]
+        j = int(j)
+        q = np.asarray(start[: obj.num_joints], np.float64)
+        unit = 1.0 if rev else PRISMATIC_UNIT_M
+        lo, hi = (float(v) for v in obj.joint_ranges[j])
+        part = obj.meshes(q)[obj.part_index(obj.joints[j].part)].bounds.reshape(-1)
+        rows.append(
+            np.concatenate(
+                [
+                    obj.joint_axis_world(j, q),
+                    obj.joint_origin_world(j, q),
+                    [float(rev), q[j] / unit, lo / unit, hi / unit],
+                    part,
+                    np.asarray(obj.bounds(q)).reshape(-1),
+                ]
+            )
+        )
+    return np.asarray(rows, np.float32)
+
+
 def _inputs(motions: MotionSet, emb: np.ndarray) -> torch.Tensor:
     cat = np.eye(len(CATEGORIES), dtype=np.float32)[motions.category_index()]
     rev = np.asarray(motions.revolute, np.float32)[:, None]
-    return torch.from_numpy(np.concatenate([emb, motions.facts, cat, rev], 1).astype(np.float32))
+    parts = [emb, motions.facts, cat, rev, object_features(motions)]
+    return torch.from_numpy(np.concatenate(parts, 1).astype(np.float32))
 
 
 class Regressor(nn.Module):
-    """Instruction (+ parsed numbers, category, joint type) -> K keyframes of hand parameters
+    """Instruction (+ parsed numbers, category, joint type, object features) -> K keyframes of
+    hand parameters
     (rot 3, pose 45, trans 3) and the joint change.
 
     Args:
@@ -101,7 +142,7 @@ class Regressor(nn.Module):
     def __init__(self, frames: int, hidden: int = 512):
         super().__init__()
         self.frames = frames
-        n_in = TEXT_DIM + FACTS_DIM + len(CATEGORIES) + 1
+        n_in = TEXT_DIM + FACTS_DIM + len(CATEGORIES) + 1 + OBJECT_DIM
         self.net = nn.Sequential(
             nn.Linear(n_in, hidden),
             nn.GELU(),
@@ -168,7 +209,8 @@ class RegressorBaseline:
                 out[..., 48:51],
                 shape[idx, None].expand(-1, K, -1),
             )
-            loss = ((k - kp[idx]) ** 2).sum(-1).mean() * 100.0 + (
+            # keypoints in cm^2 (the scored quantity), parameters normalised: both near 1
+            loss = ((k - kp[idx]) ** 2).sum(-1).mean() * 1e4 + (
                 ((out - y[idx]) / self.std) ** 2
             ).mean()
             opt.zero_grad()

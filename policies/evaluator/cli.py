@@ -131,6 +131,21 @@ def add_eval_generation(sub) -> None:
         help="training steps of the regressor baseline (0: no regressor row)",
     )
     p.add_argument(
+        "--physics-sequences",
+        type=int,
+        default=d["physics_sequences"],
+        metavar="N",
+        help="generated motions replayed with physics per row (0: skip; default "
+        f"{d['physics_sequences']})",
+    )
+    p.add_argument(
+        "--r-precision-pool",
+        type=int,
+        default=d["r_precision_pool"],
+        metavar="N",
+        help=f"texts each motion is ranked against (default {d['r_precision_pool']})",
+    )
+    p.add_argument(
         "--video-sequences",
         type=int,
         default=d["video_sequences"],
@@ -171,6 +186,8 @@ def run_eval_generation(args: argparse.Namespace) -> int:
         mmodality_samples=args.mmodality_samples,
         geometry_sequences=args.geometry_sequences,
         video_sequences=args.video_sequences,
+        physics_sequences=args.physics_sequences,
+        r_precision_pool=args.r_precision_pool,
         regressor_steps=args.regressor_steps,
         seed=args.seed,
         allow_other_dataset=args.allow_other_dataset,

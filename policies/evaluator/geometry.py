@@ -1,8 +1,8 @@
 """Hand-object volumes of a motion: the paper's interaction volume and the penetration volume.
 
 * :func:`interaction_volume_cm3`: the appendix's IV, the object voxels within 1 cm of the hand
-  over the whole trajectory (each voxel counted once, in the frame of the part it belongs to, so
-  a voxel of a moving lid is the same voxel at every frame), cm^3;
+  over the whole trajectory (each part voxelised on a grid fixed in its own frame, so a voxel of
+  a moving lid is the same voxel at every frame and counts once), cm^3;
 * :func:`penetration_volume_cm3`: the mean over keyframes of the volume where the hand and the
   object overlap (:func:`policies.tokenizer.metrics.penetration_volume_m3`), cm^3.
 """
@@ -24,6 +24,11 @@ def interaction_volume_cm3(
 ) -> float:
     """Object voxels within ``near`` of the hand at any frame, cm^3.
 
+    Each part is voxelised on a grid fixed in its own frame, so a voxel of a moving part is the
+    same voxel at every frame; a voxel counts once over the trajectory when it lies inside the
+    object (owned by its part: that part's signed distance is the object's and negative) and a
+    hand vertex is nearer than ``near`` at some frame.
+
     Args:
         obj: the articulated object.
         vertices: (T, V, 3) hand mesh vertices per frame, object frame, m.
@@ -36,23 +41,25 @@ def interaction_volume_cm3(
     seen: set = set()
     for t in range(len(vertices)):
         v = vertices[t]
-        lo = np.floor((v.min(0) - near) / voxel) * voxel
-        hi = v.max(0) + near
-        axes = [np.arange(a, b + voxel, voxel) for a, b in zip(lo, hi, strict=True)]
-        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-        dist, _ = cKDTree(v).query(grid, distance_upper_bound=near)
-        cand = grid[dist < near]
-        if not len(cand):
-            continue
-        d = obj.part_signed_distances(cand, q[t])  # (P, N)
-        inside = d.min(0) < 0
-        if not inside.any():
-            continue
-        cand, part = cand[inside], d[:, inside].argmin(0)
-        poses = obj.part_poses(q[t])[part]  # (N, 4, 4)
-        local = np.einsum("nji,nj->ni", poses[:, :3, :3], cand - poses[:, :3, 3])
-        cells = np.round(local / voxel).astype(np.int64)
-        seen.update(zip(part.tolist(), *cells.T.tolist(), strict=True))
+        tree = cKDTree(v)
+        poses = obj.part_poses(q[t])  # (P, 4, 4)
+        for p in range(len(poses)):
+            R, o = poses[p, :3, :3], poses[p, :3, 3]
+            local = (v - o) @ R  # hand in the part's frame
+            lo = np.floor((local.min(0) - near) / voxel - 0.5).astype(np.int64)
+            hi = np.ceil((local.max(0) + near) / voxel - 0.5).astype(np.int64)
+            axes = [np.arange(a, b + 1) for a, b in zip(lo, hi, strict=True)]
+            cells = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+            # voxel centres sit between grid planes, never on a part's round-number faces
+            world = ((cells + 0.5) * voxel) @ R.T + o
+            dist, _ = tree.query(world, distance_upper_bound=near)
+            keep = dist < near
+            if not keep.any():
+                continue
+            cells, world = cells[keep], world[keep]
+            d = obj.part_signed_distances(world, q[t])  # (P, N)
+            own = (d.argmin(0) == p) & (d[p] < 0)
+            seen.update((p, *c) for c in cells[own].tolist())
     return len(seen) * voxel**3 * 1e6
 
 

@@ -2,8 +2,8 @@
 
 Rows, all scored by the same frozen evaluator on the test split (instances never trained on):
 
-* ``Real``: the real test motions (FID against the real training motions' features: the floor
-  that held-out objects leave);
+* ``Real``: the real test motions (FID against as many real training motions, drawn anew each
+  replication: the shift that held-out objects leave);
 * one row per language-model run given (sampled decoding);
 * ``Retrieval``: the nearest training motion of the same category by instruction;
 * ``Regressor`` (generation): instruction + object joint -> trajectory, L2, trained here;
@@ -136,15 +136,15 @@ class _Acc:
 
 
 def _pick_spread(motions: MotionSet, n: int, seed: int) -> np.ndarray:
-    """Up to n indices spread evenly over categories."""
+    """Up to n indices spread evenly over categories (the remainder to the first ones)."""
     rng = np.random.default_rng(seed)
     cats = np.asarray(motions.category)
     present = [c for c in CATEGORIES if (cats == c).any()]
-    per = max(1, n // max(1, len(present)))
+    base, extra = divmod(n, max(1, len(present)))
     out = []
-    for c in present:
+    for k, c in enumerate(present):
         idx = np.flatnonzero(cats == c)
-        out.extend(rng.choice(idx, min(per, len(idx)), replace=False).tolist())
+        out.extend(rng.choice(idx, min(base + (k < extra), len(idx)), replace=False).tolist())
     return np.asarray(sorted(out[:n]), dtype=np.int64)
 
 
@@ -253,10 +253,12 @@ def run_report(cfg: ReportConfig) -> dict:
         sel = np.arange(len(test_all))
     test = test_all.take(sel)
     if len(test) < cfg.r_precision_pool:
+        what = "sequences" if cfg.sequences else "split"
         raise EvaluatorInputError(
-            "split",
-            f"the test split has {len(test)} sequences, fewer than one R-precision pool "
-            f"of {cfg.r_precision_pool}; build more instances per category",
+            what,
+            f"{len(test)} test sequences are scored, fewer than one R-precision pool of "
+            f"{cfg.r_precision_pool}; "
+            + ("raise --sequences" if cfg.sequences else "build more instances per category"),
         )
     for name, row, _ in lm_rows:
         row.check_aligned(test_all, name)
@@ -318,7 +320,10 @@ def run_report(cfg: ReportConfig) -> dict:
         for r in range(cfg.replications):
             seed = cfg.seed + r
             a = accs[REAL]
-            a.add("fid", fid(train_motion, real_motion))
+            draw = np.random.default_rng([cfg.seed, r]).choice(
+                len(train_motion), min(len(test), len(train_motion)), replace=False
+            )
+            a.add("fid", fid(train_motion[draw], real_motion))
             a.add("diversity", diversity_cosine(real_motion))
             a.add("diversity_euclidean", diversity_euclidean(real_motion, seed=seed))
             a.add("mmdist", mm_dist(real_text, real_motion))

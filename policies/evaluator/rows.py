@@ -148,12 +148,13 @@ class TokenModelRow:
             for s in range(0, len(members), GEN_CHUNK):
                 part = members[s : s + GEN_CHUNK]
                 cond = self.maker.cond(np.asarray(idx)[part], [texts[n] for n in part])
+                draw = np.random.SeedSequence([seed, len(gen), s]).generate_state(1)[0]
                 outs = generate(
                     self.policy.model,
                     cond,
                     [prompts[n] for n in part],
                     self.sampling,
-                    seed=seed + part[0],
+                    seed=int(draw),
                 )
                 gen.update(zip(part, outs, strict=True))
         out: list[torch.Tensor] = []

@@ -26,6 +26,7 @@ TABLE1 = (
     ("wrist ADE mm ↓", "wrist_ade_mm"),
     ("wrist FDE mm ↓", "wrist_fde_mm"),
     ("CUC", "cuc"),
+    ("Physics ↑", "physics_success"),
 )
 """Table 1 (generation) columns: header, results key."""
 TABLE2 = (
@@ -65,7 +66,11 @@ def markdown(results: dict) -> str:
         f"Mean ± 95% interval over {reps} replications (1.96 std / sqrt(n)); IV, "
         "penetration and physics success over the motions of the first replication. "
         "Diversity is the appendix's cosine form; Diversity (Eucl.) the text-to-motion form "
-        "over 300 pairs. Real's FID is test against train features."
+        "over 300 pairs. Real's FID compares the test motions with as many training motions "
+        "(drawn anew each replication): the shift that held-out objects leave. In Table 2, "
+        "FID and Diversity read whole motions, known frames included; ADE and FDE only the "
+        "predicted frames. Physics: the motion replayed with the object moved only through "
+        "contact ends within the task tolerance of the real motion's final joint value."
     )
     lines.append("")
     if "generation" in tasks:

@@ -28,6 +28,8 @@ from policies.evaluator.model import Evaluator
 from policies.evaluator.motions import MotionSet, load_motions
 
 TRAIN_CONFIG_FILE = "evaluator_train_config.json"
+RNG_KEY = "rng.torch"
+"""The torch random state (dropout) saved with the optimizer's tensors."""
 
 
 @dataclass(frozen=True)
@@ -132,7 +134,11 @@ def train_evaluator(
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     step, history = 0, []
     if ck_model is not None:
-        unflatten_optimizer(opt, *_optimizer_parts(ck_state))
+        tensors, groups = _optimizer_parts(ck_state)
+        rng = tensors.pop(RNG_KEY, None)
+        unflatten_optimizer(opt, tensors, groups)
+        if rng is not None:  # dropout draws continue as in an uninterrupted run
+            torch.set_rng_state(rng)
         step = int(ck_state["step"])
         history = list(ck_state.get("history", []))
     states, mask = text_inputs(train.instruction, config.max_text_tokens)
@@ -188,6 +194,7 @@ def train_evaluator(
                     log.add(step, {f"val/{k}": v for k, v in metrics.items()})
                 history.append({"step": step, "metrics": metrics})
                 tensors, groups = flatten_optimizer(opt)
+                tensors[RNG_KEY] = torch.get_rng_state()
                 state = {
                     "optimizer": groups,
                     "history": history,

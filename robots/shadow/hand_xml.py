@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import math
 import shlex
 import xml.etree.ElementTree as ET
 
@@ -60,6 +61,10 @@ SLIDE_KP, SLIDE_DAMPING = 3000.0, 80.0
 """Wrist slide servo gain (N/m) and joint damping (N s/m)."""
 HINGE_KP, HINGE_DAMPING = 60.0, 1.5
 """Wrist hinge servo gain (N m/rad) and joint damping (N m s/rad)."""
+HINGE_CTRL_RANGE = 2.0 * math.pi
+"""Wrist hinge target range (rad), symmetric about 0, as the MANO-like hand's. The hinges
+themselves are unlimited; an unlimited target range would read as [0, 0] to anything that clips
+targets to ``actuator_ctrlrange`` (the environments' wrist targets were frozen at 0)."""
 BASE_ARMATURE = 0.001
 
 HAND_QUAT = "0.5 0.5 0.5 0.5"
@@ -186,14 +191,14 @@ def _wrist_actuators() -> list[ET.Element]:
                 ctrlrange=f"{-SLIDE_RANGE:g} {SLIDE_RANGE:g}",
             )
         )
-    for name in WRIST_HINGES:  # unlimited hinges, unlimited targets (angles may unwrap)
+    for name in WRIST_HINGES:  # unlimited hinges; targets within one turn either way
         out.append(
             ET.Element(
                 "position",
                 name=WRIST_ACTUATOR_PREFIX + name,
                 joint=name,
                 kp=f"{HINGE_KP:g}",
-                ctrllimited="false",
+                ctrlrange=f"{-HINGE_CTRL_RANGE:.12g} {HINGE_CTRL_RANGE:.12g}",
             )
         )
     return out

@@ -1,0 +1,171 @@
+"""Imitation learning on the ShadowHand, end to end, in one run.
+
+    python benchmarks/bench_imitation.py --data DIR --out OUT [--categories laptop]
+        [--train-limit 100] [--test-limit 50] [--episodes 50] [--algos bc dagger] [--workers 2]
+
+Prints, per category:
+
+1. demos: ``haoi demos build`` of the train and test splits (``limit`` sequences each, evenly
+   spaced): sequences/min and kept demos/min of this run, the kept fraction;
+2. the env's raw step rate (one process, the tracking expert driving a train episode) against
+   the training throughput of DAgger and PPO (their env steps per second of their whole wall
+   time, fitting included; PPO on ``--n-envs`` SubprocVecEnv workers), the ratio measured in
+   the same run;
+3. per learner (BC, DAgger, BC+PPO, PPO at the same env-step budget): wall time and the success
+   rate on the test split's episodes (unseen instances; every attempted test sequence, kept or
+   not, restarted from its first retargeted frame) with a 95% Wilson interval, beside the
+   tracking expert's on the same episodes.
+
+Everything is written under OUT (demos, runs); a rerun resumes the demos and finished runs.
+Targets (issue 14): >= 0.8 success on unseen laptops, >= 0.6 averaged over seven categories.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from haoi_envs import demo_format as fmt
+from haoi_envs.constants import CATEGORIES
+from policies.imitation import ALGOS, ImitationConfig, evaluate, load_policy, train
+from policies.imitation.demos import load_category
+from robots.demos import DemoBuildConfig, build_demos
+
+
+def raw_step_rate(demos: str, category: str, steps: int = 400) -> float:
+    """Env steps/s of one env, the stored expert actions of a train demo replayed in a loop."""
+    d = load_category(demos, "train", category)[0]
+    env = fmt.make_env(d.spec.replace(max_steps=10**6))
+    fmt.reset_to(env, d.spec, seed=0)
+    t0 = time.perf_counter()
+    for k in range(steps):
+        _, _, term, trunc, _ = env.step(d.actions[k % len(d.actions)])
+        if k % len(d.actions) == len(d.actions) - 1:
+            fmt.reset_to(env, d.spec, seed=0)
+    rate = steps / (time.perf_counter() - t0)
+    env.close()
+    return rate
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--data", required=True, help="HAOI-Lang dataset directory")
+    p.add_argument("--out", required=True, help="output directory (demos, runs)")
+    p.add_argument("--categories", nargs="+", default=["laptop"], choices=CATEGORIES)
+    p.add_argument("--train-limit", type=int, default=100)
+    p.add_argument("--test-limit", type=int, default=50)
+    p.add_argument("--episodes", type=int, default=50, help="test episodes per category")
+    p.add_argument("--algos", nargs="+", default=["bc", "dagger"], choices=ALGOS)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--dagger-rounds", type=int, default=4)
+    p.add_argument("--dagger-episodes", type=int, default=25)
+    p.add_argument("--ppo-timesteps", type=int, default=20_000, help="bc+ppo and ppo budget")
+    p.add_argument("--n-envs", type=int, default=2, help="PPO's envs (SubprocVecEnv)")
+    p.add_argument(
+        "--lm", default=None, metavar="RUN",
+        help="a `haoi train lm` run: also learn from its sequences generated for the same train "
+        "tasks (instruction, object, start) and compare with learning from the real ones",
+    )  # fmt: skip
+    args = p.parse_args()
+
+    demos = os.path.join(args.out, "demos")
+    print("== demos (haoi demos build)")
+    for split, limit in (("train", args.train_limit), ("test", args.test_limit)):
+        cfg = DemoBuildConfig(
+            data=args.data, out=demos, categories=tuple(args.categories), split=split,
+            limit=limit, workers=args.workers,
+        )  # fmt: skip
+        s = build_demos(cfg, progress=False)
+        print(f"-- {split}")
+        print("\n".join(s.lines()))
+
+    gen_demos = os.path.join(args.out, "demos_generated")
+    if args.lm:
+        from tqdm import tqdm
+
+        from policies.imitation.generated import write_generated
+        from robots.demos.builder import sequence_indices
+
+        gen_dir = os.path.join(args.out, "generated")
+        print(f"\n== generated sequences ({args.lm}, greedy, one per real train task)")
+        for c in args.categories:
+            real_cfg = DemoBuildConfig(data=args.data, out=demos, categories=(c,),
+                                       limit=args.train_limit)  # fmt: skip
+            idx = sequence_indices(real_cfg, c)
+            t0 = time.perf_counter()
+            with tqdm(total=len(idx), desc=f"generate {c}", disable=True) as bar:
+                write_generated(args.lm, args.data, "train", c, idx, gen_dir, bar.update)
+            print(f"{c}: {len(idx)} sequences in {time.perf_counter() - t0:.1f} s")
+        cfg = DemoBuildConfig(
+            data=args.data, out=gen_demos, categories=tuple(args.categories), split="train",
+            workers=args.workers, generated=gen_dir,
+        )  # fmt: skip
+        s = build_demos(cfg, progress=False)
+        print("\n".join(s.lines()))
+
+    rates = []
+    for c in args.categories:
+        print(f"\n== {c}")
+        raw = raw_step_rate(demos, c)
+        print(f"env raw step rate (1 process, expert actions): {raw:.0f} steps/s")
+        for algo in args.algos:
+            run = os.path.join(args.out, "runs", f"{c}-{algo}")
+            cfg = ImitationConfig(
+                demos=demos, out=run, algo=algo, categories=(c,), epochs=args.epochs,
+                dagger_rounds=args.dagger_rounds, dagger_episodes=args.dagger_episodes,
+                ppo_timesteps=args.ppo_timesteps, n_envs=args.n_envs,
+            )  # fmt: skip
+            t0 = time.perf_counter()
+            s = train(cfg, progress=False)
+            wall = time.perf_counter() - t0
+            line = (
+                f"{algo:<6} train {wall:6.1f} s ({s.demos} demos, {s.samples} samples, "
+                f"{s.gradient_steps} gradient steps"
+            )
+            if s.env_steps:
+                ratio = s.env_steps_per_second / raw
+                line += (
+                    f", {s.env_steps} env steps: {s.env_steps_per_second:.0f} training env "
+                    f"steps/s = {ratio:.2f} x raw"
+                )
+                if s.rollout_success:
+                    line += "; rollout success per round " + ", ".join(
+                        f"{x:.2f}" for x in s.rollout_success
+                    )
+            if s.resumed_from >= 0:
+                line += f"; resumed after round {s.resumed_from}"
+            print(line + ")")
+            policy, _ = load_policy(run)
+            t0 = time.perf_counter()
+            (r,) = evaluate(policy, demos, "test", [c], args.episodes)
+            print(f"       test: {r.line()} [{time.perf_counter() - t0:.1f} s]")
+            rates.append((c, algo, r.rate))
+            if args.lm and algo in ("bc", "dagger"):
+                run_g = os.path.join(args.out, "runs", f"{c}-{algo}-generated")
+                t0 = time.perf_counter()
+                sg = train(cfg.replace_demos(gen_demos, run_g), progress=False)
+                wall = time.perf_counter() - t0
+                pol_g, _ = load_policy(run_g)
+                (rg,) = evaluate(pol_g, demos, "test", [c], args.episodes)
+                ratio = rg.rate / r.rate if r.rate else float("nan")
+                print(
+                    f"{algo + ' gen':<10} train {wall:6.1f} s ({sg.demos} generated demos, "
+                    f"{sg.samples} samples)\n       test: {rg.line()}\n       generated / "
+                    f"real = {ratio:.2f} (target >= 0.90)"
+                )
+                rates.append((c, algo + "-gen", rg.rate))
+    print("\n== summary (test split, unseen instances)")
+    for algo in sorted({a for _, a, _ in rates}, key=[a for _, a, _ in rates].index):
+        got = [x for c, a, x in rates if a == algo]
+        print(
+            f"{algo:<6} " + "  ".join(f"{c} {x:.3f}" for c, a, x in rates if a == algo)
+            + f"  | mean over {len(got)} categories {np.mean(got):.3f}"
+        )  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,124 @@
+"""Reading haoi demonstrations (Minari datasets, :mod:`haoi_envs.demo_format`) for learning."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from haoi_envs import demo_format as fmt
+from haoi_envs.demo_format import DemoFormatError, EpisodeSpec
+
+
+@dataclass(frozen=True)
+class Demo:
+    """One demonstration.
+
+    Attributes:
+        spec: how to restart its episode.
+        observations: (T + 1, D) observations.
+        actions: (T, A) expert actions in [-1, 1].
+        reference: (R, nu) the expert's per-step actuator targets, m and rad.
+    """
+
+    spec: EpisodeSpec
+    observations: np.ndarray
+    actions: np.ndarray
+    reference: np.ndarray
+
+
+def _env_sizes(env_id: str) -> tuple[int, int]:
+    import gymnasium as gym
+
+    import haoi_envs  # noqa: F401
+
+    env = gym.make(env_id)
+    try:
+        return int(np.prod(env.observation_space.shape)), int(np.prod(env.action_space.shape))
+    finally:
+        env.close()
+
+
+def load_category(root: str | os.PathLike, split: str, category: str) -> list[Demo]:
+    """The kept demonstrations of one split's category.
+
+    Raises:
+        DemoFormatError: no dataset there, a Minari dataset that is not ours, another format
+            version, or observations/actions whose size differs from the current env's.
+    """
+    import minari
+
+    path = fmt.dataset_dir(root, split, category)
+    if not (path / "metadata.json").is_file():
+        have = [
+            c for c in fmt.categories_in(root, split) if fmt.dataset_dir(root, split, c).is_dir()
+        ]
+        raise DemoFormatError(
+            f"no {split!r} demos of category {category!r} in {os.fspath(root)!r}; categories with "
+            f"{split!r} demos: {', '.join(have) or 'none'} (run `haoi demos build --split {split} "
+            f"--categories {category}`)"
+        )
+    try:
+        ds = minari.MinariDataset(path)
+    except (ValueError, KeyError, OSError) as e:
+        raise DemoFormatError(
+            f"{os.fspath(path)!r} is not a readable Minari dataset ({e})"
+        ) from None
+    meta = ds.storage.metadata
+    fmt.check_metadata(meta, repr(os.fspath(path)))
+    env_id = meta[fmt.ENV_ID_KEY]
+    obs_size, act_size = _env_sizes(env_id)
+    if (meta[fmt.OBS_SIZE_KEY], meta[fmt.ACTION_SIZE_KEY]) != (obs_size, act_size):
+        raise DemoFormatError(
+            f"{os.fspath(path)!r} holds observations of {meta[fmt.OBS_SIZE_KEY]} and actions of "
+            f"{meta[fmt.ACTION_SIZE_KEY]} values, but {env_id} now has {obs_size} and "
+            f"{act_size}: the demos are of another env version; rebuild them"
+        )
+    out = []
+    metas = list(ds.storage.get_episode_metadata(range(ds.total_episodes)))
+    for ep, m in zip(ds.iterate_episodes(), metas, strict=True):
+        out.append(
+            Demo(
+                spec=EpisodeSpec.from_json(str(m[fmt.SPEC_KEY])),
+                observations=np.asarray(ep.observations, np.float64),
+                actions=np.asarray(ep.actions, np.float32),
+                reference=np.asarray(m[fmt.REFERENCE_KEY], np.float64),
+            )
+        )
+    return out
+
+
+def load_demos(
+    root: str | os.PathLike, split: str = "train", categories: tuple[str, ...] = ()
+) -> list[Demo]:
+    """The kept demonstrations of several categories (``()``: every category in the split).
+
+    Raises:
+        DemoFormatError: see :func:`load_category`; also no demos at all in a category, or
+            categories whose observation sizes differ (one policy needs one size).
+    """
+    if not Path(root).is_dir():
+        raise DemoFormatError(f"demos root {os.fspath(root)!r} is not a directory")
+    cats = list(categories) or fmt.categories_in(root, split)
+    if not cats:
+        raise DemoFormatError(
+            f"{os.fspath(root)!r} has no {split!r} demos; build them with `haoi demos build`"
+        )
+    demos, sizes = [], {}
+    for c in cats:
+        got = load_category(root, split, c)
+        if not got:
+            raise DemoFormatError(
+                f"category {c!r} has no kept {split!r} demos in {os.fspath(root)!r} (the expert "
+                "never made the object follow); build more or leave it out"
+            )
+        sizes[c] = got[0].observations.shape[1]
+        demos.extend(got)
+    if len(set(sizes.values())) > 1:
+        raise DemoFormatError(
+            f"observation sizes differ between categories ({sizes}); train one policy per "
+            "group of equal size (--categories)"
+        )
+    return demos

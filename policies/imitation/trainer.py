@@ -1,0 +1,199 @@
+"""``haoi imitate``: behaviour cloning and DAgger on haoi demonstrations.
+
+BC fits an SB3 ``ActorCriticPolicy`` (Gaussian, tanh MLP, observations standardised with the
+demos' statistics) to the demos' (observation, action) pairs by negative log-likelihood. DAgger
+then runs rounds: the learner drives episodes restarted from the demos' specs (the expert's action
+executed instead with probability beta, halving each round), the stored-reference expert labels
+every visited state (:class:`~policies.imitation.expert.ReferenceExpert`), the labels join the
+data and the policy is refitted. After every round the state is saved (``RUN/resume.pt``): a
+killed run resumes from its last finished round.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from policies.imitation import bc
+from policies.imitation.checkpoint import make_policy, save_policy
+from policies.imitation.config import CONFIG_FILE, ImitationConfig
+from policies.imitation.demos import load_demos
+from policies.imitation.errors import ImitationError
+from policies.imitation.rollout import run_episode
+
+RESUME_FILE = "resume.pt"
+LOG_FILE = "train_log.json"
+
+
+@dataclass
+class TrainSummary:
+    """What a run did.
+
+    Attributes:
+        demos: demonstrations trained on.
+        samples: (observation, action) pairs in the final fit.
+        rounds: DAgger rounds done (0 for BC).
+        gradient_steps: gradient steps in this process.
+        env_steps: env steps of DAgger rollouts in this process.
+        seconds: wall time of this process, s.
+        rollout_success: per DAgger round, the success rate of its rollouts.
+        resumed_from: the round a resumed run started after (-1: a fresh run).
+    """
+
+    demos: int
+    samples: int = 0
+    rounds: int = 0
+    gradient_steps: int = 0
+    env_steps: int = 0
+    seconds: float = 0.0
+    rollout_success: list[float] = field(default_factory=list)
+    resumed_from: int = -1
+
+    @property
+    def env_steps_per_second(self) -> float:
+        """DAgger env steps per second of this process's whole wall time (training included)."""
+        return self.env_steps / self.seconds if self.seconds > 0 else 0.0
+
+
+def _write_json(path: Path, obj) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(obj, sort_keys=True, indent=1))
+    os.replace(tmp, path)
+
+
+def _check_run_dir(config: ImitationConfig) -> bool:
+    """Whether ``out`` holds an earlier run of this config to resume; refuses another one's."""
+    run = Path(config.out)
+    if not (run / CONFIG_FILE).is_file():
+        return False
+    old = ImitationConfig.load(run)
+    if old.algo != config.algo:
+        raise ImitationError(
+            f"{config.out!r} holds a {old.algo!r} run, not {config.algo!r}: resume it with "
+            f"--algo {old.algo} or give another --out"
+        )
+    if os.path.abspath(old.demos) != os.path.abspath(config.demos):
+        raise ImitationError(
+            f"{config.out!r} was trained on demos {old.demos!r}, not {config.demos!r}; give "
+            "another --out"
+        )
+    return True
+
+
+def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
+    """Trains (or resumes) an imitation run and saves ``model.zip``, ``policy.safetensors`` and
+    ``policy.json`` in ``config.out``.
+
+    Raises:
+        ImitationError: a run directory of another algorithm or demos set.
+        DemoFormatError: demos that are missing, not ours, or of another env version.
+    """
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    resume = _check_run_dir(config)
+    run = Path(config.out)
+    demos = load_demos(config.demos, "train", config.categories)
+    run.mkdir(parents=True, exist_ok=True)
+    _write_json(run / CONFIG_FILE, json.loads(config.to_json()))
+    obs = np.concatenate([d.observations[:-1] for d in demos])
+    acts = np.concatenate([d.actions for d in demos])
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    policy = make_policy(
+        obs.shape[1], acts.shape[1], config.net_arch, config.log_std_init, config.learning_rate
+    )
+    policy.features_extractor.set_statistics(obs)
+    summary = TrainSummary(demos=len(demos))
+    done = -1
+    state_path = run / RESUME_FILE
+    if resume and state_path.is_file():
+        state = torch.load(state_path, weights_only=False)
+        policy.load_state_dict(state["policy"])
+        policy.optimizer.load_state_dict(state["optimizer"])
+        obs, acts, done = state["obs"], state["acts"], int(state["round"])
+        rng = np.random.default_rng(state["rng_seed"])
+        summary.rollout_success = list(state["rollout_success"])
+        summary.resumed_from = done
+    rounds = config.dagger_rounds if config.algo == "dagger" else 0
+    if config.algo == "ppo":
+        done = max(done, 0)  # no BC round: PPO starts from fresh weights
+
+    def save_state(r: int) -> None:
+        tmp = state_path.with_name(f".{RESUME_FILE}.tmp-{os.getpid()}")
+        torch.save(
+            {
+                "round": r, "policy": policy.state_dict(),
+                "optimizer": policy.optimizer.state_dict(), "obs": obs, "acts": acts,
+                "rng_seed": int(rng.integers(2**31)), "rollout_success": summary.rollout_success,
+            },
+            tmp,
+        )  # fmt: skip
+        os.replace(tmp, state_path)
+
+    def fit(desc: str) -> None:
+        n_steps = config.epochs * -(-len(obs) // config.batch_size)
+        if config.max_steps is not None:
+            n_steps = min(n_steps, config.max_steps)
+        with tqdm(total=n_steps, desc=desc, unit="step", disable=not progress) as bar:
+
+            def tick(step: int, parts: dict) -> None:
+                bar.update(1)
+                if step % 20 == 0:
+                    bar.set_postfix(mse=f"{parts['mse']:.4f}")
+
+            out = bc.fit(
+                policy, obs, acts, epochs=config.epochs, batch_size=config.batch_size,
+                ent_weight=config.ent_weight, rng=rng, max_steps=config.max_steps, on_step=tick,
+            )  # fmt: skip
+        summary.gradient_steps += int(out["steps"])
+
+    if done < 0:
+        fit("bc")
+        done = 0
+        save_state(done)
+    for r in range(done + 1, rounds + 1):
+        beta = config.dagger_beta * 0.5 ** (r - 1)
+        picks = rng.choice(len(demos), size=config.dagger_episodes, replace=True)
+        new_obs, new_acts, ok = [], [], 0
+        for k in tqdm(picks, desc=f"dagger {r}/{rounds} rollouts", disable=not progress):
+            d = demos[int(k)]
+            roll = run_episode(policy, d.spec, reference=d.reference, beta=beta, rng=rng, seed=0)
+            new_obs.append(roll.observations)
+            new_acts.append(roll.expert_actions)
+            ok += roll.success
+            summary.env_steps += roll.steps
+        summary.rollout_success.append(ok / len(picks))
+        obs = np.concatenate([obs, *new_obs])
+        acts = np.concatenate([acts, *new_acts])
+        fit(f"dagger {r}/{rounds} fit")
+        save_state(r)
+        done = r
+    if config.algo in ("bc+ppo", "ppo"):
+        from policies.imitation.ppo import run_ppo
+
+        policy, steps, _ = run_ppo(
+            config, [d.spec for d in demos],
+            init_policy=policy if config.algo == "bc+ppo" else None,
+            statistics=obs, progress=progress,
+            demos=(obs, acts) if config.algo == "bc+ppo" else None,
+        )  # fmt: skip
+        summary.env_steps += steps
+    summary.rounds = max(done, 0) if config.algo == "dagger" else 0
+    summary.samples = len(obs)
+    env_ids = sorted({d.spec.env_id for d in demos})
+    save_policy(
+        run, policy,
+        {"algo": config.algo, "net_arch": list(config.net_arch),
+         "log_std_init": config.log_std_init, "env_ids": env_ids,
+         "categories": sorted({d.spec.category for d in demos}), "demos": config.demos},
+    )  # fmt: skip
+    summary.seconds = time.perf_counter() - t0
+    _write_json(run / LOG_FILE, {**summary.__dict__, "finished": True})
+    return summary

@@ -1,0 +1,381 @@
+"""``haoi demos build``: retarget dataset sequences, track them with physics, keep the followed.
+
+Per sequence (``HaoiLangDataset(data, split, categories=[category])[index]``, or the index-th
+file of a category in ``--generated GENDIR``: :mod:`robots.demos.generated`): retarget the
+MANO-like frames to the ShadowHand in the object's frame (scale 1, with the object in the IK
+model, as ``robots.replay.physics_replay``), restart the ``haoi_envs/<Category>-Shadow-v0``
+episode at the sequence's start (object joints, goal, the first retargeted hand frame), and step
+it with the tracking expert: at step t, ``env.tracking_action(reference[min(t, R - 1)])`` where
+``reference`` are the retargeted frames resampled to the env's control rate (one frame per env
+step, at the sequence's own speed) as actuator targets, held for ``hold_steps`` after the last
+frame. The episode ends at the env's ``success`` (the instructed joint target reached; a kept
+demo) or when the steps run out (rejected).
+
+Each sequence's outcome is written atomically to ``DEMOS/parts/...`` so a killed build resumes
+where it stopped; the Minari datasets are then assembled from the parts.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from haoi_envs import demo_format as fmt
+from haoi_envs.cli.outputs import make_dirs
+from haoi_envs.envs.registration import env_id as make_env_id
+from haoi_envs.errors import HaoiError
+from robots.demos.config import DemoBuildConfig
+from robots.demos.expert import reference_targets
+
+
+@dataclass(frozen=True)
+class BuildSummary:
+    """What a build did.
+
+    Attributes:
+        processed: sequences tracked in this run, per category.
+        skipped: sequences already done by an earlier run (resumed), per category.
+        kept: kept demos (all runs), per category.
+        total: sequences attempted (all runs), per category.
+        seconds: wall time of this run, s.
+        datasets: the Minari dataset directory per category.
+    """
+
+    processed: dict[str, int]
+    skipped: dict[str, int]
+    kept: dict[str, int]
+    total: dict[str, int]
+    seconds: float
+    datasets: dict[str, str]
+
+    @property
+    def demos_per_minute(self) -> float:
+        """Sequences tracked per minute of wall time in this run (kept or not)."""
+        n = sum(self.processed.values())
+        return 60.0 * n / self.seconds if self.seconds > 0 else 0.0
+
+    @property
+    def kept_per_minute(self) -> float:
+        """Kept demos per minute of wall time in this run (estimated from the kept fraction)."""
+        return self.demos_per_minute * self.kept_fraction_all()
+
+    def kept_fraction(self, category: str) -> float:
+        """Kept / attempted of a category (all runs)."""
+        t = self.total.get(category, 0)
+        return self.kept.get(category, 0) / t if t else 0.0
+
+    def kept_fraction_all(self) -> float:
+        """Kept / attempted over every category."""
+        t = sum(self.total.values())
+        return sum(self.kept.values()) / t if t else 0.0
+
+    def lines(self) -> list[str]:
+        """A report for a terminal."""
+        out = [
+            f"tracked {sum(self.processed.values())} sequences in {self.seconds:.1f} s "
+            f"({self.demos_per_minute:.1f} sequences/min, {self.kept_per_minute:.1f} kept "
+            f"demos/min); {sum(self.skipped.values())} already done"
+        ]
+        for c in sorted(self.total):
+            out.append(
+                f"  {c:<11} kept {self.kept[c]:>5} of {self.total[c]:>5} "
+                f"({100 * self.kept_fraction(c):.1f}%) -> {self.datasets[c]}"
+            )
+        return out
+
+
+def part_path(root: str | os.PathLike, split: str, category: str, index: int) -> Path:
+    """``DEMOS/parts/<split>/<category>/<index>.npz``: one sequence's outcome."""
+    return Path(root) / fmt.PARTS_DIR / split / category / f"{index:06d}.npz"
+
+
+def _save_npz_atomic(path: Path, **arrays) -> None:
+    make_dirs(path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _load_part(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        d = {k: z[k] for k in z.files}
+    d["spec"] = fmt.EpisodeSpec.from_json(str(d.pop("spec_json")))
+    return d
+
+
+class _Retargeters:
+    """One retargeter per object (the object's geoms in the IK model, for collision limits)."""
+
+    def __init__(self):
+        self._cache: dict = {}
+
+    def get(self, category: str, instance: int, variant: str):
+        from haoi_envs.objects import make_object
+        from robots.retarget import RetargetConfig, Retargeter
+        from robots.shadow.model import build_shadow_scene
+
+        key = (category, instance, variant)
+        if key not in self._cache:
+            obj = make_object(category, instance, variant=variant or None)
+            model, names = build_shadow_scene([obj.to_mjcf(prefix="obj/")])
+            self._cache[key] = Retargeter(RetargetConfig(scale=1.0), model=model, names=names)
+        return self._cache[key]
+
+
+_RETARGETERS: _Retargeters | None = None
+_NO_LIMIT = 1_000_000
+
+
+def track_sequence(
+    record: dict, index: int, split: str, config: DemoBuildConfig, retargeter=None
+) -> dict:
+    """Retargets one dataset sequence and tracks it in the ShadowHand env.
+
+    Args:
+        record: the sequence (``HaoiLangDataset.raw``).
+        index: its index in ``HaoiLangDataset(data, split, categories=[category])``.
+        split: its split.
+        config: build settings (``squeeze``, ``hold_steps``, ``obs_mode``).
+        retargeter: a :class:`~robots.retarget.Retargeter` with the object in its model
+            (``None``: one is built, and cached per object in this process).
+
+    Returns:
+        ``spec`` (:class:`~haoi_envs.demo_format.EpisodeSpec`, ``kept`` set) and, always,
+        ``observations`` (T + 1, D), ``actions`` (T, A), ``rewards``, ``terminations``,
+        ``truncations`` (T,), ``reference`` (R, nu) and ``reason`` (``""`` when kept).
+    """
+    global _RETARGETERS
+    category, instance = str(record["category"]), int(record["instance"])
+    variant = str(record["variant"])
+    if retargeter is None:
+        if _RETARGETERS is None:
+            _RETARGETERS = _Retargeters()
+        retargeter = _RETARGETERS.get(category, instance, variant)
+    f64 = {k: np.asarray(record[k], dtype=np.float64) for k in ("hand_rot", "hand_pose")}
+    result = retargeter.retarget_mano(
+        f64["hand_rot"], f64["hand_pose"], np.asarray(record["hand_trans"], np.float64),
+        np.asarray(record["hand_shape"], np.float64),
+    )  # fmt: skip
+    joint = int(record["joint"])
+    start = np.asarray(record["start"], np.float64)
+    goal = np.asarray(record["goal"], np.float64)
+    kwargs = {
+        "instance": instance, "variant": variant, "task": str(record["task"]),
+        "target": float(goal[joint]), "joint": joint, "obs_mode": config.obs_mode,
+        "terminate_on_success": True,
+    }  # fmt: skip
+    spec = fmt.EpisodeSpec(
+        env_id=make_env_id(category, "Shadow"), env_kwargs=kwargs, start=tuple(start.tolist()),
+        goal=tuple(goal.tolist()), hand_qpos=tuple(result.qpos[0].tolist()),
+        instruction=str(record["instruction"]), source_index=int(index), split=split,
+        category=category, max_steps=_NO_LIMIT,
+    )  # fmt: skip
+    env = fmt.make_env(spec)  # the step budget (known once the reference is) is counted here
+    try:
+        u = env.unwrapped
+        ref = reference_targets(u, result.qpos, float(record["timestep"]), config.squeeze)
+        spec = spec.replace(max_steps=len(ref) + config.hold_steps)
+        obs, _ = fmt.reset_to(env, spec, seed=0)
+        observations, actions, rewards, terms, truncs = [obs], [], [], [], []
+        success, t = False, 0
+        while True:
+            a = u.tracking_action(ref[min(t, len(ref) - 1)])
+            obs, r, term, trunc, info = env.step(a)
+            observations.append(obs)
+            actions.append(a)
+            rewards.append(r)
+            terms.append(term)
+            truncs.append(trunc)
+            t += 1
+            success = success or bool(info["success"])
+            if not term and t >= spec.max_steps:
+                trunc = truncs[-1] = True
+            if term or trunc:
+                break
+    finally:
+        env.close()
+    reason = "" if success else ("diverged" if info.get("diverged") else "goal_not_reached")
+    extra = {"joint_error": float(info["joint_error"])}
+    if "source_file" in record:
+        extra["source_file"] = str(record["source_file"])
+    return {
+        "spec": spec.replace(kept=success, extra=extra),
+        "observations": np.asarray(observations, np.float64),
+        "actions": np.asarray(actions, np.float32),
+        "rewards": np.asarray(rewards, np.float64),
+        "terminations": np.asarray(terms, bool),
+        "truncations": np.asarray(truncs, bool),
+        "reference": ref,
+        "reason": reason,
+    }
+
+
+def _work(job: tuple) -> tuple[str, int, bool]:
+    """Worker: tracks one sequence and writes its part file; returns (category, index, kept)."""
+    data, split, category, index, config, out = job
+    ds = _dataset(data, split, category, config.generated)
+    try:
+        ep = track_sequence(ds.raw(index), index, split, config)
+    except HaoiError as e:  # a sequence the env or the retargeter refuses: a rejected attempt
+        spec = fmt.EpisodeSpec(
+            env_id=make_env_id(category, "Shadow"), env_kwargs={}, start=(), goal=(),
+            hand_qpos=(), instruction="", source_index=index, split=split, category=category,
+            max_steps=0, kept=False, extra={"error": str(e)},
+        )  # fmt: skip
+        _save_npz_atomic(part_path(out, split, category, index), spec_json=spec.to_json())
+        return category, index, False
+    arrays = {k: v for k, v in ep.items() if k not in ("spec", "reason")}
+    if not ep["spec"].kept:  # keep only what resuming and the episodes file need
+        arrays = {}
+    _save_npz_atomic(
+        part_path(out, split, category, index), spec_json=ep["spec"].to_json(), **arrays
+    )
+    return category, index, ep["spec"].kept
+
+
+_DATASETS: dict = {}
+
+
+def _dataset(data: str, split: str, category: str, generated: str | None = None):
+    """The source sequences of a category: the dataset split's, or ``generated``'s files."""
+    from haoi_envs.data.dataset import HaoiLangDataset
+    from robots.demos.generated import GeneratedSource
+
+    key = (data, split, category, generated)
+    if key not in _DATASETS:
+        if generated is not None:
+            _DATASETS[key] = GeneratedSource(generated, category)
+        else:
+            _DATASETS[key] = HaoiLangDataset(data, split=split, categories=[category], verify=False)
+    return _DATASETS[key]
+
+
+def sequence_indices(config: DemoBuildConfig, category: str) -> list[int]:
+    """The indices (in ``HaoiLangDataset(data, split, categories=[category])``) a build tracks:
+    all, or ``limit`` of them evenly spaced over the split (so every instance is represented)."""
+    n = len(_dataset(config.data, config.split, category, config.generated))
+    if config.limit is None or config.limit >= n:
+        return list(range(n))
+    return sorted({round(float(x)) for x in np.linspace(0, n - 1, config.limit)})
+
+
+def _close_sources() -> None:
+    """Forgets the open sources (a new build reads its sources afresh; workers open their own,
+    so no HDF5 handle crosses a fork)."""
+    for ds in _DATASETS.values():
+        ds.close()
+    _DATASETS.clear()
+
+
+def _jobs(config: DemoBuildConfig) -> tuple[list[tuple], dict[str, int], dict[str, list[int]]]:
+    _close_sources()
+    jobs, skipped, counts = [], {}, {}
+    for c in config.categories:
+        counts[c] = sequence_indices(config, c)
+        skipped[c] = 0
+        for i in counts[c]:
+            if part_path(config.out, config.split, c, i).is_file():
+                skipped[c] += 1
+            else:
+                jobs.append((config.data, config.split, c, i, config, config.out))
+    _close_sources()
+    return jobs, skipped, counts
+
+
+def _run(jobs: list[tuple], workers: int) -> Iterator[tuple[str, int, bool]]:
+    if workers == 1 or len(jobs) <= 1:
+        for j in jobs:
+            yield _work(j)
+        return
+    import multiprocessing as mp
+
+    with mp.get_context("fork").Pool(workers) as pool:
+        yield from pool.imap_unordered(_work, jobs, chunksize=1)
+
+
+def assemble(config: DemoBuildConfig, category: str, indices: list[int]) -> tuple[int, int, str]:
+    """Writes the episodes file and the Minari dataset of a category from its part files.
+
+    Returns:
+        (kept, attempted, dataset directory).
+    """
+    import gymnasium as gym
+
+    import haoi_envs  # noqa: F401
+    from robots.demos.minari_writer import write_minari
+
+    episodes, specs = [], []
+    for i in indices:
+        p = part_path(config.out, config.split, category, i)
+        if not p.is_file():
+            continue
+        d = _load_part(p)
+        specs.append(d["spec"])
+        if d["spec"].kept:
+            episodes.append(d)
+    path = fmt.episodes_file(config.out, config.split, category)
+    make_dirs(path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        f.write("".join(s.to_json() + "\n" for s in specs))
+    os.replace(tmp, path)
+    eid = make_env_id(category, "Shadow")
+    env = gym.make(eid, obs_mode=config.obs_mode)
+    try:
+        ds = write_minari(
+            config.out, config.split, category, eid, episodes, env.observation_space,
+            env.action_space, config.to_json(),
+        )  # fmt: skip
+    finally:
+        env.close()
+    return len(episodes), len(specs), os.fspath(ds)
+
+
+def build_demos(config: DemoBuildConfig, progress: bool = True) -> BuildSummary:
+    """Builds (or resumes) the demonstrations of ``config``.
+
+    Args:
+        config: what to build.
+        progress: show a tqdm progress bar.
+
+    Returns:
+        The summary (rates of this run, kept fractions of all runs).
+    """
+    from tqdm import tqdm
+
+    make_dirs(config.out)
+    cfg_path = Path(config.out) / config.split / "build_config.json"
+    make_dirs(cfg_path.parent)
+    tmp = cfg_path.with_name(f".{cfg_path.name}.tmp-{os.getpid()}")
+    tmp.write_text(config.to_json())
+    os.replace(tmp, cfg_path)
+    t0 = time.perf_counter()
+    jobs, skipped, counts = _jobs(config)
+    processed = dict.fromkeys(config.categories, 0)
+    kept_now = 0
+    bar = tqdm(total=len(jobs), desc="demos", unit="seq", disable=not progress)
+    try:
+        for category, _, kept in _run(jobs, config.workers):
+            processed[category] += 1
+            kept_now += kept
+            bar.update(1)
+            bar.set_postfix(kept=kept_now)
+    finally:
+        bar.close()
+    seconds = time.perf_counter() - t0
+    kept, total, datasets = {}, {}, {}
+    for c in config.categories:
+        kept[c], total[c], datasets[c] = assemble(config, c, counts[c])
+    return BuildSummary(processed, skipped, kept, total, seconds, datasets)

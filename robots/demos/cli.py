@@ -1,0 +1,67 @@
+"""``haoi demos build``: ShadowHand demonstrations from dataset sequences, as Minari datasets."""
+
+from __future__ import annotations
+
+import argparse
+
+from haoi_envs.constants import CATEGORIES
+from haoi_envs.data.schema import SPLITS
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Adds ``demos build --data DIR --categories ... --split S --out DEMOS [--workers N]
+    [--limit N]``."""
+    p = subparsers.add_parser(
+        "demos",
+        help="build ShadowHand demonstrations (Minari datasets) from dataset sequences",
+        description="Demonstrations for imitation learning (robots.demos; layout: "
+        "haoi_envs.demo_format).",
+    )
+    sub = p.add_subparsers(dest="demos_command", required=True, metavar="COMMAND")
+    b = sub.add_parser(
+        "build",
+        help="retarget, track with physics, keep the demos where the object followed",
+        description=(
+            "Retargets each sequence of a split to the ShadowHand, tracks it in "
+            "haoi_envs/<Category>-Shadow-v0 and keeps it when the instructed joint target is "
+            "reached. Resumable: sequences already done in OUT are skipped. Prints the rate in "
+            "demos/min and the kept fraction per category."
+        ),
+    )
+    b.add_argument("--data", default=None, help="HAOI-Lang dataset directory")
+    b.add_argument(
+        "--generated",
+        default=None,
+        metavar="GENDIR",
+        help="generated sequences (.npz with task, start and goal) instead of the dataset's",
+    )
+    b.add_argument("--categories", nargs="+", default=["laptop"], choices=CATEGORIES)
+    b.add_argument("--split", default="train", choices=SPLITS)
+    b.add_argument("--out", required=True, help="demos root directory (DEMOS)")
+    b.add_argument("--workers", type=int, default=1, help="worker processes")
+    b.add_argument("--limit", type=int, default=None, help="at most N sequences per category")
+    b.add_argument(
+        "--squeeze", type=float, default=0.2, help="extra finger flexion on the targets, rad"
+    )
+    b.add_argument("--hold-steps", type=int, default=40, help="steps the last frame is held")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.set_defaults(func=run_build)
+
+
+def run_build(args: argparse.Namespace) -> int:
+    """Runs ``haoi demos build``; returns the exit code."""
+    from haoi_envs.errors import InvalidArgumentError
+    from robots.demos import DemoBuildConfig, build_demos
+
+    if (args.data is None) == (args.generated is None):
+        raise InvalidArgumentError(
+            "give exactly one source: --data DIR (a HAOI-Lang dataset) or --generated GENDIR"
+        )
+    config = DemoBuildConfig(
+        data=args.data or "", out=args.out, categories=tuple(args.categories), split=args.split,
+        limit=args.limit, workers=args.workers, squeeze=args.squeeze, hold_steps=args.hold_steps,
+        generated=args.generated,
+    )  # fmt: skip
+    summary = build_demos(config, progress=not args.no_progress)
+    print("\n".join(summary.lines()))
+    return 0

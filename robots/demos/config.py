@@ -1,0 +1,68 @@
+"""Settings of ``haoi demos build``."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from haoi_envs.constants import CATEGORIES
+from haoi_envs.data.schema import SPLITS
+from haoi_envs.errors import InvalidArgumentError, check_choice
+
+
+@dataclass(frozen=True)
+class DemoBuildConfig:
+    """What to build demonstrations from, and how.
+
+    Attributes:
+        data: the HAOI-Lang dataset directory.
+        out: the demos root (:mod:`haoi_envs.demo_format`).
+        categories: object categories.
+        split: dataset split of the source sequences.
+        limit: at most this many sequences per category, evenly spaced over the split (so
+            every instance is represented; ``None``: all).
+        workers: worker processes (1: in this process).
+        squeeze: extra flexion (rad) added to the finger flexion targets so fingers retargeted
+            onto the surface press on it (as ``robots.replay.physics_replay``).
+        hold_steps: env steps after the reference's last frame during which it is held.
+        obs_mode: the env's observation mode (``"state"`` or ``"state+points"``).
+        generated: a directory of generated sequences to use instead of the dataset's
+            (:mod:`robots.demos.generated`); their demos are labelled with ``split``.
+    """
+
+    data: str
+    out: str
+    categories: tuple[str, ...] = ("laptop",)
+    split: str = "train"
+    limit: int | None = None
+    workers: int = 1
+    squeeze: float = 0.2
+    hold_steps: int = 40
+    obs_mode: str = "state"
+    generated: str | None = None
+
+    def __post_init__(self) -> None:
+        if not self.categories:
+            raise InvalidArgumentError("categories is empty; give at least one category")
+        for c in self.categories:
+            check_choice("category", c, CATEGORIES)
+        check_choice("split", self.split, SPLITS)
+        check_choice("obs_mode", self.obs_mode, ("state", "state+points"))
+        if self.limit is not None and self.limit < 1:
+            raise InvalidArgumentError(f"limit must be a positive count, got {self.limit}")
+        if self.workers < 1:
+            raise InvalidArgumentError(f"workers must be at least 1, got {self.workers}")
+        if self.hold_steps < 0:
+            raise InvalidArgumentError(f"hold_steps must be >= 0, got {self.hold_steps}")
+
+    def to_json(self) -> str:
+        """The config as JSON."""
+        return json.dumps(asdict(self), sort_keys=True, indent=1)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> DemoBuildConfig:
+        """Inverse of ``asdict``."""
+        d = dict(d)
+        d["categories"] = tuple(d["categories"])
+        return cls(**d)

@@ -1,0 +1,115 @@
+"""Writing one split's category of demonstrations as a Minari dataset, atomically."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from haoi_envs import demo_format as fmt
+from haoi_envs.cli.outputs import make_dirs
+
+
+def _replace_dir(tmp: Path, final: Path) -> None:
+    """Moves directory ``tmp`` to ``final``, replacing an existing one (old one removed after)."""
+    old = None
+    if final.exists():
+        old = final.with_name(f".{final.name}.old-{os.getpid()}")
+        os.replace(final, old)
+    os.replace(tmp, final)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def write_minari(
+    root: str | os.PathLike,
+    split: str,
+    category: str,
+    env_id: str,
+    episodes: Sequence[dict],
+    observation_space: gym.Space,
+    action_space: gym.Space,
+    config_json: str,
+) -> Path:
+    """Writes the kept episodes of a split's category as a Minari dataset (HDF5 backend).
+
+    Args:
+        root: the demos root.
+        split: dataset split.
+        category: object category.
+        env_id: the episodes' Gymnasium id.
+        episodes: dicts with ``observations`` (T + 1, D), ``actions`` (T, A), ``rewards``,
+            ``terminations``, ``truncations`` (T,), ``reference`` (R, nu) and ``spec``
+            (:class:`~haoi_envs.demo_format.EpisodeSpec`).
+        observation_space: the env's observation space.
+        action_space: the env's action space.
+        config_json: the build config, stored in the dataset metadata.
+
+    Returns:
+        The dataset directory (``DEMOS/<split>/<category>``), written to a temporary directory
+        and renamed into place.
+    """
+    import minari
+    from minari.data_collector import EpisodeBuffer
+    from minari.dataset.minari_storage import MinariStorage
+
+    final = fmt.dataset_dir(root, split, category)
+    make_dirs(final.parent)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{category}.tmp-", dir=final.parent))
+    try:
+        storage = MinariStorage.new(
+            tmp,
+            observation_space=observation_space,
+            action_space=action_space,
+            env_spec=gym.spec(env_id),
+            data_format="hdf5",
+        )
+        storage.update_metadata(
+            {
+                "dataset_id": f"haoi/{category}-{split}-v{fmt.FORMAT_VERSION}",
+                "minari_version": minari.__version__,
+                "algorithm_name": "retargeted tracking expert",
+                "description": "ShadowHand demonstrations tracked from retargeted HAOI-Lang "
+                "sequences (haoi demos build); layout: haoi_envs.demo_format",
+                fmt.FORMAT_KEY: fmt.FORMAT_NAME,
+                fmt.VERSION_KEY: fmt.FORMAT_VERSION,
+                fmt.ENV_ID_KEY: env_id,
+                fmt.SPLIT_KEY: split,
+                fmt.CATEGORY_KEY: category,
+                fmt.OBS_SIZE_KEY: int(np.prod(observation_space.shape or (0,))),
+                fmt.ACTION_SIZE_KEY: int(np.prod(action_space.shape)),
+                fmt.OBS_MODE_KEY: "state",
+                "haoi_build_config": config_json,
+            }
+        )
+        buffers = [
+            EpisodeBuffer(
+                id=k,
+                observations=np.asarray(e["observations"], dtype=np.float64),
+                actions=np.asarray(e["actions"], dtype=np.float32),
+                rewards=list(np.asarray(e["rewards"], dtype=np.float64)),
+                terminations=list(np.asarray(e["terminations"], dtype=bool)),
+                truncations=list(np.asarray(e["truncations"], dtype=bool)),
+                infos={},
+            )
+            for k, e in enumerate(episodes)
+        ]
+        if buffers:
+            storage.update_episodes(buffers)
+            storage.update_episode_metadata(
+                [
+                    {fmt.SPEC_KEY: e["spec"].to_json(), fmt.REFERENCE_KEY: e["reference"]}
+                    for e in episodes
+                ],
+                range(len(episodes)),
+            )
+        _replace_dir(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return final

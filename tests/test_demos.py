@@ -1,0 +1,162 @@
+"""robots.demos: retargeted sequences tracked in the ShadowHand env, kept when the object
+followed, stored as Minari datasets (haoi_envs.demo_format)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import gymnasium as gym
+import minari
+import numpy as np
+import pytest
+from imitation_data import tiny_demos
+
+import haoi_envs  # noqa: F401
+from haoi_envs import demo_format as fmt
+from haoi_envs.cli.main import main
+from haoi_envs.data.dataset import HaoiLangDataset
+from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
+from robots.demos import DemoBuildConfig, build_demos, track_sequence
+from robots.demos.builder import _Retargeters, part_path
+from robots.demos.expert import resample
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    return tiny_demos(tmp_path_factory)
+
+
+def test_shadow_wrist_rotation_targets_are_not_frozen():
+    """The wrist hinges' targets span one turn either way (they were clipped to [0, 0])."""
+    env = gym.make("haoi_envs/Laptop-Shadow-v0")
+    u = env.unwrapped
+    assert np.allclose(u.scene.ctrl_range[3:6], [[-2 * math.pi, 2 * math.pi]] * 3)
+    env.reset(seed=0)
+    before = u.wrist_target
+    a = np.zeros(26, np.float32)
+    a[3] = 1.0
+    env.step(a)
+    assert u.wrist_target[3] == pytest.approx(before[3] + 0.05)
+    env.close()
+
+
+def test_resample_one_frame_per_env_step():
+    q = np.arange(5.0)[:, None] * np.ones((1, 3))  # 5 frames 0.02 s apart: 0.08 s
+    out = resample(q, 0.02, 0.04)
+    assert out.shape == (3, 3)
+    assert np.allclose(out[:, 0], [0.0, 2.0, 4.0])
+    with pytest.raises(InvalidArgumentError, match="positive"):
+        resample(q, 0.0, 0.04)
+
+
+def test_config_errors_name_the_choices():
+    with pytest.raises(InvalidChoiceError, match="laptop"):
+        DemoBuildConfig(data="d", out="o", categories=("laptops",))
+    with pytest.raises(InvalidChoiceError, match="test"):
+        DemoBuildConfig(data="d", out="o", split="testing")
+    with pytest.raises(InvalidArgumentError, match="limit"):
+        DemoBuildConfig(data="d", out="o", limit=0)
+
+
+def test_build_writes_a_minari_dataset_of_kept_demos(built):
+    _, demos = built
+    path = fmt.dataset_dir(demos, "train", "laptop")
+    ds = minari.MinariDataset(path)
+    meta = ds.storage.metadata
+    fmt.check_metadata(meta, "demos")
+    assert meta[fmt.ENV_ID_KEY] == "haoi_envs/Laptop-Shadow-v0"
+    assert meta[fmt.OBS_SIZE_KEY] == 141 and meta[fmt.ACTION_SIZE_KEY] == 26
+    specs = fmt.read_episode_specs(demos, "train", "laptop")
+    assert len(specs) == 2 and ds.total_episodes == sum(s.kept for s in specs) >= 1
+    ep = ds[0]
+    T = len(ep.actions)
+    assert ep.observations.shape == (T + 1, 141) and ep.actions.shape == (T, 26)
+    assert np.abs(ep.actions).max() <= 1.0
+    assert ep.terminations[-1] and not ep.terminations[:-1].any() and not ep.truncations.any()
+    m = next(iter(ds.storage.get_episode_metadata([0])))
+    spec = fmt.EpisodeSpec.from_json(str(m[fmt.SPEC_KEY]))
+    assert spec.kept and spec.split == "train" and spec.instruction
+    assert m[fmt.REFERENCE_KEY].shape[1] == 26 and T <= spec.max_steps
+    # The stored episode is reproducible from its spec: same start, same outcome.
+    env = fmt.make_env(spec)
+    obs, _ = fmt.reset_to(env, spec, seed=0)
+    assert np.allclose(obs, ep.observations[0])
+    for a in ep.actions:
+        obs, _, term, _, info = env.step(a)
+    assert term and info["success"]
+    env.close()
+
+
+def test_resume_skips_sequences_already_done(built):
+    data, demos = built
+    s = build_demos(DemoBuildConfig(data=str(data), out=str(demos), limit=2), progress=False)
+    assert s.processed == {"laptop": 0} and s.skipped == {"laptop": 2}
+    assert s.total == {"laptop": 2}
+    assert part_path(demos, "train", "laptop", 0).is_file()
+    saved = json.loads((demos / "train" / "build_config.json").read_text())
+    assert DemoBuildConfig.from_dict(saved).limit == 2
+
+
+def test_a_demo_is_kept_only_when_the_object_followed(built):
+    data, _ = built
+    ds = HaoiLangDataset(data, split="train", categories=["laptop"])
+    rec = ds.raw(0)
+    real = _Retargeters().get("laptop", int(rec["instance"]), str(rec["variant"]))
+    cfg = DemoBuildConfig(data=str(data), out="unused", hold_steps=5)
+    good = track_sequence(rec, 0, "train", cfg, retargeter=real)
+    assert good["spec"].kept and good["reason"] == ""
+
+    class Frozen:  # the hand holds its first frame: the lid never moves
+        def retarget_mano(self, *args):
+            r = real.retarget_mano(*args)
+            return type("R", (), {"qpos": np.repeat(r.qpos[:1], len(r.qpos), 0)})()
+
+    bad = track_sequence(rec, 0, "train", cfg, retargeter=Frozen())
+    assert not bad["spec"].kept and bad["reason"] == "goal_not_reached"
+    assert bad["truncations"][-1] and not bad["terminations"].any()
+    assert len(bad["actions"]) == bad["spec"].max_steps
+
+
+def test_cli_prints_rate_and_kept_fraction(built, tmp_path, capsys):
+    data, _ = built
+    out = tmp_path / "d"
+    code = main(["demos", "build", "--data", str(data), "--out", str(out), "--limit", "1",
+                 "--no-progress"])  # fmt: skip
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "sequences/min" in text and "kept demos/min" in text and "laptop" in text
+    assert "of     1" in text
+    line = fmt.episodes_file(out, "train", "laptop").read_text().splitlines()[0]
+    assert json.loads(line)["env_id"] == "haoi_envs/Laptop-Shadow-v0"
+
+
+def test_spec_json_errors():
+    with pytest.raises(fmt.DemoFormatError, match="not an episode spec"):
+        fmt.EpisodeSpec.from_json('{"env_id": 1}')
+    with pytest.raises(fmt.DemoFormatError, match="not a haoi demos dataset"):
+        fmt.check_metadata({"dataset_id": "x"}, "somewhere")
+    with pytest.raises(fmt.DemoFormatError, match="version"):
+        fmt.check_metadata({fmt.FORMAT_KEY: fmt.FORMAT_NAME, fmt.VERSION_KEY: 99}, "x")
+
+
+def test_generated_sequences_are_a_demo_source(built, tmp_path, capsys):
+    """A directory of sequence files (haoi generate's format plus task, start and goal) builds
+    demos like the dataset does; a file without the task facts is named in the error."""
+    data, _ = built
+    rec = HaoiLangDataset(data, split="train", categories=["laptop"]).raw(0)
+    gen = tmp_path / "gen"
+    gen.mkdir()
+    from robots.demos.generated import REQUIRED as keys
+
+    np.savez(gen / "laptop_000000.npz", **{k: np.asarray(rec[k]) for k in keys})
+    out = tmp_path / "demos"
+    s = build_demos(DemoBuildConfig(data="", out=str(out), generated=str(gen)), progress=False)
+    assert s.total == {"laptop": 1} and s.kept == {"laptop": 1}
+    (spec,) = fmt.read_episode_specs(out, "train", "laptop")
+    assert spec.extra["source_file"] == "laptop_000000.npz" and spec.kept
+    np.savez(gen / "laptop_000001.npz", **{k: np.asarray(rec[k]) for k in keys[:-3]})
+    with pytest.raises(InvalidArgumentError, match="lacks task, start, goal"):
+        build_demos(DemoBuildConfig(data="", out=str(out), generated=str(gen)), progress=False)
+    assert main(["demos", "build", "--out", str(out)]) == 2
+    assert "exactly one source" in capsys.readouterr().err

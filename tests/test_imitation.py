@@ -1,0 +1,212 @@
+"""policies.imitation: BC and DAgger on haoi demos, checkpoints, evaluation, bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+from imitation_data import tiny_demos
+from stable_baselines3 import PPO
+
+from haoi_envs import demo_format as fmt
+from haoi_envs.cli.main import main
+from haoi_envs.errors import HaoiError, InvalidChoiceError
+from policies.imitation import (
+    ImitationConfig,
+    ImitationError,
+    evaluate,
+    load_policy,
+    train,
+    wilson,
+)
+from policies.imitation.demos import load_demos
+from policies.imitation.rollout import policy_action, run_episode
+from policies.imitation.trainer import RESUME_FILE
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    return tiny_demos(tmp_path_factory)[1]
+
+
+@pytest.fixture(scope="module")
+def bc_run(demos, tmp_path_factory):
+    out = tmp_path_factory.mktemp("bc")
+    cfg = ImitationConfig(demos=str(demos), out=str(out), epochs=5, max_steps=4, batch_size=32)
+    return out, train(cfg, progress=False)
+
+
+def test_wilson_interval():
+    assert wilson(0, 0) == (0.0, 1.0)
+    lo, hi = wilson(8, 10)
+    assert lo == pytest.approx(0.4902, abs=1e-3) and hi == pytest.approx(0.9433, abs=1e-3)
+    assert wilson(0, 20)[0] == 0.0 and wilson(20, 20)[1] == 1.0
+    assert wilson(50, 100)[1] - wilson(50, 100)[0] < wilson(5, 10)[1] - wilson(5, 10)[0]
+
+
+def test_config_round_trip_and_errors(tmp_path):
+    cfg = ImitationConfig(demos="d", out=str(tmp_path), algo="dagger", net_arch=(8, 8))
+    assert ImitationConfig.from_dict(json.loads(cfg.to_json())) == cfg
+    with pytest.raises(InvalidChoiceError, match="'bc', 'dagger'"):
+        ImitationConfig(demos="d", out="o", algo="ppo2")
+    with pytest.raises(HaoiError, match="not an imitation run"):
+        ImitationConfig.load(tmp_path)
+
+
+def test_bc_writes_loadable_checkpoints(bc_run):
+    out, summary = bc_run
+    assert summary.gradient_steps == 4 and summary.rounds == 0 and summary.env_steps == 0
+    saved = ImitationConfig.load(out)
+    assert saved.algo == "bc" and saved.max_steps == 4
+    policy, meta = load_policy(out)  # safetensors + JSON, no pickle
+    assert meta["obs_size"] == 141 and meta["act_size"] == 26
+    assert meta["env_ids"] == ["haoi_envs/Laptop-Shadow-v0"]
+    ppo = PPO.load(out / "model.zip", device="cpu")
+    obs = load_demos(meta["demos"])[0].observations[0]
+    a_ppo, _ = ppo.predict(obs, deterministic=True)
+    assert a_ppo.shape == (26,)
+    assert np.allclose(np.clip(a_ppo, -1, 1), policy_action(policy, obs), atol=1e-5)
+    # The extractor standardises with the demos' statistics (stored in the weights).
+    assert not torch.allclose(policy.features_extractor.std, torch.ones(141))
+
+
+def test_expert_relabels_the_stored_actions(demos):
+    d = load_demos(demos)[0]
+    roll = run_episode(None, d.spec, reference=d.reference)  # the expert drives and labels
+    assert roll.success and roll.steps == len(d.actions)
+    assert np.allclose(roll.expert_actions, d.actions, atol=1e-6)
+    assert roll.observations.shape == (roll.steps, 141)
+
+
+def test_dagger_aggregates_relabelled_states_and_resumes(demos, tmp_path):
+    cfg = ImitationConfig(demos=str(demos), out=str(tmp_path), algo="dagger", epochs=1,
+                          max_steps=2, dagger_rounds=1, dagger_episodes=1)  # fmt: skip
+    s = train(cfg, progress=False)
+    n_demo = sum(len(d.actions) for d in load_demos(demos))
+    assert s.rounds == 1 and s.env_steps > 0 and s.samples == n_demo + s.env_steps
+    assert len(s.rollout_success) == 1 and (tmp_path / RESUME_FILE).is_file()
+    again = train(cfg, progress=False)  # everything done: resumes after round 1, no rollouts
+    assert again.resumed_from == 1 and again.env_steps == 0 and again.gradient_steps == 0
+    with pytest.raises(ImitationError, match="holds a 'dagger' run"):
+        train(ImitationConfig(demos=str(demos), out=str(tmp_path), algo="bc"), progress=False)
+
+
+def test_bad_demos_are_one_line_errors(demos, tmp_path):
+    with pytest.raises(fmt.DemoFormatError, match="categories with 'train' demos: laptop"):
+        load_demos(demos, categories=("box",))
+    with pytest.raises(fmt.DemoFormatError, match="not a directory"):
+        load_demos(tmp_path / "none")
+    bad = tmp_path / "bad"
+    shutil.copytree(demos, bad)
+    meta_path = fmt.dataset_dir(bad, "train", "laptop") / "metadata.json"
+    meta = json.loads(meta_path.read_text())
+    meta[fmt.OBS_SIZE_KEY] = 140
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(fmt.DemoFormatError, match="another env version"):
+        load_demos(bad)
+    del meta[fmt.FORMAT_KEY]
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(fmt.DemoFormatError, match="not a haoi demos dataset"):
+        load_demos(bad)
+
+
+def test_evaluate_and_cli(bc_run, demos, capsys):
+    out, _ = bc_run
+    policy, _ = load_policy(out)
+    (r,) = evaluate(policy, demos, "train", ["laptop"], episodes=1)
+    assert r.episodes == 1 and 0 <= r.successes <= 1 and r.expert_successes == 1
+    assert r.instances == (0,) and r.env_steps > 0 and r.interval[0] <= r.rate <= r.interval[1]
+    code = main(["eval-policy", "--run", str(out), "--split", "train", "--episodes", "2",
+                 "--no-progress"])  # fmt: skip
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "laptop" in text and "success" in text and "/2;" in text
+    with pytest.raises(fmt.DemoFormatError, match="haoi demos build --split test"):
+        evaluate(policy, demos, "test", ["laptop"], episodes=1)
+
+
+def test_imitate_cli(demos, tmp_path, capsys):
+    code = main(["imitate", "--demos", str(demos), "--algo", "bc", "--out", str(tmp_path / "r"),
+                 "--epochs", "1", "--net-arch", "16", "--no-progress"])  # fmt: skip
+    assert code == 0
+    assert "model.zip" in capsys.readouterr().out
+    assert (tmp_path / "r" / "policy.safetensors").is_file()
+
+
+@pytest.mark.parametrize("algo", ["bc+ppo", "ppo"])
+def test_ppo_variants_train_for_the_step_budget(demos, tmp_path, algo):
+    cfg = ImitationConfig(demos=str(demos), out=str(tmp_path), algo=algo, epochs=1, max_steps=2,
+                          ppo_timesteps=64, n_envs=2, vec_env="dummy", ppo_n_steps=32,
+                          net_arch=(16,))  # fmt: skip
+    s = train(cfg, progress=False)
+    assert s.env_steps == 64 and (s.gradient_steps > 0) == (algo == "bc+ppo")
+    assert (tmp_path / "ppo_checkpoint.zip").is_file()
+    policy, meta = load_policy(tmp_path)
+    assert meta["algo"] == algo and PPO.load(tmp_path / "model.zip").policy is not None
+    again = train(cfg, progress=False)  # the budget is spent: resumes with nothing left
+    assert again.env_steps == 0
+
+
+def test_spec_env_restarts_demo_episodes(demos):
+    from policies.imitation.spec_env import SpecResetEnv
+
+    ds = load_demos(demos)
+    env = SpecResetEnv([d.spec for d in ds], seed=0)
+    obs, _ = env.reset(seed=1)
+    assert obs.shape == (141,)
+    assert any(np.allclose(obs, d.observations[0]) for d in ds)
+    spec, steps = env._spec, 0
+    while True:
+        _, _, term, trunc, _ = env.step(np.zeros(26, np.float32))
+        steps += 1
+        if term or trunc:
+            break
+    assert term or (trunc and steps == spec.max_steps)
+    env.close()
+
+
+def test_generated_sources_are_resumed_without_the_model(demos, tmp_path):
+    """Files already written are kept: the language model is not even loaded."""
+    from policies.imitation.generated import write_generated
+
+    data = demos.parent / "data"
+    (tmp_path / "laptop_000000.npz").write_bytes(b"done")
+    files = write_generated("no-such-run", str(data), "train", "laptop", [0], str(tmp_path))
+    assert files == [tmp_path / "laptop_000000.npz"]
+    assert (tmp_path / "laptop_000000.npz").read_bytes() == b"done"
+
+
+def test_rollout_videos(bc_run, demos, tmp_path):
+    from policies.imitation.video import record_episode
+
+    policy, _ = load_policy(bc_run[0])
+    spec = load_demos(demos)[0].spec
+    path, success = record_episode(policy, spec, tmp_path / "v.mp4", size=64)
+    assert path.stat().st_size > 0 and isinstance(success, bool)
+    assert success == run_episode(policy, spec).success  # the same deterministic episode
+    (r,) = evaluate(policy, demos, "train", ["laptop"], episodes=1, video_dir=tmp_path / "vid")
+    name = "success" if r.successes else "failure"
+    assert (tmp_path / "vid" / f"laptop_{name}.mp4").is_file()
+
+
+def test_demo_term_decays_in_ppo(demos):
+    """bc+ppo keeps the demos' BC loss in PPO's updates with a weight that decays per update."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from policies.imitation.checkpoint import policy_kwargs
+    from policies.imitation.ppo import DemoAugmentedPPO
+    from policies.imitation.spec_env import SpecResetEnv
+
+    ds = load_demos(demos)
+    venv = DummyVecEnv([lambda: SpecResetEnv([d.spec for d in ds])])
+    model = DemoAugmentedPPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=1,
+                             policy_kwargs=policy_kwargs((16,), -1.0), device="cpu")  # fmt: skip
+    obs = np.concatenate([d.observations[:-1] for d in ds])
+    acts = np.concatenate([d.actions for d in ds])
+    model.set_demos(obs, acts, weight=2.0, decay=0.5, steps=3)
+    model.learn(64)  # two updates
+    assert model.demo_weight == pytest.approx(0.5)
+    venv.close()
