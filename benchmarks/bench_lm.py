@@ -213,7 +213,7 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
         j = int(item["joint"])
         target = float(item["goal"][j])
         real = physics_check(item, *key, target=target, env=env)
-        g, gg = (
+        g, gg, rr = (
             physics_check(
                 policy.propose(
                     item["instruction"],
@@ -224,27 +224,17 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
                     joint=j,
                     q_start=np.asarray(item["start"]),
                     sampling=s,
+                    rerank=r,
                 )[0].as_dict(),
                 *key,
                 target=target,
                 env=env,
             )
-            for s in (SamplingConfig(), SamplingConfig(temperature=0.0))
-        )
-        rr = physics_check(
-            policy.propose(
-                item["instruction"],
-                env.obj,
-                "generation",
-                n=1,
-                seed=int(i),
-                joint=j,
-                q_start=np.asarray(item["start"]),
-                rerank=rerank,
-            )[0].as_dict(),
-            *key,
-            target=target,
-            env=env,
+            for s, r in (
+                (SamplingConfig(), 1),
+                (SamplingConfig(temperature=0.0), 1),
+                (SamplingConfig(), rerank),
+            )
         )
         # The ceiling of any token model: the real sequence's own keyframe tokens, decoded.
         own = policy.to_sequence(
