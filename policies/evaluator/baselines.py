@@ -17,7 +17,7 @@ import torch
 from torch import nn
 
 from haoi_envs.constants import CATEGORIES
-from policies.evaluator.motions import PRISMATIC_UNIT_M, MotionSet
+from policies.evaluator.motions import PRISMATIC_UNIT_M, MotionSet, motion_object
 from policies.lm.instruction import FACTS_DIM
 
 TEXT_DIM = 384
@@ -90,17 +90,11 @@ bounds at the start (m)."""
 
 def object_features(motions: MotionSet) -> np.ndarray:
     """(S, :data:`OBJECT_DIM`) float32 features of each motion's object and moved joint."""
-    from haoi_envs.objects import make_object
-
-    objects: dict = {}
     rows = []
     for key, j, start, rev in zip(
         motions.object_keys, motions.joint, motions.start, motions.revolute, strict=True
     ):
-        key = tuple(key)
-        if key not in objects:
-            objects[key] = make_object(key[0], key[1], variant=key[2] or None)
-        obj = objects[key]
+        obj = motion_object(tuple(key))
         j = int(j)
         q = np.asarray(start[: obj.num_joints], np.float64)
         unit = 1.0 if rev else PRISMATIC_UNIT_M

@@ -58,7 +58,8 @@ def save_evaluator(
 def load_evaluator(
     path: str | os.PathLike, device: str | torch.device = "cpu"
 ) -> tuple[Evaluator, dict]:
-    """The trained evaluator of a run (or checkpoint) directory and its training state.
+    """The trained evaluator of a run (or checkpoint) directory and its training state
+    (``step``, ``path``, the JSON state, and ``optimizer_tensors``: the flat optimizer tensors).
 
     Raises:
         EvaluatorCheckpointError: missing, damaged or foreign.
@@ -70,7 +71,9 @@ def load_evaluator(
         raise EvaluatorCheckpointError(raw.path, f"invalid {CONFIG_FILE} ({e})") from None
     model = Evaluator(config)
     load_state_strict(KIND, model, raw.model_state, raw.path)
-    return model.eval().to(device), {"step": raw.step, **raw.state, "path": raw.path}
+    state = {"step": raw.step, **raw.state, "path": raw.path}
+    state["optimizer_tensors"] = raw.optimizer_state
+    return model.eval().to(device), state
 
 
 def check_dataset(config: EvaluatorConfig, data_root: str, where: str) -> None:

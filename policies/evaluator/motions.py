@@ -9,6 +9,7 @@ and objects and replace the motion (:meth:`MotionSet.replace`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -157,6 +158,14 @@ class MotionSet:
     def category_index(self) -> np.ndarray:
         """(S,) int64 index of each category in :data:`~haoi_envs.constants.CATEGORIES`."""
         return np.asarray([CATEGORIES.index(c) for c in self.category], dtype=np.int64)
+
+
+@functools.lru_cache(maxsize=256)
+def motion_object(key: tuple):
+    """The articulated object of a motion's ``(category, instance, variant)`` key (cached)."""
+    from haoi_envs.objects import make_object
+
+    return make_object(key[0], int(key[1]), variant=key[2] or None)
 
 
 _PARAMS = ("rot", "pose", "trans", "shape")

@@ -38,7 +38,7 @@ from policies.evaluator.metrics import (
     multimodality,
     r_precision,
 )
-from policies.evaluator.motions import MotionSet
+from policies.evaluator.motions import MotionSet, motion_object
 from policies.evaluator.rows import Completion, scored_frames
 
 TASK_NAMES = ("generation", "prediction", "interpolation")
@@ -174,14 +174,6 @@ class Volumes:
         from haoi_envs.hand import ManoLikeHand
 
         self.hand = ManoLikeHand()
-        self._objects: dict = {}
-
-    def _obj(self, key):
-        from haoi_envs.objects import make_object
-
-        if key not in self._objects:
-            self._objects[key] = make_object(key[0], key[1], variant=key[2] or None)
-        return self._objects[key]
 
     def __call__(self, motions: MotionSet, idx: np.ndarray) -> tuple[list, list]:
         """Per motion of ``idx``: (interaction volumes, penetration volumes), cm^3."""
@@ -191,7 +183,7 @@ class Volumes:
 
         iv, pen = [], []
         for i in idx:
-            obj = self._obj(tuple(motions.object_keys[i]))
+            obj = motion_object(tuple(motions.object_keys[i]))
             j = int(motions.joint[i])
             with torch.no_grad():
                 v = self.hand(
@@ -292,13 +284,10 @@ def run_report(cfg: ReportConfig) -> dict:
     volumes = Volumes()
     phys = None
     if cfg.physics_sequences and "generation" in cfg.tasks:
-        from haoi_envs.data import HaoiLangDataset
-        from haoi_envs.data.schema import TIMESTEP
         from policies.evaluator.physics import PhysicsJudge
 
         phys_idx = _pick_spread(test, cfg.physics_sequences, cfg.seed + 1)
-        ds_test = HaoiLangDataset(cfg.data, split="test")
-        phys_dt = np.array([float(ds_test.raw(int(sel[i]))[TIMESTEP]) for i in phys_idx])
+        phys_dt = _timesteps(cfg.data, sel[phys_idx])
         phys_target = np.array(
             [test.start[i, test.joint[i]] + test.joint_delta[i, -1] for i in phys_idx]
         )
@@ -401,14 +390,11 @@ def run_report(cfg: ReportConfig) -> dict:
                 },
             )
     if cfg.video_sequences and "generation" in cfg.tasks:
-        from haoi_envs.data import HaoiLangDataset
-        from haoi_envs.data.schema import TIMESTEP
         from policies.evaluator.video import sample_grid
 
         t0 = time.perf_counter()
         vid = _pick_spread(test, cfg.video_sequences, cfg.seed + 2)[: cfg.video_sequences]
-        ds_test = HaoiLangDataset(cfg.data, split="test")
-        dts = np.array([float(ds_test.raw(int(sel[i]))[TIMESTEP]) for i in vid])
+        dts = _timesteps(cfg.data, sel[vid])
         os.makedirs(cfg.out, exist_ok=True)
         results["video"] = sample_grid(
             os.path.join(cfg.out, VIDEO_FILE), video_rows, vid, dts, ec.frame_stride
@@ -434,6 +420,15 @@ def run_report(cfg: ReportConfig) -> dict:
 
     write_outputs(cfg.out, results)
     return results
+
+
+def _timesteps(data: str, split_idx: np.ndarray) -> np.ndarray:
+    """(M,) source seconds per frame of test-split sequences ``split_idx``."""
+    from haoi_envs.data import HaoiLangDataset
+    from haoi_envs.data.schema import TIMESTEP
+
+    ds = HaoiLangDataset(data, split="test")
+    return np.array([float(ds.raw(int(i))[TIMESTEP]) for i in split_idx])
 
 
 def _last_metrics(state: dict) -> dict:

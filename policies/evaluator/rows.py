@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from policies.evaluator.errors import EvaluatorInputError
-from policies.evaluator.motions import MotionSet, resample
+from policies.evaluator.motions import MotionSet, motion_object, resample
 from policies.lm.config import LMConfig
 
 GEN_CHUNK = 256
@@ -106,14 +106,6 @@ class TokenModelRow:
         self.corpus = corpus
         self.sampling = sampling or DEFAULT_SAMPLING
         self.maker = BatchMaker(corpus, policy.config, policy.encoder)
-        self._objects: dict = {}
-
-    def _obj(self, key):
-        from haoi_envs.objects import make_object
-
-        if key not in self._objects:
-            self._objects[key] = make_object(key[0], key[1], variant=key[2] or None)
-        return self._objects[key]
 
     def check_aligned(self, motions: MotionSet, name: str) -> None:
         """Refuses a corpus that is not the motions' split in the same order.
@@ -176,7 +168,7 @@ class TokenModelRow:
         keyframes."""
         K = motions.num_frames
         tok = self.policy.tokenizer
-        objs = [self._obj(tuple(k)) for k in motions.object_keys]
+        objs = [motion_object(tuple(k)) for k in motions.object_keys]
         lens = [len(t) for t in tokens]
         dev = next(tok.model.parameters()).device
         obj_idx = torch.cat(

@@ -134,9 +134,9 @@ def train_evaluator(
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     step, history = 0, []
     if ck_model is not None:
-        tensors, groups = _optimizer_parts(ck_state)
+        tensors = dict(ck_state["optimizer_tensors"])
         rng = tensors.pop(RNG_KEY, None)
-        unflatten_optimizer(opt, tensors, groups)
+        unflatten_optimizer(opt, tensors, ck_state["optimizer"])
         if rng is not None:  # dropout draws continue as in an uninterrupted run
             torch.set_rng_state(rng)
         step = int(ck_state["step"])
@@ -214,10 +214,3 @@ def train_evaluator(
             bar.close()
     dt = time.perf_counter() - t0
     return EvaluatorTrainResult(last, step, metrics, pairs / dt if pairs else 0.0)
-
-
-def _optimizer_parts(state: dict) -> tuple[dict, dict]:
-    from policies.checkpoints import read_run_checkpoint
-
-    raw = read_run_checkpoint(KIND, state["path"])
-    return raw.optimizer_state, raw.state["optimizer"]

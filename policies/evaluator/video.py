@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from policies.evaluator.motions import MotionSet
+from policies.evaluator.motions import MotionSet, motion_object
 
 MAX_FPS = 30
 
@@ -56,12 +56,11 @@ def sample_grid(
         The path written.
     """
     from haoi_envs.data.replay import replay_frames, write_video
-    from haoi_envs.objects import make_object
 
     grid_rows = []
     for i, dt in zip(idx, timesteps, strict=True):
         key = next(iter(rows.values())).object_keys[i]
-        nj = make_object(key[0], key[1], variant=key[2] or None).num_joints
+        nj = motion_object(tuple(key)).num_joints
         panels = [
             replay_frames(_record(m, int(i), nj, stride, float(dt), name), width=width)
             for name, m in rows.items()
