@@ -16,6 +16,9 @@ from dataclasses import dataclass, field
 
 HAND_CONTYPE, HAND_CONAFFINITY = 1, 0
 OBJECT_CONTYPE, OBJECT_CONAFFINITY = 0, 1
+COLLISION_GEOM_GROUP = 3
+"""Visual group of collision geoms that a visual mesh (a skin) stands in for: not rendered by
+default (MuJoCo renders geom groups 0-2), so renders show the mesh."""
 
 TIMESTEP = 0.002
 """Physics timestep, seconds."""
@@ -48,6 +51,8 @@ class MjcfFragment:
     tendon: str = ""
     sensor: str = ""
     compiler_meshdir: str | None = None
+    deformable: str = ""
+    """Children of ``<deformable>``: skins (visual meshes deformed by bodies) and flexes."""
 
 
 @dataclass(frozen=True)
@@ -108,6 +113,7 @@ def compose_scene(
             '<material name="floor_mat" texture="grid" texrepeat="8 8" reflectance="0"/>'
             + join("asset")
         ),
+        "deformable": join("deformable"),
         "contact": join("contact"),
         "equality": join("equality"),
         "tendon": join("tendon"),

@@ -1,6 +1,9 @@
 """Offscreen rendering of MuJoCo scenes (``MUJOCO_GL=egl`` works without a display).
 
 Shadows and reflections are turned off: about 4x faster on the CPU, and the pictures stay clear.
+MuJoCo's default visual groups apply: skins (the MANO-like hand's mesh) are drawn and geoms in
+:data:`~haoi_envs.mjcf.COLLISION_GEOM_GROUP` (collision geoms a skin stands in for) are not, unless
+:class:`SceneRenderer` is asked to ``show_collision``.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ def look_at_camera(
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = bounds.mean(axis=0)
-    cam.distance = float(zoom * max(np.linalg.norm(bounds[1] - bounds[0]), 0.05))
+    cam.distance = float(zoom * max(float(np.linalg.norm(bounds[1] - bounds[0])), 0.05))
     cam.azimuth = azimuth
     cam.elevation = elevation
     return cam
@@ -43,9 +46,18 @@ class SceneRenderer:
         model: the compiled model.
         width: image width, pixels.
         height: image height, pixels.
+        show_collision: draw the geoms of :data:`~haoi_envs.mjcf.COLLISION_GEOM_GROUP` and no
+            skins, so a skinned hand shows its collision geoms (debugging).
     """
 
-    def __init__(self, model: mujoco.MjModel, width: int = 480, height: int = 480):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        width: int = 480,
+        height: int = 480,
+        *,
+        show_collision: bool = False,
+    ):
         ensure_gl_backend()
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
@@ -56,6 +68,12 @@ class SceneRenderer:
                 f"offscreen rendering failed ({e}); set MUJOCO_GL=egl (or osmesa) and retry"
             ) from e
         self.width, self.height = width, height
+        self._option = mujoco.MjvOption()
+        if show_collision:
+            from haoi_envs.mjcf import COLLISION_GEOM_GROUP
+
+            self._option.geomgroup[COLLISION_GEOM_GROUP] = 1
+            self._option.skingroup[:] = 0
 
     def render(
         self,
@@ -73,7 +91,7 @@ class SceneRenderer:
         Returns:
             (H, W, 3) uint8 image.
         """
-        self._renderer.update_scene(data, camera=camera)
+        self._renderer.update_scene(data, camera=camera, scene_option=self._option)
         scene = self._renderer.scene
         scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False

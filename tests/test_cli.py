@@ -54,7 +54,7 @@ def test_unknown_category_is_a_clear_error(capsys):
 
 
 def test_demo_writes_a_picture_per_category(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path), "--steps", "2", "--size", "64",
+    assert main(["objects", "gallery", "--out", str(tmp_path), "--steps", "2", "--size", "64",
                  "--categories", "laptop", "scissors"]) == 0  # fmt: skip
     assert (tmp_path / "laptop.png").exists() and (tmp_path / "scissors.png").exists()
     assert (tmp_path / "gallery.png").stat().st_size > 1000
@@ -65,9 +65,9 @@ def test_demo_pictures_have_a_light_sky_and_the_gallery_no_blank_cell(tmp_path, 
     import imageio.v3 as iio
     import numpy as np
 
-    from haoi_envs.cli.demo import _gallery, gallery_columns
+    from haoi_envs.cli.gallery import _gallery, gallery_columns
 
-    assert main(["demo", "--out", str(tmp_path), "--steps", "1", "--size", "64",
+    assert main(["objects", "gallery", "--out", str(tmp_path), "--steps", "1", "--size", "64",
                  "--categories", "cabinet"]) == 0  # fmt: skip
     img = iio.imread(tmp_path / "cabinet.png")
     assert img[:4].mean() > 180  # the sky above the floor is light, not black
@@ -101,9 +101,9 @@ def test_objects_show_keeps_an_existing_picture_unless_overwrite(tmp_path, capsy
 
 def test_demo_keeps_existing_pictures_and_names_a_file_in_the_way(tmp_path, capsys):
     (tmp_path / "gallery.png").write_bytes(b"an earlier gallery")
-    assert main(["demo", "--out", str(tmp_path), "--categories", "laptop"]) == 2
+    assert main(["objects", "gallery", "--out", str(tmp_path), "--categories", "laptop"]) == 2
     assert "gallery.png' already exists; pass --overwrite" in capsys.readouterr().err
     plain = tmp_path / "plain"
     plain.write_text("x")
-    assert main(["demo", "--out", str(plain), "--categories", "laptop"]) == 2
+    assert main(["objects", "gallery", "--out", str(plain), "--categories", "laptop"]) == 2
     assert "is a file, not a directory" in capsys.readouterr().err

@@ -1,127 +1,170 @@
-"""``haoi demo``: make every MANO-like environment, act in it, and picture each category."""
+"""``haoi demo``: from a typed instruction to a ShadowHand moving the object (shipped models).
+
+Runs the stages of :mod:`haoi_envs.demo_stages` (propose, transfer, policy; each contributed by
+its package through an entry point), then writes the side-by-side video and the metrics::
+
+    OUT/demo.mp4        the instruction as a title over three labelled panels
+    OUT/metrics.json    each panel's success, the joint reached, penetration, retargeting error
+    OUT/generated.npz, OUT/retargeted.npz, OUT/episode.json   what the stages passed on
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
-import textwrap
-
-import numpy as np
+import time
 
 from haoi_envs.cli.outputs import add_overwrite_argument, check_output, make_dirs
 from haoi_envs.constants import CATEGORIES
+from haoi_envs.demo_stages import (
+    EPISODE_FILE,
+    GENERATED_FILE,
+    METRICS_FILE,
+    RETARGETED_FILE,
+    STAGES,
+    VIDEO_FILE,
+    DemoRequest,
+)
+
+DEFAULT_INSTRUCTION = "Open the laptop's screen to 90 degrees."
 
 
 def register(subparsers) -> None:
     """Adds ``demo``."""
     p = subparsers.add_parser(
-        "demo", help="render each category's object with the MANO-like hand beside it"
+        "demo",
+        help="an instruction to a ShadowHand moving a held-out object (shipped models)",
+        description="Proposes MANO-like sequences for the object with the shipped tokenizer and "
+        "language model, keeps the first that reaches the instructed joint target under "
+        "physics, retargets it to the ShadowHand and replays it with physics, runs the shipped "
+        "imitation policy on the same episode, and writes a labelled side-by-side video and "
+        "the metrics. No training, no download.",
     )
     p.add_argument(
-        "--out", default="out/demo", help="output folder (CATEGORY.png each, and gallery.png)"
+        "instruction",
+        nargs="?",
+        default=DEFAULT_INSTRUCTION,
+        help=f"what to do (default: {DEFAULT_INSTRUCTION!r})",
     )
-    p.add_argument("--steps", type=int, default=20, help="random-policy steps before the picture")
-    p.add_argument("--size", type=int, default=360, help="image width and height, pixels")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--categories", nargs="+", default=list(CATEGORIES), metavar="CATEGORY")
-    add_overwrite_argument(p, "existing pictures in the folder")
+    p.add_argument(
+        "--category",
+        choices=CATEGORIES,
+        default=None,
+        help="object category (default: read from the instruction)",
+    )
+    p.add_argument(
+        "--instance",
+        type=int,
+        default=None,
+        help="object instance (default: the first held-out one)",
+    )
+    p.add_argument("--variant", default=None, help="object variant (cabinet: door or drawer)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the proposals")
+    p.add_argument(
+        "--proposals",
+        type=int,
+        default=8,
+        help="sequences proposed before giving up on the physics check (default 8)",
+    )
+    p.add_argument("--size", type=int, default=320, help="panel width and height, pixels")
+    p.add_argument("--fps", type=float, default=25.0, help="video frames per second")
+    p.add_argument("--speed", type=float, default=0.5, help="playback speed (default half)")
+    p.add_argument(
+        "--models",
+        default=None,
+        metavar="DIR",
+        help="a models folder ('haoi models pack'; default: the shipped one)",
+    )
+    p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_overwrite_argument(p, "an earlier demo's files in the folder")
     p.set_defaults(func=cmd_demo)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    import gymnasium as gym
     from tqdm import tqdm
 
-    import haoi_envs  # noqa: F401  (registers the ids)
-    from haoi_envs.envs.registration import env_id
-    from haoi_envs.errors import check_choice
-    from haoi_envs.render import save_image
+    from haoi_envs.data.replay import write_video
+    from haoi_envs.demo_stages import compose_panels, load_stage
+    from haoi_envs.errors import InvalidArgumentError
 
-    for c in args.categories:
-        check_choice("category", c, CATEGORIES)
-    for name in [*args.categories, "gallery"]:
-        check_output(os.path.join(args.out, f"{name}.png"), overwrite=args.overwrite,
-                     what="picture")  # fmt: skip
+    if args.proposals < 1:
+        raise InvalidArgumentError(f"--proposals must be at least 1, got {args.proposals}")
+    if args.size < 64:
+        raise InvalidArgumentError(f"--size must be at least 64 pixels, got {args.size}")
+    if not (args.speed > 0 and args.fps > 0):
+        raise InvalidArgumentError("--speed and --fps must be positive")
+    for name in (VIDEO_FILE, METRICS_FILE, GENERATED_FILE, RETARGETED_FILE, EPISODE_FILE):
+        check_output(os.path.join(args.out, name), overwrite=args.overwrite, what="demo file")
+    stages = [load_stage(s) for s in STAGES]
     make_dirs(args.out, "output folder")
-    images, rows = [], []
-    for c in tqdm(args.categories, desc="categories", unit="env"):
-        env = gym.make(env_id(c), render_mode="rgb_array", width=args.size, height=args.size)
-        obs, info = env.reset(seed=args.seed)
-        env.action_space.seed(args.seed)
-        total = 0.0
-        for _ in range(args.steps):
-            a = 0.3 * env.action_space.sample()
-            obs, r, term, trunc, info = env.step(a)
-            total += r
-        img = env.render()
-        save_image(os.path.join(args.out, f"{c}.png"), img)
-        images.append(img)
-        rows.append((env_id(c), info["instruction"], total, obs.shape[0]))
-        env.close()
-    note = (
-        f"haoi demo: {len(images)} categories with the MANO-like hand "
-        f"(haoi_envs/<Category>-MANO-v0), each after {args.steps} random-policy steps, "
-        f"seed {args.seed}."
+    req = DemoRequest(
+        instruction=args.instruction,
+        out=args.out,
+        category=args.category,
+        instance=args.instance,
+        variant=args.variant,
+        seed=args.seed,
+        proposals=args.proposals,
+        size=args.size,
+        models=args.models,
     )
-    gallery = _gallery(images, args.categories, note)
-    path = os.path.join(args.out, "gallery.png")
-    save_image(path, gallery)
-    print(f"{'environment':<30}{'obs':>5}  {'return':>8}  instruction")
-    for i, instr, ret, dim in rows:
-        print(f"{i:<30}{dim:>5}  {ret:>8.2f}  {instr}")
+    t0 = time.perf_counter()
+    results, seconds = [], {}
+    bar = tqdm(total=len(STAGES) + 1, desc="demo", unit="stage", disable=args.quiet)
+    for name, stage in zip(STAGES, stages, strict=True):
+        bar.set_postfix_str(name)
+        t = time.perf_counter()
+        results.append(stage(req))
+        seconds[name] = round(time.perf_counter() - t, 2)
+        bar.update()
+    bar.set_postfix_str("video")
+    t = time.perf_counter()
+    video = compose_panels(results, args.instruction, fps=args.fps, speed=args.speed)
+    path = write_video(os.path.join(args.out, VIDEO_FILE), video, fps=round(args.fps))
+    seconds["video"] = round(time.perf_counter() - t, 2)
+    bar.update()
+    bar.close()
+    metrics = {
+        "instruction": args.instruction,
+        "seed": args.seed,
+        "panels": {
+            name: {"title": r.title, **r.metrics, "note": r.note}
+            for name, r in zip(STAGES, results, strict=True)
+        },
+        "seconds": {**seconds, "total": round(time.perf_counter() - t0, 2)},
+        "video": os.path.basename(path),
+    }
+    from haoi_envs.data.shard import atomic_write_json
+
+    atomic_write_json(os.path.join(args.out, METRICS_FILE), metrics)
+    print(_table(metrics))
     print(path)
     return 0
 
 
-MAX_GALLERY_COLUMNS = 4
-"""The most pictures a row of the gallery."""
-
-
-def gallery_columns(n: int, max_cols: int = MAX_GALLERY_COLUMNS) -> int:
-    """Columns of a gallery of ``n`` pictures: one row up to ``max_cols``, else 3 to
-    ``max_cols`` columns with the fewest cells left over in the last row, then the most columns
-    (7 pictures: 4 columns, one cell left for the note)."""
-    if n <= max_cols:
-        return max(n, 1)
-    return min(range(3, max_cols + 1), key=lambda c: (-n % c, -c))
-
-
-def _gallery(images: list[np.ndarray], labels: list[str], note: str = "") -> np.ndarray:
-    """Tiles images into a grid with a label under each (uint8 RGB).
-
-    The cells a last row leaves empty hold one tile with ``note`` (what the pictures show), so
-    the grid has no blank cell.
-
-    Args:
-        images: (H, W, 3) uint8 pictures, all one size.
-        labels: one caption per picture.
-        note: text of the tile that fills the rest of the last row.
-
-    Returns:
-        (rows * (H + label), cols * W, 3) uint8 image.
-    """
-    from PIL import Image, ImageDraw, ImageFont
-
-    h, w = images[0].shape[:2]
-    cols = gallery_columns(len(images))
-    rows = (len(images) + cols - 1) // cols
-    label_h = 22
-    canvas = Image.new("RGB", (cols * w, rows * (h + label_h)), (255, 255, 255))
-    draw = ImageDraw.Draw(canvas)
-    for k, (img, lab) in enumerate(zip(images, labels, strict=True)):
-        x, y = (k % cols) * w, (k // cols) * (h + label_h)
-        canvas.paste(Image.fromarray(img), (x, y))
-        draw.text((x + 8, y + h + 4), lab, fill=(20, 20, 20))
-    left = rows * cols - len(images)
-    if left:
-        x, y = (cols - left) * w, (rows - 1) * (h + label_h)
-        draw.rectangle([x, y, cols * w - 1, y + h + label_h - 1], fill=(236, 241, 247))
-        size = max(11, w // 20)
-        try:
-            font = ImageFont.load_default(size=size)
-        except TypeError:  # Pillow < 10.1
-            font = ImageFont.load_default()
-        chars = max(16, int((left * w - 24) / (0.55 * size)))
-        text = "\n".join(textwrap.wrap(note, chars, break_long_words=False))
-        draw.multiline_text((x + 12, y + 12), text, fill=(40, 40, 40), font=font, spacing=4)
-    return np.asarray(canvas)
+def _table(metrics: dict) -> str:
+    p = metrics["panels"]
+    g = p["propose"]
+    unit = g.get("unit", "")
+    lines = [
+        f"{metrics['instruction']}  ({g['category']} instance {g['instance']}, joint "
+        f"{g['joint']}: {g['start']:.0f} -> {g['target']:.0f} {unit})",
+        f"{'panel':<32}{'success':>8}{'reached':>10}  details",
+    ]
+    for name, r in p.items():
+        ok = "-" if r.get("success") is None else ("yes" if r["success"] else "no")
+        reached = f"{r['reached']:.1f} {unit}" if "reached" in r else "-"
+        if name == "propose":
+            det = (
+                f"{r['proposals_passed']}/{r['proposals_checked']} proposals passed physics; "
+                f"penetration {r['penetration_mm']:.1f} mm"
+            )
+        elif name == "transfer":
+            det = f"retargeting error {r['retarget_error_mm']:.1f} mm; {r['steps']} steps"
+        else:
+            det = f"{r['steps']} steps" if "steps" in r else r.get("note", "")
+        lines.append(f"{r['title']:<32}{ok:>8}{reached:>10}  {det}")
+    lines.append(f"total {metrics['seconds']['total']:.1f} s " + json.dumps(metrics["seconds"]))
+    return "\n".join(lines)

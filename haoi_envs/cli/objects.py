@@ -13,7 +13,9 @@ from haoi_envs.constants import CATEGORIES
 
 
 def register(subparsers) -> None:
-    """Adds ``objects list`` and ``objects show``."""
+    """Adds ``objects list``, ``objects show`` and ``objects gallery``."""
+    from haoi_envs.cli import gallery
+
     p = subparsers.add_parser("objects", help="list the articulated objects, render an instance")
     sub = p.add_subparsers(dest="objects_command", metavar="ACTION", required=True)
     ls = sub.add_parser(
@@ -30,6 +32,7 @@ def register(subparsers) -> None:
     sh.add_argument("--size", type=int, default=480, help="image width and height, pixels")
     add_overwrite_argument(sh, "an existing PNG")
     sh.set_defaults(func=cmd_show)
+    gallery.add_parser(sub)
 
 
 def cmd_list(args: argparse.Namespace) -> int:

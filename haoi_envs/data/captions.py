@@ -329,7 +329,7 @@ def _dominant(v: np.ndarray, front) -> str:
     f, left, up = _frame(front)
     comps = {"up": v @ up, "down": -(v @ up), "front": v @ f, "back": -(v @ f),
              "left": v @ left, "right": -(v @ left)}  # fmt: skip
-    return max(comps, key=comps.get)
+    return max(comps, key=comps.__getitem__)
 
 
 def wrist_orientation(hand_rot, front=DEFAULT_FRONT) -> tuple[str, str]:

@@ -14,6 +14,7 @@ import bisect
 import os
 from collections.abc import Iterable, Sequence
 from dataclasses import fields
+from typing import Any
 
 import numpy as np
 import torch
@@ -123,7 +124,7 @@ class HaoiLangDataset(Dataset):
 
     def __getitem__(self, i: int) -> dict:
         d = self.raw(i)
-        out = {}
+        out: dict[str, Any] = {}
         for s in FRAME_FIELDS + SEQUENCE_FIELDS:
             out[s.key] = torch.from_numpy(np.ascontiguousarray(d[s.key]))
         for k in (*INT_FIELDS, *FLOAT_FIELDS, *TEXT_FIELDS):

@@ -159,7 +159,7 @@ def _stats(entries: list[ShardEntry]) -> dict:
     seqs = sum(s.num_sequences for s in entries)
     rej = sum(s.num_rejected for s in entries)
     frames = sum(s.num_frames for s in entries)
-    reasons = Counter()
+    reasons: Counter[str] = Counter()
     for s in entries:
         reasons.update(s.rejected_by_reason)
     return {

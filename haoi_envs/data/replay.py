@@ -31,7 +31,7 @@ MIN_SCENE_FRACTION = 0.5
 
 
 def replay_frames(record: SequenceRecord, width: int = 480, height: int | None = None,
-                  caption: bool = True) -> np.ndarray:  # fmt: skip
+                  caption: bool = True, show_collision: bool = False) -> np.ndarray:  # fmt: skip
     """Renders every frame of a sequence.
 
     Args:
@@ -41,6 +41,8 @@ def replay_frames(record: SequenceRecord, width: int = 480, height: int | None =
         caption: put the caption (and the instruction) in a band below the scene, which is
             rendered in the height the band leaves (at least :data:`MIN_SCENE_FRACTION` of it),
             so the text hides nothing.
+        show_collision: draw the hand's collision capsules under a translucent skin (debugging;
+            by default the hand is its 778-vertex skin).
 
     Returns:
         (T, H, W, 3) uint8 images; ``H`` is ``height`` (more only where a narrow image's caption
@@ -61,7 +63,8 @@ def replay_frames(record: SequenceRecord, width: int = 480, height: int | None =
         least = math.ceil(MIN_SCENE_FRACTION * min(height, default))
         scene_height = max(height - band, least)
     obj = make_object(record.category, record.instance, variant=record.variant or None)
-    scene = ManipulationScene(obj, ManoEmbodiment(shape=np.asarray(record.hand_shape)))
+    hand = ManoEmbodiment(shape=np.asarray(record.hand_shape), show_collision=show_collision)
+    scene = ManipulationScene(obj, hand)
     m = scene.model
     d = mujoco.MjData(m)
     lo, hi = obj.bounds(record.object_q[0].astype(np.float64))
@@ -84,11 +87,11 @@ def replay_frames(record: SequenceRecord, width: int = 480, height: int | None =
     return out
 
 
-def _caption_layout(width: int, text: str, subtitle: str):
+def _caption_layout(width: int, text: str, subtitle: str, font_fraction: float | None = None):
     """``(font, font size px, [(line, rgb)])`` of a caption wrapped to an image ``width`` px."""
     from PIL import ImageFont
 
-    size = max(10, int(width * CAPTION_FONT_FRACTION))
+    size = max(10, int(width * (font_fraction or CAPTION_FONT_FRACTION)))
     try:
         font = ImageFont.load_default(size=size)
     except TypeError:  # Pillow < 10.1
@@ -100,22 +103,26 @@ def _caption_layout(width: int, text: str, subtitle: str):
     return font, size, lines
 
 
-def caption_lines(width: int, text: str, subtitle: str = "") -> int:
+def caption_lines(width: int, text: str, subtitle: str = "",
+                  font_fraction: float | None = None) -> int:  # fmt: skip
     """How many lines a caption (and subtitle) wraps to on an image ``width`` pixels wide."""
-    return len(_caption_layout(width, text, subtitle)[2])
+    return len(_caption_layout(width, text, subtitle, font_fraction)[2])
 
 
-def caption_band_height(width: int, text: str, subtitle: str = "", lines: int | None = None) -> int:
+def caption_band_height(width: int, text: str, subtitle: str = "", lines: int | None = None,
+                        font_fraction: float | None = None) -> int:  # fmt: skip
     """Height (pixels, a multiple of 2) of the band that holds a caption on an image ``width``
-    pixels wide; ``lines``: room for that many lines instead of the caption's own count."""
-    _, size, wrapped = _caption_layout(width, text, subtitle)
+    pixels wide; ``lines``: room for that many lines instead of the caption's own count;
+    ``font_fraction``: font size over width (default :data:`CAPTION_FONT_FRACTION`)."""
+    _, size, wrapped = _caption_layout(width, text, subtitle, font_fraction)
     n = max(len(wrapped), lines or 0)
     band = int((n * 1.25 + 0.6) * size)
     return band + band % 2  # even, as video encoders want
 
 
 def draw_caption(frames: np.ndarray, text: str, subtitle: str = "", where: str = "below",
-                 lines: int | None = None) -> np.ndarray:  # fmt: skip
+                 lines: int | None = None, font_fraction: float | None = None,
+                 ) -> np.ndarray:  # fmt: skip
     """Writes wrapped text in a dark band below (or above, or over the bottom of) each frame.
 
     Args:
@@ -126,6 +133,8 @@ def draw_caption(frames: np.ndarray, text: str, subtitle: str = "", where: str =
             the frames, so the text hides nothing) or ``"over"`` (on the bottom of the frames).
         lines: make the band hold this many lines (frames captioned side by side then have one
             height); default: the text's own count.
+        font_fraction: font size as a fraction of the width (default
+            :data:`CAPTION_FONT_FRACTION`).
 
     Returns:
         (T, H + band, W, 3) uint8 images with the text (``"over"``: (T, H, W, 3)).
@@ -137,8 +146,8 @@ def draw_caption(frames: np.ndarray, text: str, subtitle: str = "", where: str =
 
     check_choice("caption place", where, CAPTION_PLACES)
     T, H, W, _ = frames.shape
-    font, size, wrapped = _caption_layout(W, text, subtitle)
-    band = caption_band_height(W, text, subtitle, lines)
+    font, size, wrapped = _caption_layout(W, text, subtitle, font_fraction)
+    band = caption_band_height(W, text, subtitle, lines, font_fraction)
     total = H if where == "over" else H + band
     top = {"below": H, "above": 0, "over": H - band}[where]
     overlay = Image.new("RGBA", (W, total), (0, 0, 0, 0))

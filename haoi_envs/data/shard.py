@@ -23,6 +23,7 @@ import os
 import uuid
 from collections.abc import Sequence
 from dataclasses import fields
+from typing import Any
 
 import h5py
 import numpy as np
@@ -148,6 +149,11 @@ def write_shard(
     return digest
 
 
+def _tail(shape: tuple[int | str, ...], J: int) -> tuple[int, ...]:
+    """A field's shape (without its ``"T"``) with ``"J"`` replaced by ``J`` joints."""
+    return tuple(J if d == "J" else int(d) for d in shape)
+
+
 def _dataset(group: h5py.Group, name: str, data: np.ndarray, chunk_rows: int | None = None):
     kw = {}
     if data.size > 0 and data.dtype != object:
@@ -174,14 +180,14 @@ def _write_contents(f: h5py.File, records, rejected, attrs: dict) -> None:
     seqs.create_dataset(FRAME_OFFSET, data=offsets)
     J = records[0].num_joints if records else 1
     for spec in FRAME_FIELDS:
-        tail = tuple(J if d == "J" else d for d in spec.shape[1:])
+        tail = _tail(spec.shape[1:], J)
         if records:
             data = np.concatenate([getattr(r, spec.key) for r in records], axis=0)
         else:
             data = np.zeros((0, *tail), dtype=spec.dtype)
         _dataset(frames, spec.key, data, CHUNK_FRAMES)
     for spec in SEQUENCE_FIELDS:
-        tail = tuple(J if d == "J" else d for d in spec.shape)
+        tail = _tail(spec.shape, J)
         data = (
             np.stack([getattr(r, spec.key) for r in records])
             if records
@@ -300,13 +306,18 @@ class ShardReader:
         """The shard's rejected attempts."""
         f = self._open()
         g = f[REJECTED_GROUP]
-        cols = {}
+        cols: dict[str, list[Any]] = {}
         for fld in fields(RejectedAttempt):
             vals = g[fld.name][()]
             cols[fld.name] = [v.decode() if isinstance(v, bytes) else v for v in vals]
         n = len(cols["reason"])
-        return [RejectedAttempt(**{k: (int(v[i]) if k in ("seed", "joint") else v[i])
-                                   for k, v in cols.items()}) for i in range(n)]  # fmt: skip
+        out = []
+        for i in range(n):
+            row: dict[str, Any] = {
+                k: (int(v[i]) if k in ("seed", "joint") else v[i]) for k, v in cols.items()
+            }
+            out.append(RejectedAttempt(**row))
+        return out
 
     def close(self) -> None:
         """Closes the file (it reopens on the next read)."""

@@ -407,7 +407,7 @@ class SequenceSimulator:
     def _duration(self, plan: GraspPlan, span: float) -> float:
         cfg = self.config
         if self.joint_type == "revolute":
-            r = np.linalg.norm(np.cross(self.axis, plan.point - self.origin))
+            r = float(np.linalg.norm(np.cross(self.axis, plan.point - self.origin)))
             length = abs(span) * max(r, 0.05)
         else:
             length = abs(span)
@@ -563,9 +563,17 @@ def _record(obj, unit, sim: SequenceSimulator, plan: GraspPlan, gp, region, kind
             q_goal, att: Attempt, shape, seed) -> SequenceRecord:  # fmt: skip
     from haoi_envs.hand import qpos_to_params
 
-    rot, trans, pose = qpos_to_params(att.hand_qpos)
+    hand_qpos, keypoints, q = att.hand_qpos, att.keypoints, att.object_q
+    contacts, penetration = att.contacts, att.penetration
+    assert (
+        hand_qpos is not None
+        and keypoints is not None
+        and q is not None
+        and contacts is not None
+        and penetration is not None
+    ), "a kept attempt carries its arrays"
+    rot, trans, pose = qpos_to_params(hand_qpos)
     j = sim.joint
-    q = att.object_q
     part = gp.part
     P0 = obj.part_pose(part, q_start)
     P1 = obj.part_pose(part, q[-1])
@@ -582,7 +590,7 @@ def _record(obj, unit, sim: SequenceSimulator, plan: GraspPlan, gp, region, kind
         joint_range=(sim.lo, sim.hi),
         region_label=region.label,
         grasp_point=tuple(p0),
-        part_bounds=tuple(map(tuple, mesh.bounds)),
+        part_bounds=(tuple(mesh.bounds[0]), tuple(mesh.bounds[1])),
         hand_rot=tuple(rot[0]),
         motion=tuple(p1 - p0),
     )
@@ -591,12 +599,12 @@ def _record(obj, unit, sim: SequenceSimulator, plan: GraspPlan, gp, region, kind
         hand_rot=rot,
         hand_pose=pose,
         hand_trans=trans,
-        keypoints=att.keypoints,
-        hand_qpos=att.hand_qpos,
+        keypoints=keypoints,
+        hand_qpos=hand_qpos,
         object_q=q,
         object_J=joint_vector(sim.axis, q[:, j]),
-        contacts=att.contacts,
-        penetration=att.penetration,
+        contacts=contacts,
+        penetration=penetration,
         hand_shape=shape,
         category=obj.category,
         instance=int(unit.instance),
@@ -617,4 +625,6 @@ def _record(obj, unit, sim: SequenceSimulator, plan: GraspPlan, gp, region, kind
     )
 
 
-synthesize_unit.version = "1"
+# mypy does not model attributes set on functions (python/mypy#2087); build.py reads this one
+# with getattr.
+synthesize_unit.version = "1"  # type: ignore[attr-defined]

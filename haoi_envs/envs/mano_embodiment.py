@@ -12,21 +12,34 @@ from haoi_envs.mjcf import MjcfFragment, compose_scene
 class ManoEmbodiment(Embodiment):
     """The open MANO-like hand with a 6-DoF actuated wrist.
 
+    Renders show the hand's 778-vertex skin; its collision capsules are hidden (they and all the
+    physics are the same either way).
+
     Args:
         shape: (10,) shape parameters of the hand (``None``: the adult mean hand).
         prefix: name prefix of the hand's elements.
+        show_collision: also render the collision capsules, under a translucent skin (debugging).
     """
 
     name = "MANO"
 
-    def __init__(self, shape: np.ndarray | None = None, prefix: str = "hand/"):
+    def __init__(
+        self,
+        shape: np.ndarray | None = None,
+        prefix: str = "hand/",
+        *,
+        show_collision: bool = False,
+    ):
         self.shape = None if shape is None else np.asarray(shape, dtype=np.float64)
         self.prefix = prefix
+        self.show_collision = show_collision
 
     def build(self, object_fragment: MjcfFragment) -> tuple[mujoco.MjModel, HandNames]:
         from haoi_envs.hand import build_hand_fragment
 
-        hand = build_hand_fragment(shape=self.shape, prefix=self.prefix)
+        hand = build_hand_fragment(
+            shape=self.shape, prefix=self.prefix, show_collision=self.show_collision
+        )
         model = mujoco.MjModel.from_xml_string(compose_scene([object_fragment, hand.fragment]))
         return model, hand_names(hand)
 

@@ -4,7 +4,8 @@ Conventions are those of :mod:`haoi_envs.constants` (right hand; hand frame x wr
 z dorsal, y toward the thumb; MANO joint order; MANO-21 keypoints). See
 :mod:`haoi_envs.hand.model` for the parameterisation, :mod:`haoi_envs.hand.anatomy` for the
 proportions and the 10 shape parameters, :mod:`haoi_envs.hand.hinges` for the 21 hinges and
-:mod:`haoi_envs.hand.mjcf` for the MuJoCo body.
+:mod:`haoi_envs.hand.mjcf` for the MuJoCo body and :mod:`haoi_envs.hand.skin` for its
+778-vertex skin.
 """
 
 from haoi_envs.hand.anatomy import SHAPE_NAMES, SHAPE_UNIT

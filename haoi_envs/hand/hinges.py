@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import overload
 
 import numpy as np
 import torch
@@ -126,7 +127,15 @@ def _as_float_tensor(x: object, what: str) -> torch.Tensor:
         raise InvalidArgumentError(f"{what}: expected a float array, got {type(x).__name__}") from e
 
 
-def hinges_to_pose(angles: torch.Tensor) -> torch.Tensor:
+@overload
+def hinges_to_pose(angles: torch.Tensor) -> torch.Tensor: ...
+
+
+@overload
+def hinges_to_pose(angles: np.ndarray) -> np.ndarray: ...
+
+
+def hinges_to_pose(angles: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
     """MANO pose (15 x axis-angle) of the given hinge angles; exact and differentiable.
 
     Args:
@@ -164,7 +173,15 @@ def _one_dof_y(m: torch.Tensor) -> torch.Tensor:
     return torch.atan2(m[..., 0, 2] - m[..., 2, 0], m[..., 0, 0] + m[..., 2, 2])
 
 
-def pose_to_hinges(pose: torch.Tensor) -> torch.Tensor:
+@overload
+def pose_to_hinges(pose: torch.Tensor) -> torch.Tensor: ...
+
+
+@overload
+def pose_to_hinges(pose: np.ndarray) -> np.ndarray: ...
+
+
+def pose_to_hinges(pose: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
     """Hinge angles of a MANO pose: the exact inverse of :func:`hinges_to_pose` within limits.
 
     Each joint's local rotation ``F_k^T R_k F_k`` is decomposed in its hinge order (an Euler-style
@@ -219,7 +236,15 @@ def pose_to_hinges(pose: torch.Tensor) -> torch.Tensor:
     return out.detach().numpy() if is_np else out
 
 
-def clip_hinges(angles: torch.Tensor) -> torch.Tensor:
+@overload
+def clip_hinges(angles: torch.Tensor) -> torch.Tensor: ...
+
+
+@overload
+def clip_hinges(angles: np.ndarray) -> np.ndarray: ...
+
+
+def clip_hinges(angles: torch.Tensor | np.ndarray) -> torch.Tensor | np.ndarray:
     """Clamps hinge angles to :data:`HINGE_LIMITS`.
 
     Args:

@@ -24,6 +24,8 @@ once at the mean shape.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from haoi_envs.constants import MANO_JOINT_NAMES, MANO_PARENTS, NUM_HAND_VERTICES
@@ -81,7 +83,7 @@ def _palm_lattice() -> tuple[np.ndarray, np.ndarray]:
     """Unit-cube surface lattice points (148, 3) in [-1, 1]^3 and outward faces (292, 3)."""
     n = PALM_GRID
     index = -np.ones(n, dtype=np.int64)
-    pts = []
+    pts: list[list[float]] = []
     for i in range(n[0]):
         for j in range(n[1]):
             for k in range(n[2]):
@@ -161,7 +163,7 @@ def _children() -> dict[int, int]:
     return {k: c for c, k in enumerate(MANO_PARENTS) if k > 0}
 
 
-def _build() -> dict[str, np.ndarray]:
+def _build() -> dict[str, Any]:
     sk = anatomy.mean_skeleton_np()
     unit, palm_faces = _palm_lattice()
     palm = _palm_vertices(unit, sk["joints"])
@@ -246,3 +248,33 @@ PART_OF_FACE: np.ndarray = PART_OF_VERTEX[FACES[:, 0]]
 REST_VERTICES: np.ndarray = _T["rest_vertices"]
 """(778, 3) mean-shape rest vertices, metres (for reference and tests)."""
 del _T
+
+
+def shaped_rest_vertices(skeleton: dict[str, np.ndarray]) -> np.ndarray:
+    """Rest vertices (hand frame, flat pose) of a hand with any shape.
+
+    Args:
+        skeleton: the rest skeleton as numpy arrays (the fields of
+            :class:`~haoi_envs.hand.anatomy.Skeleton`, unbatched: ``joints`` (16, 3),
+            ``lengths``, ``half_breadth``, ``half_thickness`` (15,), ``palm_scale`` (3,)).
+
+    Returns:
+        (778, 3) vertices, metres (equal to :data:`REST_VERTICES` at the mean shape).
+    """
+    palm = PALM_TEMPLATE * np.asarray(skeleton["palm_scale"]).reshape(3)
+    segments = [_segment_positions(SEGMENT_TEMPLATE[k - 1], k, skeleton) for k in range(1, 16)]
+    return np.concatenate([palm, *segments])
+
+
+def dense_weights() -> np.ndarray:
+    """Skin weights of every vertex over the 16 MANO joints (bones).
+
+    Returns:
+        (778, 16) weights, each row summing to 1 (column ``b`` is MANO joint ``b``, 0 the wrist).
+    """
+    w = np.zeros((NUM_HAND_VERTICES, NUM_PARTS))
+    w[:NUM_PALM_VERTICES, list(PALM_SLOT_BONES)] = PALM_WEIGHTS
+    rows = NUM_PALM_VERTICES + np.arange(15 * SEGMENT_VERTICES).reshape(15, SEGMENT_VERTICES)
+    cols = np.broadcast_to(SEGMENT_SLOT_BONES[:, None, :], (15, SEGMENT_VERTICES, 3))
+    np.add.at(w, (np.broadcast_to(rows[..., None], cols.shape), cols), SEGMENT_WEIGHTS)
+    return w

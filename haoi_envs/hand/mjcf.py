@@ -11,6 +11,12 @@ Physics (``shared/notes/contact-physics.md``): collision capsules per digit segm
 three knuckle capsules for the palm, ``HAND_CONTYPE``/``HAND_CONAFFINITY`` and
 ``CONTACT_DEFAULTS``; gravity compensation on every body; total mass :data:`HAND_MASS` at the mean
 shape (uniform density, scaling with volume); position actuators with the measured gains.
+
+Looks: the 778-vertex template mesh of the hand's shape as a MuJoCo skin deformed by the bodies
+(:mod:`haoi_envs.hand.skin`, visual only), with the collision geoms in
+:data:`~haoi_envs.mjcf.COLLISION_GEOM_GROUP`, which renders off by default. ``show_collision``
+keeps the geoms visible (group 0) under a translucent skin; ``skin=False`` gives the bare
+capsule hand. Neither changes any physics.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from haoi_envs.geometry.rotations import (
     matrix_to_quat_wxyz_np,
 )
 from haoi_envs.hand import anatomy
+from haoi_envs.hand import skin as hand_skin
 from haoi_envs.hand.hinges import (
     HINGE_AXES,
     HINGE_JOINTS,
@@ -40,7 +47,13 @@ from haoi_envs.hand.hinges import (
     hinges_to_pose,
     pose_to_hinges,
 )
-from haoi_envs.mjcf import CONTACT_DEFAULTS, HAND_CONAFFINITY, HAND_CONTYPE, MjcfFragment
+from haoi_envs.mjcf import (
+    COLLISION_GEOM_GROUP,
+    CONTACT_DEFAULTS,
+    HAND_CONAFFINITY,
+    HAND_CONTYPE,
+    MjcfFragment,
+)
 
 WRIST_JOINTS: tuple[str, ...] = (
     "wrist_x",
@@ -67,7 +80,9 @@ THUMB_KP, THUMB_DAMPING = 15.0, 0.1
 FINGER_ARMATURE = 2e-4
 HAND_MASS = 0.4
 """Total mass (kg) of the mean-shape hand."""
-SKIN_RGBA = "0.86 0.68 0.58 1"
+GEOM_RGBA = "0.86 0.68 0.58 1"
+"""Colour of the collision geoms where they are shown (the skin's is
+:data:`haoi_envs.hand.skin.SKIN_RGBA`)."""
 
 DIGIT_ORDER: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
 """Digits in body (and so qpos) order, matching :data:`HINGE_NAMES`."""
@@ -90,6 +105,7 @@ class HandMjcf:
             (the hand's -z), its x axis along the hand's +x.
         geom_names: every geom (all are collision capsules/boxes).
         body_names: every body, palm first.
+        skin_name: the skin (in ``fragment.deformable``), or ``None`` without one.
     """
 
     fragment: MjcfFragment
@@ -100,6 +116,7 @@ class HandMjcf:
     palm_site: str
     geom_names: tuple[str, ...]
     body_names: tuple[str, ...]
+    skin_name: str | None = None
 
 
 def _f(x: float) -> str:
@@ -170,7 +187,7 @@ def _mean_volume() -> float:
     return sum(g.volume for g in _geoms(_skeleton(None)))
 
 
-def _default_xml(p: str, density: float) -> str:
+def _default_xml(p: str, density: float, geom_group: int) -> str:
     slide, hinge = (
         f"{-SLIDE_RANGE:.12g} {SLIDE_RANGE:.12g}",
         f"{-HINGE_RANGE:.12g} {HINGE_RANGE:.12g}",
@@ -178,7 +195,7 @@ def _default_xml(p: str, density: float) -> str:
     return f"""<default class="{p}main">
   <joint type="hinge" limited="true" damping="{FINGER_DAMPING:g}" armature="{FINGER_ARMATURE:g}"/>
   <geom contype="{HAND_CONTYPE}" conaffinity="{HAND_CONAFFINITY}" {CONTACT_DEFAULTS}
-        density="{density:.12g}" rgba="{SKIN_RGBA}" group="0"/>
+        density="{density:.12g}" rgba="{GEOM_RGBA}" group="{geom_group}"/>
   <site type="sphere" size="0.004" rgba="0.9 0.2 0.2 1" group="3"/>
   <default class="{p}wrist_slide">
     <joint type="slide" range="{slide}" damping="{SLIDE_DAMPING:g}" armature="{WRIST_ARMATURE:g}"/>
@@ -193,12 +210,23 @@ def _default_xml(p: str, density: float) -> str:
 </default>"""
 
 
-def build_hand_fragment(shape: np.ndarray | None = None, prefix: str = "hand/") -> HandMjcf:
+def build_hand_fragment(
+    shape: np.ndarray | None = None,
+    prefix: str = "hand/",
+    *,
+    skin: bool = True,
+    show_collision: bool = False,
+) -> HandMjcf:
     """Builds the hand's MJCF fragment.
 
     Args:
         shape: (10,) shape parameters (``None``: the adult mean hand).
-        prefix: prefix of every body, joint, geom, site, actuator and default class name.
+        prefix: prefix of every body, joint, geom, site, actuator, skin and default class name.
+        skin: add the 778-vertex skin (``{prefix}skin``) and hide the collision geoms in renders
+            (geom group :data:`~haoi_envs.mjcf.COLLISION_GEOM_GROUP`); ``False``: no skin, the
+            collision geoms are what renders show.
+        show_collision: with the skin, render the collision geoms too (group 0) and the skin
+            translucent (alpha :data:`~haoi_envs.hand.skin.SKIN_DEBUG_ALPHA`), for debugging.
 
     Returns:
         The :class:`HandMjcf`.
@@ -209,6 +237,7 @@ def build_hand_fragment(shape: np.ndarray | None = None, prefix: str = "hand/") 
     p = prefix
     sk = _skeleton(shape)
     density = HAND_MASS / _mean_volume()
+    geom_group = COLLISION_GEOM_GROUP if skin and not show_collision else 0
     geoms = _geoms(sk)
     wrist_names = tuple(p + n for n in WRIST_JOINTS)
     finger_names = tuple(p + n for n in HINGE_NAMES)
@@ -288,10 +317,20 @@ def build_hand_fragment(shape: np.ndarray | None = None, prefix: str = "hand/") 
             f'<position name="{actuator_names[i]}" joint="{joint}" kp="{kp:g}" '
             f'ctrlrange="{_f(lo)} {_f(hi)}"/>'
         )
+    skin_name = f"{p}skin" if skin else None
+    deformable = ""
+    if skin_name is not None:
+        rgba = hand_skin.SKIN_RGBA
+        if show_collision:
+            rgba = (*rgba[:3], hand_skin.SKIN_DEBUG_ALPHA)
+        deformable = hand_skin.skin_xml(
+            hand_skin.hand_skin(shape), skin_name, hand_skin.bone_body_names(p), rgba=rgba
+        )
     fragment = MjcfFragment(
         worldbody="\n".join(palm_lines),
-        default=_default_xml(p, density),
+        default=_default_xml(p, density, geom_group),
         actuator="\n".join(acts),
+        deformable=deformable,
     )
     return HandMjcf(
         fragment=fragment,
@@ -302,6 +341,7 @@ def build_hand_fragment(shape: np.ndarray | None = None, prefix: str = "hand/") 
         palm_site=palm_site,
         geom_names=tuple(f"{p}{g.name}" for g in geoms),
         body_names=tuple(body_names),
+        skin_name=skin_name,
     )
 
 

@@ -61,8 +61,21 @@ class ManoLikeHand(nn.Module):
         device: device of the buffers (inputs are moved there).
     """
 
+    # Buffers (registered in __init__), declared so type checkers see tensors.
+    seg_frames: torch.Tensor
+    k_seg: torch.Tensor
+    k_palm: torch.Tensor
+    seg_template: torch.Tensor
+    seg_weights: torch.Tensor
+    palm_template: torch.Tensor
+    palm_weights: torch.Tensor
+    seg_slot_bones: torch.Tensor
+    palm_slot_bones: torch.Tensor
+    seg_slot_parts: torch.Tensor
+    kp_index: torch.Tensor
     faces: torch.Tensor
     part_of_vertex: torch.Tensor
+    zero_shape: torch.Tensor
 
     def __init__(
         self, dtype: torch.dtype = torch.float32, device: torch.device | str | None = None

@@ -59,5 +59,8 @@ def rest_keypoints(shape: np.ndarray | None = None) -> np.ndarray:
         InvalidArgumentError: ``shape`` is not (10,).
     """
     with torch.no_grad():
-        kp = _model().keypoints(np.zeros(3), np.zeros(45), np.zeros(3), shape)
+        z = torch.zeros
+        sh = None if shape is None else torch.as_tensor(np.asarray(shape, dtype=np.float64))
+        kp = _model().keypoints(z(3, dtype=torch.float64), z(45, dtype=torch.float64),
+                                z(3, dtype=torch.float64), sh)  # fmt: skip
     return kp.numpy()

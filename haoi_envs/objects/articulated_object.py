@@ -18,7 +18,7 @@ evaluators and base point clouds are built on first use and cached on the instan
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -251,7 +251,8 @@ class ArticulatedObject:
         """All parts' meshes at ``q`` concatenated into one mesh, object frame."""
         import trimesh
 
-        return trimesh.util.concatenate(list(self.meshes(q)))
+        # trimesh annotates concatenate() as any Geometry; Trimeshes in, a Trimesh out
+        return cast("trimesh.Trimesh", trimesh.util.concatenate(list(self.meshes(q))))
 
     # ------------------------------------------------------------------ signed distance
     @property

@@ -260,7 +260,7 @@ def assemble(
     category: str,
     name: str,
     labels: dict[str, str] | None,
-    overrides: dict[str, tuple[float, float]] | None,
+    overrides: Mapping[str, tuple[float, float]] | None,
     density: float,
     recentre: bool,
     meta: dict,
@@ -283,12 +283,13 @@ def assemble(
 
     overrides = dict(overrides or {})
     jnames = [it.joint["name"] for it in items if it.joint is not None]
-    for k in overrides:
-        if k not in jnames:
-            raise InvalidChoiceError("joint in joint_range_override", k, jnames)
+    for jn in overrides:
+        if jn not in jnames:
+            raise InvalidChoiceError("joint in joint_range_override", jn, jnames)
     if not jnames:
         raise InvalidArgumentError(f"{name}: no revolute, continuous or prismatic joint found")
-    parts, joints, joint_map = [], [], {}
+    part_list: list[Part] = []
+    joints, joint_map = [], {}
     for it in items:
         rest = it.rest
         if it.joint is not None:
@@ -304,7 +305,7 @@ def assemble(
                 JointSpec(j["name"], j["type"], it.name, sign * axis, j["pos"], (0.0, q_max))
             )
         prims = it.primitives or [placeholder()]
-        parts.append(
+        part_list.append(
             Part(
                 it.name,
                 it.parent,
@@ -316,7 +317,7 @@ def assemble(
                 noun="base" if it.parent is None else it.name.replace("_", " "),
             )
         )
-    parts = tuple(parts)
+    parts = tuple(part_list)
     if recentre:
         parts = recentre_parts(parts)
     probe = ArticulatedObject(category, None, "default", name, parts, tuple(joints), ())
@@ -335,7 +336,15 @@ def assemble(
             v = by_name[spec.name].get(key)
             if v is not None and (v > 0 or key == "stiffness"):
                 phys[key] = float(v)
-        final_joints.append(replace(spec, **phys))
+        final_joints.append(
+            replace(
+                spec,
+                damping=phys["damping"],
+                frictionloss=phys["frictionloss"],
+                armature=phys["armature"],
+                stiffness=phys.get("stiffness", spec.stiffness),
+            )
+        )
     b = probe.bounds()
     centre = 0.5 * (b[0] + b[1])
     owner = {ln: it.name for it in items for ln in it.links}

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from haoi_envs.errors import InvalidArgumentError
+
 
 @dataclass(frozen=True, eq=False)
 class PartMassProperties:
@@ -34,7 +36,12 @@ def mesh_mass_properties(mesh, mass: float | None, density: float | None) -> Par
     """
     mp = mesh.mass_properties  # computed at density 1
     volume = float(abs(mp.volume))
-    rho = mass / volume if mass is not None else float(density)
+    if mass is not None:
+        rho = mass / volume
+    elif density is not None:
+        rho = float(density)
+    else:
+        raise InvalidArgumentError("mesh_mass_properties needs a mass or a density")
     inertia = np.asarray(mp.inertia, dtype=np.float64) * rho
     if mp.volume < 0:  # inverted winding
         inertia = -inertia

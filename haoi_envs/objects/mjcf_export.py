@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from haoi_envs.errors import InvalidArgumentError
 from haoi_envs.mjcf import CONTACT_DEFAULTS, OBJECT_CONAFFINITY, OBJECT_CONTYPE, MjcfFragment
 from haoi_envs.objects.joint_spec import SOLIMP_FRICTION, SOLREF_FRICTION
 
@@ -101,6 +102,10 @@ def object_mjcf(obj: ArticulatedObject, prefix: str = "obj/") -> MjcfFragment:
             extra = ""
             if prim.kind == "mesh":
                 mname = f"{prefix}{p.name}/mesh{k}"
+                if prim.mesh_file is None:
+                    raise InvalidArgumentError(
+                        f"part {p.name!r}: mesh primitive {k} has no mesh_file for the MJCF asset"
+                    )
                 path = os.path.abspath(prim.mesh_file)
                 assets.append(
                     f'<mesh name="{mname}" file="{path}" scale="{fmt(prim.size)}" inertia="shell"/>'

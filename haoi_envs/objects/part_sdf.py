@@ -151,6 +151,7 @@ class PartSdf:
         for i, r in enumerate(self.rows_of_part):
             d = None
             if len(r):
+                assert all_rows is not None, "a part with rows means some rows"
                 d = all_rows[..., torch.as_tensor(r), :].amin(-2)
             if self._mesh_prims[i]:
                 rot, t = poses[..., i, :3, :3], poses[..., i, :3, 3]

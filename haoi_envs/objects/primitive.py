@@ -94,4 +94,5 @@ def recoloured(prim: Primitive, rgba: tuple[float, float, float, float]) -> Prim
     """A copy of ``prim`` with its own colour."""
     from dataclasses import replace
 
-    return replace(prim, rgba=tuple(rgba))
+    r, g, b, a = rgba  # any 4-sequence, stored as a tuple
+    return replace(prim, rgba=(r, g, b, a))

@@ -62,6 +62,7 @@ def primitive_mesh(prim: Primitive) -> trimesh.Trimesh:
         m = trimesh.creation.icosphere(SPHERE_SUBDIVISIONS, radius=1.0)
         m.apply_scale(r)
     else:
+        assert prim.mesh is not None, "Primitive checks that a mesh primitive has its mesh"
         m = watertight_copy(prim.mesh)
     m.apply_transform(prim.pose)
     return m
@@ -114,6 +115,7 @@ def primitive_bounds(prim: Primitive, pose: np.ndarray) -> np.ndarray:
     elif prim.kind == "sphere":
         ext = np.full(3, prim.size[0])
     else:
+        assert prim.mesh is not None, "Primitive checks that a mesh primitive has its mesh"
         v = prim.mesh.vertices @ r.T + c
         return np.stack([v.min(0), v.max(0)])
     return np.stack([c - ext, c + ext])

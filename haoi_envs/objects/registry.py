@@ -48,6 +48,8 @@ def instance_seed(category: str, instance: int | None, seed: int | None = None):
     key = zlib.crc32(category.encode())
     if seed is not None:
         return np.random.SeedSequence([key, 1, int(seed)])
+    if instance is None:
+        raise InvalidArgumentError("instance_seed needs an instance or a seed")
     return np.random.SeedSequence([key, 0, int(instance)])
 
 

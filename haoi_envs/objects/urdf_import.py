@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -44,6 +45,22 @@ def _floats(text: str | None, default) -> np.ndarray:
     return np.asarray(default if text is None else [float(v) for v in text.split()], float)
 
 
+def _attr(el: ET.Element, name: str) -> str:
+    """The attribute ``name`` of ``el``, which the URDF format requires."""
+    value = el.get(name)
+    if value is None:
+        raise InvalidArgumentError(f"URDF <{el.tag}> without its {name!r} attribute")
+    return value
+
+
+def _child(el: ET.Element, tag: str) -> ET.Element:
+    """The child ``<tag>`` of ``el``, which the URDF format requires."""
+    child = el.find(tag)
+    if child is None:
+        raise InvalidArgumentError(f"URDF <{el.tag} name={el.get('name')!r}> without <{tag}>")
+    return child
+
+
 def _origin(el: ET.Element | None) -> np.ndarray:
     t = np.eye(4)
     if el is None:
@@ -51,6 +68,12 @@ def _origin(el: ET.Element | None) -> np.ndarray:
     t[:3, :3] = rpy_to_matrix(_floats(el.get("rpy"), (0, 0, 0)))
     t[:3, 3] = _floats(el.get("xyz"), (0, 0, 0))
     return t
+
+
+def _optional_float(el: ET.Element | None, name: str) -> float | None:
+    """The attribute ``name`` of ``el`` as a float; ``None`` without the element or attribute."""
+    value = None if el is None else el.get(name)
+    return None if value is None else float(value)
 
 
 def _resolve(filename: str, base_dir: str) -> str:
@@ -75,12 +98,12 @@ def _geometry(el: ET.Element, base_dir: str, cache: dict) -> list:
     if g.tag == "box":
         return [primitive_from_pose("box", _floats(g.get("size"), None) / 2, pose)]
     if g.tag == "cylinder":
-        size = (float(g.get("radius")), float(g.get("length")) / 2)
+        size = (float(_attr(g, "radius")), float(_attr(g, "length")) / 2)
         return [primitive_from_pose("cylinder", size, pose)]
     if g.tag == "sphere":
-        return [primitive_from_pose("sphere", (float(g.get("radius")),), pose)]
+        return [primitive_from_pose("sphere", (float(_attr(g, "radius")),), pose)]
     if g.tag == "mesh":
-        path = _resolve(g.get("filename"), base_dir)
+        path = _resolve(_attr(g, "filename"), base_dir)
         scale = _floats(g.get("scale"), (1, 1, 1))
         if scale.size == 1:
             scale = np.repeat(scale, 3)
@@ -141,44 +164,39 @@ def load_urdf(
         els = ln.findall("collision") or ln.findall("visual")
         prims = [p for el in els for p in _geometry(el, base_dir, cache)]
         m = ln.find("inertial/mass")
-        links[ln.get("name")] = {
+        links[_attr(ln, "name")] = {
             "prims": prims,
-            "mass": None if m is None else float(m.get("value")),
+            "mass": None if m is None else float(_attr(m, "value")),
         }
     link_names = list(links)
     labels = region_labels(graspable_links, "graspable link", link_names)
-    joints = []
-    for j in root.findall("joint"):
-        jt = j.get("type")
+    joints: list[dict[str, Any]] = []
+    for jel in root.findall("joint"):
+        jt = jel.get("type")
         if jt not in (*SUPPORTED_JOINTS, "floating"):
             raise InvalidArgumentError(
-                f"joint {j.get('name')!r}: unsupported type {jt!r} (supported: {SUPPORTED_JOINTS})"
+                f"joint {jel.get('name')!r}: unsupported type {jt!r} "
+                f"(supported: {SUPPORTED_JOINTS})"
             )
-        lim, dyn = j.find("limit"), j.find("dynamics")
-        low = None if lim is None or lim.get("lower") is None else float(lim.get("lower"))
-        up = None if lim is None or lim.get("upper") is None else float(lim.get("upper"))
+        lim, dyn, axis = jel.find("limit"), jel.find("dynamics"), jel.find("axis")
+        low = _optional_float(lim, "lower")
+        up = _optional_float(lim, "upper")
         if jt == "continuous":
             low = up = None
         if jt == "revolute" and low is not None and up is not None and low == up == 0:
             low = up = None  # no limits given
         joints.append(
             {
-                "name": j.get("name"),
+                "name": jel.get("name"),
                 "utype": jt,
-                "parent": j.find("parent").get("link"),
-                "child": j.find("child").get("link"),
-                "origin": _origin(j.find("origin")),
-                "axis": _floats(
-                    j.find("axis").get("xyz") if j.find("axis") is not None else None, (1, 0, 0)
-                ),
+                "parent": _attr(_child(jel, "parent"), "link"),
+                "child": _attr(_child(jel, "child"), "link"),
+                "origin": _origin(jel.find("origin")),
+                "axis": _floats(None if axis is None else axis.get("xyz"), (1, 0, 0)),
                 "lower": low,
                 "upper": up,
-                "damping": None
-                if dyn is None or dyn.get("damping") is None
-                else float(dyn.get("damping")),
-                "frictionloss": None
-                if dyn is None or dyn.get("friction") is None
-                else float(dyn.get("friction")),
+                "damping": _optional_float(dyn, "damping"),
+                "frictionloss": _optional_float(dyn, "friction"),
             }
         )
     children = {j["child"] for j in joints}
@@ -224,8 +242,9 @@ def load_urdf(
                     stack.append((j["child"], t @ j["origin"]))
                 else:
                     pending.append((j, t))
-        if masses and all(m is not None and m > 0 for m in masses):
-            item.mass = float(sum(masses))
+        known = [m for m in masses if m is not None]
+        if masses and len(known) == len(masses) and all(m > 0 for m in known):
+            item.mass = float(sum(known))
         for j, t in pending:
             spec = {
                 "name": j["name"],

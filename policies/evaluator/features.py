@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
 
 from policies.evaluator.model import Evaluator
 from policies.evaluator.motions import MotionSet
+
+if TYPE_CHECKING:
+    from policies.lm.text_encoder import SentenceEncoder
 
 BATCH = 512
 """Motions or texts per evaluator call."""
@@ -47,7 +52,7 @@ class FeatureExtractor:
     def __init__(self, evaluator: Evaluator, device: str | torch.device = "cpu"):
         self.evaluator = evaluator.eval().to(device)
         self.device = torch.device(device)
-        self._encoder = None
+        self._encoder: SentenceEncoder | None = None
 
     @torch.no_grad()
     def text(self, motions: MotionSet) -> np.ndarray:

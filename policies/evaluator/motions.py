@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -125,6 +126,16 @@ class MotionSet:
         """Whether the hand's parameters (not only its keypoints) are known."""
         return all(getattr(self, k) is not None for k in _PARAMS)
 
+    def hand_params(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Motion i's hand: (K, 3) ``rot``, (K, 45) ``pose``, (K, 3) ``trans``, (10,) ``shape``.
+
+        Raises:
+            EvaluatorInputError: the motions hold only keypoints (see :attr:`has_hand`).
+        """
+        if self.rot is None or self.pose is None or self.trans is None or self.shape is None:
+            raise EvaluatorInputError("motions", "need the hand's parameters, not only keypoints")
+        return self.rot[i], self.pose[i], self.trans[i], self.shape[i]
+
     def replace(
         self,
         keypoints: np.ndarray,
@@ -226,7 +237,7 @@ def load_motions(
             f"{sizes}); build more instances per category",
         )
     idx = np.arange(n) if limit is None or limit >= n else np.linspace(0, n - 1, limit).round()
-    rows = []
+    rows: list[tuple[Any, ...]] = []
     it = idx.astype(int).tolist()
     if progress:
         from tqdm import tqdm

@@ -22,9 +22,8 @@ def motion_sequence(motions: MotionSet, i: int, num_joints: int, stride: int, ti
     j = int(motions.joint[i])
     q = np.repeat(motions.start[i, :num_joints][None], motions.num_frames, 0)
     q[:, j] += motions.joint_delta[i]
-    rot, pose, trans, extra = upsample(
-        motions.rot[i], motions.pose[i], motions.trans[i], {"q": q}, stride
-    )
+    rot_k, pose_k, trans_k, _ = motions.hand_params(i)
+    rot, pose, trans, extra = upsample(rot_k, pose_k, trans_k, {"q": q}, stride)
     qpos = params_to_qpos(rot, trans, pose, clip=True)
     qpos[:, 3:6] = continuous_wrist_angles(qpos[:, 3:6])
     return {HAND_QPOS: qpos, OBJECT_Q: extra["q"], JOINT: j, TIMESTEP: float(timestep)}

@@ -185,12 +185,13 @@ class Volumes:
         for i in idx:
             obj = motion_object(tuple(motions.object_keys[i]))
             j = int(motions.joint[i])
+            rot, pose, trans, shape = motions.hand_params(i)
             with torch.no_grad():
                 v = self.hand(
-                    torch.from_numpy(motions.rot[i]),
-                    torch.from_numpy(motions.pose[i]),
-                    torch.from_numpy(motions.trans[i]),
-                    torch.from_numpy(motions.shape[i])[None].expand(motions.num_frames, 10),
+                    torch.from_numpy(rot),
+                    torch.from_numpy(pose),
+                    torch.from_numpy(trans),
+                    torch.from_numpy(shape)[None].expand(motions.num_frames, 10),
                 ).vertices.numpy()
             q = np.repeat(motions.start[i, : obj.num_joints][None], motions.num_frames, 0)
             q[:, j] = q[:, j] + motions.joint_delta[i]

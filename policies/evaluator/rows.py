@@ -157,6 +157,7 @@ class TokenModelRow:
             else:
                 full = c.sequence_tokens(i).clone()
                 fr = prompts[n].output_frames
+                assert fr is not None, "a context task's prompt fixes its output frames"
                 m = min(len(g), len(fr))
                 full[fr[:m]] = g[:m]
                 out.append(full)
@@ -179,7 +180,7 @@ class TokenModelRow:
         )
         shape = torch.cat(
             [
-                torch.as_tensor(motions.shape[i], dtype=torch.float32)[None].expand(n, 10)
+                torch.as_tensor(motions.hand_params(i)[3], dtype=torch.float32)[None].expand(n, 10)
                 for i, n in enumerate(lens)
             ]
         )

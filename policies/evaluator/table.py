@@ -133,7 +133,7 @@ def target_checks(results: dict) -> list[str]:
                 others = {n: r[key]["mean"] for n, r in base.items() if key in r}
                 if not others:
                     continue
-                best = min(others, key=others.get)
+                best = min(others, key=others.__getitem__)
                 ok = row[key]["mean"] < others[best]
                 out.append(
                     f"{task}, {name}, {key}: {row[key]['mean']:.3f} against the best baseline "

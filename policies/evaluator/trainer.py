@@ -91,7 +91,8 @@ def train_evaluator(
     if os.path.exists(cfg.out) and not os.path.isdir(cfg.out):
         raise EvaluatorInputError("out", f"{cfg.out!r} exists and is not a directory")
     sha = manifest_sha256(cfg.data)
-    ck_model, ck_state = None, {}
+    ck_model: Evaluator | None = None
+    ck_state: dict = {}
     if cfg.resume and os.path.isdir(cfg.out) and resolve_run_checkpoint(KIND, cfg.out):
         ck_model, ck_state = load_evaluator(cfg.out)
         if ck_model.config.dataset_manifest_sha256 != sha:

@@ -18,13 +18,14 @@ def _record(motions: MotionSet, i: int, num_joints: int, stride: int, dt: float,
 
     seq = motion_sequence(motions, i, num_joints, stride, dt)
     kp = motions.keypoints[i]
-    _, _, _, extra = upsample(motions.rot[i], motions.pose[i], motions.trans[i], {"kp": kp}, stride)
+    rot, pose, trans, shape = motions.hand_params(i)
+    _, _, _, extra = upsample(rot, pose, trans, {"kp": kp}, stride)
     key = motions.object_keys[i]
     return SimpleNamespace(
         category=key[0],
         instance=int(key[1]),
         variant=key[2] or None,
-        hand_shape=motions.shape[i],
+        hand_shape=shape,
         object_q=seq["object_q"],
         keypoints=extra["kp"],
         hand_qpos=seq["hand_qpos"],

@@ -24,8 +24,9 @@ def bc_loss(
         The loss and its parts (``neglogp``, ``entropy``, ``mse`` of the mean action).
     """
     _, log_prob, entropy = policy.evaluate_actions(obs, acts)
-    dist = policy.get_distribution(obs)
-    mse = ((dist.distribution.mean - acts) ** 2).mean()
+    dist = policy.get_distribution(obs).distribution
+    assert not isinstance(dist, list), "a Box action space has one torch distribution"
+    mse = ((dist.mean - acts) ** 2).mean()
     ent = entropy.mean() if entropy is not None else torch.zeros(())
     loss = -log_prob.mean() - ent_weight * ent
     parts = {"neglogp": -log_prob.mean(), "entropy": ent, "mse": mse}
@@ -64,7 +65,8 @@ def fit(
     y = torch.as_tensor(np.asarray(acts), dtype=torch.float32)
     n = len(x)
     policy.set_training_mode(True)
-    step, last = 0, {}
+    step = 0
+    last: dict[str, float] = {}
     for _ in range(epochs):
         order = rng.permutation(n)
         for i in range(0, n, batch_size):

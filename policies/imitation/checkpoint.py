@@ -77,10 +77,12 @@ def save_policy(run: str | os.PathLike, policy: ActorCriticPolicy, meta: dict) -
     state = {k: v.detach().cpu().clone().contiguous() for k, v in policy.state_dict().items()}
     _atomic_bytes(run / WEIGHTS_FILE, lambda p: save_file(state, p))
     info = dict(meta)
+    obs_shape, act_shape = policy.observation_space.shape, policy.action_space.shape
+    assert obs_shape is not None and act_shape is not None, "the policy's spaces are Boxes"
     info.update(
         format_version=POLICY_FORMAT_VERSION,
-        obs_size=int(policy.observation_space.shape[0]),
-        act_size=int(policy.action_space.shape[0]),
+        obs_size=int(obs_shape[0]),
+        act_size=int(act_shape[0]),
     )
     text = json.dumps(info, sort_keys=True, indent=1)
     _atomic_bytes(run / POLICY_CONFIG_FILE, lambda p: Path(p).write_text(text))

@@ -36,7 +36,9 @@ def _env_sizes(env_id: str) -> tuple[int, int]:
 
     env = gym.make(env_id)
     try:
-        return int(np.prod(env.observation_space.shape)), int(np.prod(env.action_space.shape))
+        obs_shape, act_shape = env.observation_space.shape, env.action_space.shape
+        assert obs_shape is not None and act_shape is not None, "the envs' spaces are Boxes"
+        return int(np.prod(obs_shape)), int(np.prod(act_shape))
     finally:
         env.close()
 

@@ -116,7 +116,7 @@ def evaluate(
         specs = episode_specs(root, split, c, episodes)
         t0, ok, steps = time.perf_counter(), 0, 0
         env, key = None, None
-        first: dict[bool, object] = {}
+        first: dict[bool, fmt.EpisodeSpec] = {}
         for s in specs:
             k = (s.env_id, tuple(sorted(s.env_kwargs.items())), s.max_steps)
             if k != key:

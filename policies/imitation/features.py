@@ -18,6 +18,9 @@ class StandardizedFlatten(BaseFeaturesExtractor):
         observation_space: a flat Box of D values.
     """
 
+    mean: torch.Tensor
+    std: torch.Tensor
+
     def __init__(self, observation_space: gym.spaces.Box):
         d = int(np.prod(observation_space.shape))
         super().__init__(observation_space, features_dim=d)

@@ -65,7 +65,7 @@ def write_generated(
         fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=out)
         os.close(fd)
         try:
-            np.savez(tmp, **seq.arrays, **meta, **facts)
+            np.savez(tmp, **seq.arrays, **meta, **facts)  # type: ignore[arg-type]  # numpy's stub: **arrays might fill allow_pickle
             os.replace(tmp, path)
         finally:
             if os.path.exists(tmp):

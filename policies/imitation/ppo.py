@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from typing import cast
 
 import torch
 from stable_baselines3 import PPO
@@ -20,6 +21,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 
 from policies.imitation.checkpoint import policy_kwargs
 from policies.imitation.config import ImitationConfig
+from policies.imitation.features import StandardizedFlatten
 from policies.imitation.spec_env import SpecResetEnv
 
 CHECKPOINT_FILE = "ppo_checkpoint.zip"
@@ -35,8 +37,8 @@ class DemoAugmentedPPO(PPO):
     are set with :meth:`set_demos` (they are not saved in the zip).
     """
 
-    demo_obs = None
-    demo_acts = None
+    demo_obs: torch.Tensor | None = None
+    demo_acts: torch.Tensor | None = None
     demo_weight = 0.0
     demo_decay = 0.95
     demo_steps = 10
@@ -56,14 +58,15 @@ class DemoAugmentedPPO(PPO):
 
     def train(self) -> None:
         super().train()
-        if self.demo_obs is None or self.demo_weight <= 1e-4:
+        obs, acts = self.demo_obs, self.demo_acts  # set together by set_demos
+        if obs is None or acts is None or self.demo_weight <= 1e-4:
             return
         from policies.imitation.bc import bc_loss
 
-        n = len(self.demo_obs)
+        n = len(obs)
         for _ in range(self.demo_steps):
             b = torch.randint(0, n, (min(self.demo_batch, n),))
-            loss, _ = bc_loss(self.policy, self.demo_obs[b], self.demo_acts[b], 0.0)
+            loss, _ = bc_loss(self.policy, obs[b], acts[b], 0.0)
             self.policy.optimizer.zero_grad()
             (self.demo_weight * loss).backward()
             torch.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
@@ -143,7 +146,9 @@ def run_ppo(
             if init_policy is not None:
                 model.policy.load_state_dict(init_policy.state_dict())
             elif statistics is not None:
-                model.policy.features_extractor.set_statistics(statistics)
+                # policy_kwargs() gives every policy a StandardizedFlatten
+                extractor = cast(StandardizedFlatten, model.policy.features_extractor)
+                extractor.set_statistics(statistics)
         if demos is not None and config.demo_weight > 0:
             updates = model.num_timesteps // (config.ppo_n_steps * config.n_envs)
             w = config.demo_weight * config.demo_decay**updates

@@ -48,6 +48,7 @@ def run_episode(
     beta: float = 0.0,
     rng: np.random.Generator | None = None,
     seed: int = 0,
+    on_step=None,
 ) -> Rollout:
     """Runs one episode from a spec's start.
 
@@ -60,6 +61,7 @@ def run_episode(
             policy's (needs ``reference``).
         rng: generator of the beta draws.
         seed: reset seed.
+        on_step: called with the env after the reset and after every step (to render it).
 
     Returns:
         The rollout.
@@ -71,6 +73,8 @@ def run_episode(
         u = env.unwrapped
         expert = ReferenceExpert(u, reference) if reference is not None else None
         obs, _ = fmt.reset_to(env, spec, seed=seed)
+        if on_step is not None:
+            on_step(env)
         seen, labels = [], []
         t, success, info = 0, False, {"joint_error": float("nan")}
         while True:
@@ -83,6 +87,8 @@ def run_episode(
             else:
                 a = policy_action(policy, obs)
             obs, _, term, trunc, info = env.step(a)
+            if on_step is not None:
+                on_step(env)
             t += 1
             success = success or bool(info["success"])
             if term or trunc:

@@ -16,6 +16,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch
@@ -25,6 +26,7 @@ from policies.imitation.checkpoint import make_policy, save_policy
 from policies.imitation.config import CONFIG_FILE, ImitationConfig
 from policies.imitation.demos import load_demos
 from policies.imitation.errors import ImitationError
+from policies.imitation.features import StandardizedFlatten
 from policies.imitation.rollout import run_episode
 
 RESUME_FILE = "resume.pt"
@@ -109,7 +111,8 @@ def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
     policy = make_policy(
         obs.shape[1], acts.shape[1], config.net_arch, config.log_std_init, config.learning_rate
     )
-    policy.features_extractor.set_statistics(obs)
+    # make_policy() gives every policy a StandardizedFlatten
+    cast(StandardizedFlatten, policy.features_extractor).set_statistics(obs)
     summary = TrainSummary(demos=len(demos))
     done = -1
     state_path = run / RESUME_FILE

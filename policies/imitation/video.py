@@ -23,7 +23,8 @@ def write_mp4(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float)
     try:
         with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=8) as w:
             for f in frames:
-                w.append_data(f)
+                # imageio's stub types Writer.__enter__ as returning the base class
+                w.append_data(f)  # type: ignore[attr-defined]
         os.replace(tmp, path)
     finally:
         if tmp.exists():

@@ -15,6 +15,7 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 import torch
@@ -277,7 +278,7 @@ def save_corpus(path: str, corpus: Corpus) -> None:
             arrays[f.name] = np.asarray(v)
     tmp = temporary_path(path) + ".npz"
     try:
-        np.savez(tmp, **arrays)
+        np.savez(tmp, **arrays)  # type: ignore[arg-type]  # numpy's stub: **arrays might fill allow_pickle
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
@@ -287,7 +288,7 @@ def save_corpus(path: str, corpus: Corpus) -> None:
 def read_corpus(path: str) -> Corpus:
     """Reads :func:`save_corpus` output (no pickle)."""
     with np.load(path, allow_pickle=False) as z:
-        kw = {}
+        kw: dict[str, Any] = {}
         for f in fields(Corpus):
             v = z[f.name]
             if f.name in _TEXT:
@@ -342,6 +343,6 @@ def load_corpus(
                 pass
     corpus = build_corpus(ds, tokenizer, config, search=search, progress=progress)
     if path is not None:
-        os.makedirs(cache_dir, exist_ok=True)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
         save_corpus(path, corpus)
     return corpus

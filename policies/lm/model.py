@@ -66,7 +66,7 @@ class Conditioning:
         """The inputs on ``device``."""
         return Conditioning(*(getattr(self, k).to(device) for k in _COND_FIELDS))
 
-    def take(self, rows: torch.Tensor) -> Conditioning:
+    def take(self, rows: slice | torch.Tensor) -> Conditioning:
         """The prompts ``rows`` (a (M,) index, repeats allowed, or a slice)."""
         return Conditioning(*(getattr(self, k)[rows] for k in _COND_FIELDS))
 
@@ -138,6 +138,8 @@ class ManipulationLM(nn.Module):
     Args:
         config: the :class:`~policies.lm.config.LMConfig`.
     """
+
+    grammar: torch.Tensor
 
     def __init__(self, config: LMConfig, own_backbone: bool = True):
         super().__init__()

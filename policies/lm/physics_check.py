@@ -41,6 +41,8 @@ class PhysicsCheck:
             asked change).
         success: ``error <= tolerance``.
         contacts: mean hand-object contacts per frame.
+        penetration_mm: the deepest hand-object penetration of the replay (MuJoCo's contact
+            distance below zero), mm.
     """
 
     joint: int
@@ -52,6 +54,20 @@ class PhysicsCheck:
     moved_right_way: bool
     success: bool
     contacts: float
+    penetration_mm: float = 0.0
+
+
+def _deepest_penetration(scene, d) -> float:
+    """The deepest hand-object contact penetration now, m (0: none)."""
+    nc = d.ncon
+    if nc == 0:
+        return 0.0
+    g = d.contact.geom[:nc]
+    hand, part = scene.hand_geom, scene.geom_part
+    pair = (hand[g[:, 0]] & (part[g[:, 1]] >= 0)) | (hand[g[:, 1]] & (part[g[:, 0]] >= 0))
+    if not pair.any():
+        return 0.0
+    return float(max(0.0, -d.contact.dist[:nc][pair].min()))
 
 
 def physics_check(
@@ -108,7 +124,7 @@ def physics_check(
         d.ctrl[ids] = ctrl[0]
         nsub = max(1, round(dt / m.opt.timestep))
         moved_part = env.obj.part_index(env.obj.joints[j].part)
-        contacts = []
+        contacts, deepest = [], 0.0
         for t in range(1, len(qpos)):
             c0, c1 = ctrl[t - 1], ctrl[t]
             for k in range(nsub):
@@ -116,6 +132,7 @@ def physics_check(
                 mujoco.mj_step(m, d)
             parts, _ = s.contacts(d)
             contacts.append(int(np.count_nonzero(parts == moved_part)))
+            deepest = max(deepest, _deepest_penetration(s, d))
         mujoco.mj_step(m, d, nstep=max(1, round(SETTLE_S / m.opt.timestep)))
         reached = float(s.object_q(d)[j])
     finally:
@@ -135,4 +152,5 @@ def physics_check(
         right,
         bool(err <= tol),
         float(np.mean(contacts)) if contacts else 0.0,
+        1000.0 * deepest,
     )

@@ -93,7 +93,7 @@ class GeneratedSequence:
         tmp = temporary_path(path) + ".npz"
         meta = {k: np.asarray(v) for k, v in self.meta.items()}
         try:
-            np.savez(tmp, **self.arrays, **meta)
+            np.savez(tmp, **self.arrays, **meta)  # type: ignore[arg-type]  # numpy's stub: **arrays might fill allow_pickle
             os.replace(tmp, path)
         finally:
             if os.path.exists(tmp):
@@ -272,6 +272,7 @@ class TokenPolicy:
             if known_tokens is not None:
                 full = known_tokens.clone()
                 frames = prompt.output_frames
+                assert frames is not None, "a context task's prompt fixes its output frames"
                 m = min(len(out), len(frames))
                 full[frames[:m]] = out[:m]
                 out = full

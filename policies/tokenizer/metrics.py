@@ -155,11 +155,12 @@ def evaluate(
         res[f"mpjpe_mm_{cat}"] = 1000 * total / max(count, 1)
     if c.has_joint:
         res["joint_error"] = sums["jerr"] / m
-        rev, pri = torch.cat(jrev) if jrev else None, torch.cat(jpri) if jpri else None
-        if rev is not None and rev.numel():
-            res["joint_error_deg"] = float(torch.rad2deg(rev).mean())
-        if pri is not None and pri.numel():
-            res["joint_error_mm"] = float(1000 * pri.mean())
+        rev_err = torch.cat(jrev) if jrev else None
+        pri_err = torch.cat(jpri) if jpri else None
+        if rev_err is not None and rev_err.numel():
+            res["joint_error_deg"] = float(torch.rad2deg(rev_err).mean())
+        if pri_err is not None and pri_err.numel():
+            res["joint_error_mm"] = float(1000 * pri_err.mean())
     if toks:
         all_tokens = torch.cat(toks)
         names = c.token_names

@@ -12,7 +12,7 @@ def mlp(
     layers: int,
     zero_last: bool = False,
     out_norm: bool = False,
-) -> nn.Module:
+) -> nn.Sequential:
     """Linear-SiLU stack ``in_dim -> hidden x layers -> out_dim``.
 
     Args:

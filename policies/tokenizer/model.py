@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass, fields
-from typing import NamedTuple
+from typing import NamedTuple, TypedDict, cast
 
 import torch
 from torch import nn
@@ -138,7 +138,7 @@ def apply_mlp(net: nn.Sequential, pieces: list[Piece]) -> torch.Tensor:
     Raises:
         TokenizerInputError: the pieces' widths do not add up to the first layer's input.
     """
-    first = net[0]
+    first = cast(nn.Linear, net[0])  # every mlp() begins with a Linear
     out: torch.Tensor = first.bias
     off = 0
     for piece in pieces:
@@ -151,6 +151,15 @@ def apply_mlp(net: nn.Sequential, pieces: list[Piece]) -> torch.Tensor:
     if off != first.in_features:
         raise TokenizerInputError("pieces", f"widths add up to {off}, not {first.in_features}")
     return net[1:](out)
+
+
+class _Encoded(TypedDict):
+    """What :meth:`TokenizerModel._encode_hand` returns (see there)."""
+
+    g: torch.Tensor
+    l: torch.Tensor  # noqa: E741 (the paper's token name)
+    hand: torch.Tensor
+    kp: torch.Tensor | None
 
 
 def _placed(local: torch.Tensor, rot6: torch.Tensor, tr: torch.Tensor) -> torch.Tensor:
@@ -219,6 +228,9 @@ class TokenizerModel(nn.Module):
         config: the :class:`TokenizerConfig`.
     """
 
+    eye6: torch.Tensor
+    eye_pose6: torch.Tensor
+
     def __init__(self, config: TokenizerConfig):
         super().__init__()
         c = self.config = config
@@ -262,7 +274,8 @@ class TokenizerModel(nn.Module):
 
     def codebook(self, token: str) -> VectorQuantizer:
         """The codebook of one token name (``"g"``, ``"l"``, ``"r1"`` ..., ``"j"``)."""
-        return self.codebooks["shared" if self.config.shared_codebook else token]
+        book = self.codebooks["shared" if self.config.shared_codebook else token]
+        return cast(VectorQuantizer, book)  # the ModuleDict holds only VectorQuantizers
 
     def _object_piece(self, object_index: torch.Tensor, objects: ObjectBank) -> Piece:
         """The object feature input: (M, F) features of the distinct objects, (N,) which.
@@ -311,7 +324,7 @@ class TokenizerModel(nn.Module):
 
     def _encode_hand(
         self, b: FrameBatch, feat: Piece, motion: JointMotion | None, anchor: torch.Tensor
-    ) -> dict[str, torch.Tensor]:
+    ) -> _Encoded:
         """Latents of g and l, and the hand in the tokenised frame (N, 99) (6D R, 6D P, T / s).
 
         Args:
@@ -354,15 +367,17 @@ class TokenizerModel(nn.Module):
         Returns the summed quantised latent and each stage's (N,) indices; adds the commitment
         losses to ``losses`` (per codebook).
         """
-        res, total, idx = z, 0.0, []
+        res, idx = z, []
+        total: torch.Tensor | None = None
         for k, name in enumerate(names):
             q = self.codebook(name)(res)
             idx.append(q.indices)
             book = "shared" if self.config.shared_codebook else name
             losses[book] = losses.get(book, 0.0) + q.loss
-            total = total + q.quantized
+            total = q.quantized if total is None else total + q.quantized
             if k + 1 < len(names):
                 res = res - q.quantized.detach()
+        assert total is not None, "quantised with no codebook"
         return total, idx
 
     def _coarse(self, zq: dict[str, Piece], feat: Piece) -> dict[str, torch.Tensor]:
@@ -382,6 +397,7 @@ class TokenizerModel(nn.Module):
         if self.config.residual_encoder:
             parts.append(torch.cat([coarse["rot6"], coarse["pose6"], coarse["tr"]], -1).detach())
         if self.config.keypoint_input:
+            assert kp is not None, "keypoint_input: _encode_hand gives the keypoints"
             parts.append(kp)
         return torch.cat(parts, -1)
 
@@ -404,7 +420,9 @@ class TokenizerModel(nn.Module):
         coarse: dict[str, torch.Tensor],
         ctx: _Context,
         jv: torch.Tensor | None = None,
-    ) -> tuple[torch.Tensor, ...]:
+    ) -> tuple[
+        torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None
+    ]:
         """Refines and decodes J: the coarse rotation (N, 6) and translation (N, 3), the final
         rotation (N, 6), pose (N, 90) and translation (N, 3) in the object frame (m), and J
         (N, 3) or ``None``.
@@ -418,6 +436,7 @@ class TokenizerModel(nn.Module):
         if jv is None and self.config.has_joint:
             jv = self._decode_joint(zq["j"], ctx)
         if self.articulated:
+            assert jv is not None, "articulated implies has_joint"
             motion = ctx.motion(jv.detach())  # the frame the encoder used (see _tokens)
             c_rot6, c_trans = motion.from_rest(c_rot6, c_trans)
             rot6, trans = motion.from_rest(rot6, trans)
@@ -464,7 +483,7 @@ class TokenizerModel(nn.Module):
         ctx: _Context,
         target: torch.Tensor,
         shape: torch.Tensor | None,
-        enc: dict[str, torch.Tensor | None] | None = None,
+        enc: _Encoded | None = None,
     ) -> torch.Tensor:
         """Analysis by synthesis: of the ``k`` entries nearest the latent ``z`` (N, d) in the
         codebook of ``token``, the one whose decoded keypoints are nearest ``target``.
@@ -490,11 +509,12 @@ class TokenizerModel(nn.Module):
             trial = {n: c[rows] for n, c in cols.items()}
             trial[token] = cand[s : s + step].reshape(-1)
             zq = self._pieces(trial)
-            f = [(x[rows], None) if i is None else (x, i[rows]) for x, i in feat]
+            f: Piece = [(x[rows], None) if i is None else (x, i[rows]) for x, i in feat]
             cx = ctx.take(rows)
             if fixed is None:
                 coarse = self._coarse(zq, f)
                 if token == "g" and self.config.residual_encoder and self.config.num_refine:
+                    assert enc is not None, "the <g> search is given the encoded hand"
                     kp = None if enc["kp"] is None else enc["kp"][rows]
                     trial.update(self._refine_tokens(enc["hand"][rows], kp, coarse, f)[1])
                     zq = self._pieces(trial)
@@ -539,6 +559,7 @@ class TokenizerModel(nn.Module):
                 ``indices`` reflects the search (the other outputs are of the nearest entries).
         """
         feat = self._object_piece(b.object_index, b.objects)
+        assert b.joint is not None, "FrameBatch.__post_init__ fills it"
         ctx = _Context.of(b.objects, b.object_index, b.joint, self.config.anchor_translation)
         commits: dict[str, torch.Tensor] = {}
         zq: dict[str, Piece] = {}
@@ -558,8 +579,8 @@ class TokenizerModel(nn.Module):
                 # quantisation error of <j> does not move the hand.
                 motion = ctx.motion(self._decode_joint(zq["j"], ctx).detach())
         enc = self._encode_hand(b, feat, motion, ctx.anchor)
-        for name in ("g", "l"):
-            quantize(name, enc[name], (name,))
+        quantize("g", enc["g"], ("g",))
+        quantize("l", enc["l"], ("l",))
         need = decode or (self.config.num_refine and self.config.residual_encoder)
         coarse = self._coarse(zq, feat) if need else {}
         if self.config.num_refine:
@@ -626,15 +647,17 @@ class TokenizerModel(nn.Module):
         sd = object_signed_distances(out.vertices, b.q, b.object_index, b.objects)
         terms["penetration"] = penetration_loss(sd, u)
         if c.has_joint:
+            assert b.joint is not None and out.joint_vec is not None, "has_joint decodes J"
             _, _, revolute = b.objects.joint_frames(b.object_index, b.joint)
             terms["joint"] = joint_loss(out.joint_vec, b.joint_vec, self._joint_scale(revolute))
         for book, value in commits.items():
             terms[f"commit_{book}"] = value
-        terms["commit"] = sum(commits.values())
+        # Never empty (<g> and <l> always commit), so a tensor, not sum()'s start 0.
+        terms["commit"] = cast(torch.Tensor, sum(commits.values()))
         weights = {"global": c.weight_global, "local": c.weight_local, "refine": c.weight_refine,
                    "penetration": c.weight_penetration, "joint": c.weight_joint,
                    "commit": c.weight_commit}  # fmt: skip
-        total = sum(weights[k] * v for k, v in terms.items() if k in weights)
+        total = cast(torch.Tensor, sum(weights[k] * v for k, v in terms.items() if k in weights))
         return out, TokenizerLoss(total, terms)
 
     @torch.no_grad()

@@ -67,6 +67,12 @@ class VectorQuantizer(nn.Module):
         dead_every: steps between dead-code checks.
     """
 
+    usage: torch.Tensor
+    steps: torch.Tensor
+    ema_count: torch.Tensor
+    ema_sum: torch.Tensor
+    round_hits: torch.Tensor
+
     def __init__(
         self,
         num_codes: int,

@@ -9,6 +9,7 @@ import shlex
 import shutil
 import time
 from dataclasses import asdict, dataclass, fields
+from typing import cast
 
 import torch
 
@@ -28,6 +29,7 @@ from policies.tokenizer.errors import CheckpointError, TokenizerInputError
 from policies.tokenizer.frames import FrameTable
 from policies.tokenizer.metrics import evaluate
 from policies.tokenizer.model import TokenizerModel
+from policies.tokenizer.quantizer import VectorQuantizer
 from policies.tokenizer.scalar_log import ScalarLog
 
 DEVICES = ("auto", "cpu", "cuda")
@@ -323,7 +325,8 @@ def train_tokenizer(cfg: TrainConfig, config: TokenizerConfig | None = None) -> 
                     model.train()
                 metrics = dict(metrics)
                 for book, vq in model.codebooks.items():
-                    metrics[f"train_cuc_{book}"] = vq.training_coverage()
+                    # the ModuleDict holds only VectorQuantizers
+                    metrics[f"train_cuc_{book}"] = cast(VectorQuantizer, vq).training_coverage()
                 log.add(step, {f"train/cuc_{book}": metrics[f"train_cuc_{book}"]
                                for book in model.codebooks})  # fmt: skip
                 history.append({"step": step, "metrics": metrics})

@@ -20,9 +20,10 @@ from __future__ import annotations
 import os
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -139,7 +140,13 @@ _NO_LIMIT = 1_000_000
 
 
 def track_sequence(
-    record: dict, index: int, split: str, config: DemoBuildConfig, retargeter=None
+    record: dict,
+    index: int,
+    split: str,
+    config: DemoBuildConfig,
+    retargeter=None,
+    on_step: Callable | None = None,
+    env_kwargs: dict | None = None,
 ) -> dict:
     """Retargets one dataset sequence and tracks it in the ShadowHand env.
 
@@ -150,11 +157,14 @@ def track_sequence(
         config: build settings (``squeeze``, ``hold_steps``, ``obs_mode``).
         retargeter: a :class:`~robots.retarget.Retargeter` with the object in its model
             (``None``: one is built, and cached per object in this process).
+        on_step: called with the env after the reset and after every step (to render it).
+        env_kwargs: extra ``gymnasium.make`` arguments (``render_mode`` ...), not recorded.
 
     Returns:
         ``spec`` (:class:`~haoi_envs.demo_format.EpisodeSpec`, ``kept`` set) and, always,
         ``observations`` (T + 1, D), ``actions`` (T, A), ``rewards``, ``terminations``,
-        ``truncations`` (T,), ``reference`` (R, nu) and ``reason`` (``""`` when kept).
+        ``truncations`` (T,), ``reference`` (R, nu), ``reason`` (``""`` when kept) and the
+        retargeting ``result``.
     """
     global _RETARGETERS
     category, instance = str(record["category"]), int(record["instance"])
@@ -182,17 +192,23 @@ def track_sequence(
         instruction=str(record["instruction"]), source_index=int(index), split=split,
         category=category, max_steps=_NO_LIMIT,
     )  # fmt: skip
-    env = fmt.make_env(spec)  # the step budget (known once the reference is) is counted here
+    env = fmt.make_env(
+        spec, **(env_kwargs or {})
+    )  # the step budget (known once the reference is) is counted here
     try:
         u = env.unwrapped
         ref = reference_targets(u, result.qpos, float(record["timestep"]), config.squeeze)
         spec = spec.replace(max_steps=len(ref) + config.hold_steps)
         obs, _ = fmt.reset_to(env, spec, seed=0)
+        if on_step is not None:
+            on_step(env)
         observations, actions, rewards, terms, truncs = [obs], [], [], [], []
         success, t = False, 0
         while True:
             a = u.tracking_action(ref[min(t, len(ref) - 1)])
             obs, r, term, trunc, info = env.step(a)
+            if on_step is not None:
+                on_step(env)
             observations.append(obs)
             actions.append(a)
             rewards.append(r)
@@ -207,7 +223,7 @@ def track_sequence(
     finally:
         env.close()
     reason = "" if success else ("diverged" if info.get("diverged") else "goal_not_reached")
-    extra = {"joint_error": float(info["joint_error"])}
+    extra: dict[str, Any] = {"joint_error": float(info["joint_error"])}
     if "source_file" in record:
         extra["source_file"] = str(record["source_file"])
     return {
@@ -219,6 +235,7 @@ def track_sequence(
         "truncations": np.asarray(truncs, bool),
         "reference": ref,
         "reason": reason,
+        "result": result,
     }
 
 
@@ -236,7 +253,7 @@ def _work(job: tuple) -> tuple[str, int, bool]:
         )  # fmt: skip
         _save_npz_atomic(part_path(out, split, category, index), spec_json=spec.to_json())
         return category, index, False
-    arrays = {k: v for k, v in ep.items() if k not in ("spec", "reason")}
+    arrays = {k: v for k, v in ep.items() if k not in ("spec", "reason", "result")}
     if not ep["spec"].kept:  # keep only what resuming and the episodes file need
         arrays = {}
     _save_npz_atomic(
@@ -367,9 +384,9 @@ def build_demos(config: DemoBuildConfig, progress: bool = True) -> BuildSummary:
     kept_now = 0
     bar = tqdm(total=len(jobs), desc="demos", unit="seq", disable=not progress)
     try:
-        for category, _, kept in _run(jobs, config.workers):
+        for category, _, kept_one in _run(jobs, config.workers):
             processed[category] += 1
-            kept_now += kept
+            kept_now += kept_one
             bar.update(1)
             bar.set_postfix(kept=kept_now)
     finally:

@@ -82,7 +82,7 @@ def write_minari(
                 fmt.SPLIT_KEY: split,
                 fmt.CATEGORY_KEY: category,
                 fmt.OBS_SIZE_KEY: int(np.prod(observation_space.shape or (0,))),
-                fmt.ACTION_SIZE_KEY: int(np.prod(action_space.shape)),
+                fmt.ACTION_SIZE_KEY: int(np.prod(action_space.shape or (0,))),
                 fmt.OBS_MODE_KEY: "state",
                 "haoi_build_config": config_json,
             }

@@ -50,7 +50,8 @@ def write_video(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: floa
     else:
         with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=8) as w:
             for f in frames:
-                w.append_data(f)
+                # imageio's stub types Writer.__enter__ as returning the base class
+                w.append_data(f)  # type: ignore[attr-defined]
     os.replace(tmp, path)
     return path
 
@@ -153,7 +154,7 @@ def render_retargeted(
         mujoco.mj_kinematics(model, data)
         marks = (lambda scene, p=targets[t]: _draw_markers(scene, p)) if show_targets else None
         img = r.render(data, cam, decorate=marks)
-        if src is not None:
+        if src is not None and source_qpos is not None:  # src is made only with source_qpos
             sr, sm, sd, sa, so = src
             sd.qpos[sa] = source_qpos[t]
             if so is not None and object_q is not None:

@@ -1,0 +1,322 @@
+"""Packing trained runs into the shipped default models (``haoi models pack``).
+
+Large weight matrices are stored in fp16 (small tensors, statistics and integers stay as they
+are) where that does not move the held-out sample's numbers beyond their tolerance
+(:data:`policies.defaults.sample.TOLERANCES`); a model whose numbers move keeps fp32. Both sets
+of numbers, the original runs' and the packed models', go in the manifest.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from haoi_envs.cli.outputs import apply_umask
+from policies.defaults import sample as smp
+from policies.defaults import store
+
+HALF_MIN_NUMEL = 4096
+"""Floating tensors with at least this many entries are stored in fp16."""
+
+
+@dataclass(frozen=True)
+class PackConfig:
+    """What ``haoi models pack`` packs.
+
+    Attributes:
+        lm: a ``haoi train lm`` run (its tokenizer copy is packed with it).
+        imitation: category -> ``haoi imitate`` run.
+        data: the HAOI-Lang build the models were trained on (its test split gives the sample).
+        demos: the demos root the policies were trained on (its test episodes give theirs).
+        out: the models folder to write (replaced as a whole, atomically).
+        recipe: the recipe file (copied in).
+        eval_report: a ``haoi eval generation`` report of the language model (its
+            ``results.json`` rows go into the model card), or ``None``.
+        eval_row: the report's row of this model (default: the first that is not a baseline).
+        sequences_per_category: sample sequences per category.
+        episodes_per_category: sample imitation episodes per category.
+        policy_eval_episodes: held-out episodes per category of the card's policy evaluation.
+        half: try fp16 storage.
+    """
+
+    lm: str
+    imitation: dict[str, str]
+    data: str
+    demos: str
+    out: str
+    recipe: str
+    eval_report: str | None = None
+    eval_row: str | None = None
+    sequences_per_category: int = 2
+    episodes_per_category: int = 10
+    policy_eval_episodes: int = 100
+    half: bool = True
+    extra: dict = field(default_factory=dict)
+
+
+def half_state(state: dict[str, torch.Tensor], min_numel: int = HALF_MIN_NUMEL) -> dict:
+    """A copy with the large floating tensors in fp16."""
+    return {
+        k: v.half() if v.is_floating_point() and v.numel() >= min_numel else v.clone()
+        for k, v in state.items()
+    }
+
+
+def _commit() -> str:
+    try:
+        root = Path(__file__).resolve().parents[2]
+        out = subprocess.run(
+            ["git", "-C", str(root), "describe", "--always", "--dirty"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        )
+        return out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _write_lm(src_run: str, dst: Path, half: bool) -> None:
+    """Writes the LM run (latest checkpoint, no optimizer) and its tokenizer into ``dst``."""
+    from policies.checkpoints import MODEL_FILE, sha256_of
+    from policies.lm.checkpoint import TOKENIZER_DIR, load_lm_checkpoint, save_lm_checkpoint
+    from policies.tokenizer.checkpoint import load_checkpoint, save_checkpoint
+
+    ck = load_lm_checkpoint(src_run)
+    tok = load_checkpoint(os.path.join(ck.run, TOKENIZER_DIR))
+    tmp_tok = dst.parent / f".tok-{os.getpid()}"
+    shutil.rmtree(tmp_tok, ignore_errors=True)
+    tok_state = half_state(tok.model_state) if half else tok.model_state
+    tok_ck = save_checkpoint(tmp_tok, tok.config, tok_state, tok.step, keep=1)
+    os.makedirs(dst, exist_ok=True)
+    os.replace(tok_ck, dst / TOKENIZER_DIR)
+    shutil.rmtree(tmp_tok, ignore_errors=True)
+    sha = sha256_of(dst / TOKENIZER_DIR / MODEL_FILE)
+    config = replace(ck.config, tokenizer_sha256=sha)
+    state = half_state(ck.model_state) if half else ck.model_state
+    save_lm_checkpoint(
+        str(dst), config, state, ck.step, state={"stage": ck.state.get("stage", "full")}
+    )
+
+
+def _write_policy(src_run: str, dst: Path, half: bool) -> None:
+    from safetensors.torch import load_file, save_file
+
+    from policies.imitation.checkpoint import POLICY_CONFIG_FILE, WEIGHTS_FILE
+
+    dst.mkdir(parents=True, exist_ok=True)
+    state = load_file(os.path.join(src_run, WEIGHTS_FILE))
+    save_file(half_state(state) if half else state, str(dst / WEIGHTS_FILE))
+    shutil.copyfile(os.path.join(src_run, POLICY_CONFIG_FILE), dst / POLICY_CONFIG_FILE)
+
+
+def _sample(cfg: PackConfig, categories: list[str]):
+    """(records, specs by category) of the sample: evenly spaced test-split items."""
+    from haoi_envs.data import HaoiLangDataset
+    from policies.imitation.evaluate import episode_specs
+
+    records = []
+    for c in categories:
+        ds = HaoiLangDataset(cfg.data, "test", categories=[c])
+        n = len(ds)
+        idx = sorted({round(float(x)) for x in np.linspace(0, n - 1, cfg.sequences_per_category)})
+        records += [ds.record(i) for i in idx]
+    specs = {
+        c: episode_specs(cfg.demos, "test", c, cfg.episodes_per_category) for c in cfg.imitation
+    }
+    return records, specs
+
+
+def _load(models: Path, categories):
+    from policies.imitation.checkpoint import load_policy
+    from policies.lm.policy import TokenPolicy
+
+    tp = TokenPolicy.load(models / store.LM_DIR)
+    pols = {c: load_policy(models / store.IMITATION_DIR / c)[0] for c in categories}
+    return tp, pols
+
+
+def _eval_rows(report: str | None, row: str | None) -> dict:
+    """The model's rows of a ``haoi eval generation`` report, per task, means and intervals."""
+    if not report:
+        return {}
+    res = json.loads((Path(report) / "results.json").read_text())
+    out = {"report": os.path.abspath(report), "test_sequences": res.get("test_sequences")}
+    baselines = {"Real", "Retrieval", "Regressor", "Hold last frame", "Linear fill"}
+    for task, rows in res["tasks"].items():
+        name = row or next((r for r in rows if r not in baselines), None)
+        if name is None or name not in rows:
+            continue
+        keep = {}
+        for metric, v in rows[name].items():
+            if isinstance(v, dict) and "mean" in v:
+                keep[metric] = {"mean": v["mean"], "interval": v.get("interval")}
+        out[task] = {"row": name, "metrics": keep}
+        for b in sorted(baselines & set(rows)):
+            out[task].setdefault("baselines", {})[b] = {
+                m: v["mean"] for m, v in rows[b].items() if isinstance(v, dict) and "mean" in v
+            }
+    return out
+
+
+def pack(cfg: PackConfig, progress: bool = True) -> dict:
+    """Packs the runs into ``cfg.out``; returns the manifest.
+
+    Raises:
+        ShippedModelError: the packed models exceed the size limit
+            (:data:`~policies.defaults.store.SIZE_LIMIT_BYTES`).
+    """
+    from tqdm import tqdm
+
+    from haoi_envs.data.manifest import load_manifest
+    from policies.checkpoints import sha256_of
+    from policies.imitation.evaluate import evaluate
+
+    t0 = time.perf_counter()
+    cats = list(cfg.imitation)
+    out = Path(cfg.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    splits = load_manifest(cfg.data).splits
+    records, specs = _sample(cfg, list(splits))
+    steps = tqdm(total=5, desc="pack", unit="step", disable=not progress)
+    # 1. the original runs' numbers
+    from policies.imitation.checkpoint import load_policy
+    from policies.lm.policy import TokenPolicy
+
+    src_tp = TokenPolicy.load(cfg.lm)
+    src_pols = {c: load_policy(r)[0] for c, r in cfg.imitation.items()}
+    original = smp.measure(src_tp, src_pols, records, specs)
+    steps.update()
+    # 2. packed copies, fp16 first
+    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    half = {"lm": cfg.half, **{c: cfg.half for c in cats}}
+    _write_lm(cfg.lm, tmp / store.LM_DIR, half["lm"])
+    for c, r in cfg.imitation.items():
+        _write_policy(r, tmp / store.IMITATION_DIR / c, half[c])
+    (tmp / store.SAMPLE_DIR).mkdir()
+    smp.save_records(tmp / store.SAMPLE_DIR / store.SAMPLE_SEQUENCES, records)
+    smp.save_episodes(
+        tmp / store.SAMPLE_DIR / store.SAMPLE_EPISODES, [s for c in cats for s in specs[c]]
+    )
+    shutil.copyfile(cfg.recipe, tmp / store.RECIPE_FILE)
+    tp, pols = _load(tmp, cats)
+    packed = smp.measure(tp, pols, records, specs)
+    steps.update()
+    # 3. a model whose numbers moved beyond tolerance keeps fp32
+    moved = smp.compare(original, packed)
+    if cfg.half and moved:
+        if any(m.startswith(("tokenizer", "language")) for m in moved):
+            shutil.rmtree(tmp / store.LM_DIR)
+            _write_lm(cfg.lm, tmp / store.LM_DIR, False)
+            half["lm"] = False
+        for c in cats:
+            if any(m.startswith(f"imitation policy {c}:") for m in moved):
+                _write_policy(cfg.imitation[c], tmp / store.IMITATION_DIR / c, False)
+                half[c] = False
+        tp, pols = _load(tmp, cats)
+        packed = smp.measure(tp, pols, records, specs)
+    steps.update()
+    # 4. the held-out evaluation of the packed policies (the card's numbers)
+    held_out: dict[str, dict] = {}
+    for row in evaluate_policies(pols, cfg.demos, cfg.policy_eval_episodes, evaluate):
+        held_out[row["category"]] = row
+    steps.update()
+    # 5. manifest and card
+    files: dict[str, dict[str, Any]] = {}
+    for p in sorted(tmp.rglob("*")):
+        if p.is_file():
+            files[p.relative_to(tmp).as_posix()] = {
+                "sha256": sha256_of(p),
+                "bytes": p.stat().st_size,
+            }
+    total = sum(f["bytes"] for f in files.values())
+    if total > store.SIZE_LIMIT_BYTES:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise store.ShippedModelError(
+            f"the packed models weigh {total / 2**20:.1f} MiB, over the "
+            f"{store.SIZE_LIMIT_BYTES / 2**20:.0f} MiB limit"
+        )
+    manifest = {
+        "format": store.FORMAT,
+        "format_version": store.FORMAT_VERSION,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "packed_at_commit": _commit(),
+        "sources": {
+            "lm": os.path.abspath(cfg.lm),
+            "imitation": {c: os.path.abspath(r) for c, r in cfg.imitation.items()},
+            "data": os.path.abspath(cfg.data),
+            "demos": os.path.abspath(cfg.demos),
+        },
+        "fp16": half,
+        "imitation": {c: {"env_id": _env_id(c)} for c in cats},
+        "test_instances": {c: s["test"] for c, s in splits.items()},
+        "sample": {
+            "sequences": len(records),
+            "episodes": {c: len(specs[c]) for c in cats},
+            "original": original,
+            "packed": packed,
+            "tolerances": smp.TOLERANCES,
+        },
+        "held_out": {"imitation": held_out, "lm": _eval_rows(cfg.eval_report, cfg.eval_row)},
+        "bytes": total,
+        "files": files,
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
+    from policies.checkpoints import write_text_atomic
+    from policies.defaults.card import model_card
+
+    write_text_atomic(tmp / store.CARD_FILE, model_card(manifest))
+    files[store.CARD_FILE] = {
+        "sha256": sha256_of(tmp / store.CARD_FILE),
+        "bytes": (tmp / store.CARD_FILE).stat().st_size,
+    }
+    manifest["bytes"] = total + files[store.CARD_FILE]["bytes"]
+    write_text_atomic(tmp / store.MANIFEST_FILE, json.dumps(manifest, indent=1, sort_keys=True))
+    for p in [tmp, *tmp.rglob("*")]:
+        apply_umask(p, directory=p.is_dir())
+    old = out.parent / f".{out.name}.old-{os.getpid()}"
+    if out.exists():
+        os.replace(out, old)
+    os.replace(tmp, out)
+    shutil.rmtree(old, ignore_errors=True)
+    steps.update()
+    steps.close()
+    return manifest
+
+
+def _env_id(category: str) -> str:
+    from haoi_envs.envs.registration import env_id
+
+    return env_id(category, "Shadow")
+
+
+def evaluate_policies(pols: dict, demos: str, episodes: int, evaluate) -> list[dict]:
+    """Each policy on its category's held-out (test-split) episodes: rate, Wilson interval."""
+    out = []
+    for c, p in pols.items():
+        (r,) = evaluate(p, demos, "test", [c], episodes)
+        lo, hi = r.interval
+        out.append(
+            {
+                "category": c,
+                "successes": r.successes,
+                "episodes": r.episodes,
+                "rate": r.rate,
+                "interval": [lo, hi],
+                "expert_successes": r.expert_successes,
+                "instances": list(r.instances),
+            }
+        )
+    return out

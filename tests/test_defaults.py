@@ -1,0 +1,78 @@
+"""The shipped default models: present, intact, within the size limit, reproducing their numbers."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import shutil
+
+import pytest
+
+from policies.defaults import (
+    default_imitation_policy,
+    default_token_policy,
+    imitation_categories,
+    read_manifest,
+    store,
+    verify,
+)
+
+
+def test_shipped_models_are_listed_checksummed_and_small():
+    m = read_manifest()
+    assert m["format"] == store.FORMAT
+    assert store.check_files() == []
+    assert 0 < store.total_bytes() <= store.SIZE_LIMIT_BYTES
+    assert set(imitation_categories()) <= set(m["test_instances"])
+    assert (store.MODELS_DIR / store.CARD_FILE).read_text().startswith("# haoi default models")
+
+
+def test_shipped_models_load_without_code_and_speak_the_same_vocabulary():
+    tp = default_token_policy()
+    assert tp.config.codebook_size == tp.tokenizer.config.codebook_size
+    # every large matrix is stored in half precision, loaded into float32 parameters
+    assert all(p.dtype.is_floating_point and p.dtype.itemsize == 4 for p in tp.model.parameters())
+    for c in imitation_categories():
+        pol = default_imitation_policy(c)
+        assert pol is not None and not pol.training
+    with pytest.raises(Exception, match=r"unknown category 'lap'.*Did you mean 'laptop'"):
+        default_imitation_policy("lap")
+
+
+def test_shipped_models_reproduce_their_recorded_held_out_numbers():
+    """Tokenizer MPJPE, the LM's physics successes and two policies' successes on the shipped
+    held-out sample, within the recorded tolerances."""
+    r = verify(categories=["laptop", "box"])
+    assert r.file_problems == []
+    assert r.number_problems == [], r.measured
+    rec = read_manifest()["sample"]["packed"]
+    assert r.measured["tokenizer_mpjpe_mm"] == pytest.approx(rec["tokenizer_mpjpe_mm"], abs=0.5)
+    assert r.ok
+
+
+def test_a_damaged_model_file_is_named(tmp_path):
+    root = tmp_path / "models"
+    shutil.copytree(store.MODELS_DIR, root)
+    w = root / "imitation" / "laptop" / "policy.safetensors"
+    w.write_bytes(w.read_bytes()[:-8] + b"\0" * 8)
+    (root / "stray.txt").write_text("x")
+    problems = store.check_files(root)
+    assert any(p.startswith("imitation/laptop/policy.safetensors: SHA-256") for p in problems)
+    assert "stray.txt: not in the manifest" in problems
+    assert not verify(root, numbers=False).ok
+    with pytest.raises(store.ShippedModelError, match="no shipped models"):
+        read_manifest(tmp_path)
+
+
+def test_every_recipe_command_is_a_valid_haoi_command():
+    from haoi_envs.cli.main import build_parser
+
+    recipe = json.loads((store.MODELS_DIR / store.RECIPE_FILE).read_text())
+    parser = build_parser()
+    assert len(recipe["steps"]) >= 8
+    for step in recipe["steps"]:
+        argv = step["command"]
+        assert argv[0] == "haoi", shlex.join(argv)
+        for name, values in step.get("for_each", {"_": ["_"]}).items():
+            args = parser.parse_args([a.replace(name, values[0]) for a in argv[1:]])
+            assert callable(args.func), shlex.join(argv)
