@@ -137,10 +137,9 @@ def save_image(path: str | os.PathLike, image: np.ndarray) -> None:
     """Writes a PNG atomically (temporary file, then rename)."""
     import imageio.v3 as iio
 
+    from haoi_envs.atomic import atomic_write
     from haoi_envs.cli.outputs import make_dirs
 
     path = os.fspath(path)
     make_dirs(os.path.dirname(os.path.abspath(path)), "folder of the image")
-    tmp = f"{path}.tmp{os.getpid()}.png"
-    iio.imwrite(tmp, image)
-    os.replace(tmp, path)
+    atomic_write(path, lambda tmp: iio.imwrite(tmp, image, extension=".png"), suffix=".png")

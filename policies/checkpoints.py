@@ -33,6 +33,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from haoi_envs.atomic import atomic_write_text, temporary_target
 from haoi_envs.cli.outputs import apply_umask, make_dirs
 from haoi_envs.errors import HaoiError
 
@@ -99,16 +100,9 @@ def sha256_of(path: str | os.PathLike) -> str:
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    """Writes ``text`` to ``path`` through a temporary file and a rename."""
-    path = os.fspath(path)
-    tmp = f"{path}{TMP_PREFIX}{os.getpid()}"
-    try:
-        with open(tmp, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    """Writes ``text`` to ``path`` through a temporary file and a rename
+    (:func:`haoi_envs.atomic.atomic_write_text`)."""
+    atomic_write_text(path, text)
 
 
 def save_run_checkpoint(
@@ -223,7 +217,11 @@ def _is_tmp_checkpoint(name: str) -> bool:
 
 
 def _is_tmp_text(name: str) -> bool:
-    """A temporary of :func:`write_text_atomic` (``latest.json.tmp-<pid>`` ...)."""
+    """A temporary of :func:`write_text_atomic` for a JSON file (``.latest.json.tmp-<pid>-<id>``;
+    also the ``latest.json.tmp-<pid>`` of older versions)."""
+    target = temporary_target(name)
+    if target is not None:
+        return target.endswith(".json")
     head, sep, pid = name.rpartition(TMP_PREFIX)
     return bool(sep) and head.endswith(".json") and pid.isdigit()
 

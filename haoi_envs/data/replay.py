@@ -14,9 +14,11 @@ import textwrap
 import numpy as np
 
 from haoi_envs.data.schema import SequenceRecord
-from haoi_envs.errors import InvalidArgumentError, check_choice
+from haoi_envs.errors import check_choice
+from haoi_envs.video import VIDEO_EXTENSIONS, write_video
 
-VIDEO_EXTENSIONS = (".mp4", ".gif")
+__all__ = ["VIDEO_EXTENSIONS", "draw_caption", "render_sequence", "replay_frames", "write_video"]
+
 CAMERA_AZIMUTH = 205.0
 """Camera azimuth, degrees: in front of the object (its front faces +x), a little to the side."""
 CAMERA_ELEVATION = -30.0
@@ -164,37 +166,6 @@ def draw_caption(frames: np.ndarray, text: str, subtitle: str = "", where: str =
         canvas.paste(Image.fromarray(frames[t]).convert("RGBA"), (0, y0))
         out[t] = np.asarray(Image.alpha_composite(canvas, overlay).convert("RGB"))
     return out
-
-
-def write_video(path: str | os.PathLike, frames: np.ndarray, fps: int = 25) -> str:
-    """Writes frames to ``.mp4`` or ``.gif`` atomically (temporary file, then rename).
-
-    Raises:
-        InvalidChoiceError: another extension.
-    """
-    import imageio.v3 as iio
-
-    from haoi_envs.data.shard import temporary_path
-
-    path = os.fspath(path)
-    ext = os.path.splitext(path)[1].lower()
-    check_choice("video extension", ext, VIDEO_EXTENSIONS)
-    if fps < 1:
-        raise InvalidArgumentError(f"fps must be positive, got {fps}")
-    from haoi_envs.cli.outputs import make_dirs
-
-    make_dirs(os.path.dirname(os.path.abspath(path)), "folder of the video")
-    tmp = temporary_path(path) + ext
-    try:
-        if ext == ".mp4":
-            iio.imwrite(tmp, frames, fps=fps, extension=".mp4", macro_block_size=8)
-        else:
-            iio.imwrite(tmp, frames, duration=round(1000 / fps), loop=0, extension=".gif")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return path
 
 
 def render_sequence(record: SequenceRecord, path: str | os.PathLike, width: int = 480,

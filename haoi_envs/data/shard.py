@@ -20,7 +20,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import uuid
 from collections.abc import Sequence
 from dataclasses import fields
 from typing import Any
@@ -28,6 +27,13 @@ from typing import Any
 import h5py
 import numpy as np
 
+from haoi_envs.atomic import (  # noqa: F401  (re-exported: the shard writers' helpers)
+    TMP_MARKER,
+    atomic_write,
+    atomic_write_bytes,
+    atomic_write_json,
+    temporary_path,
+)
 from haoi_envs.data.errors import CorruptShardError, SchemaVersionError
 from haoi_envs.data.schema import (
     FLOAT_FIELDS,
@@ -48,7 +54,6 @@ COMPRESSION = "gzip"
 COMPRESSION_LEVEL = 1
 CHUNK_FRAMES = 2048
 """Frames per HDF5 chunk of the per-frame arrays."""
-TMP_MARKER = ".tmp-"
 """Temporary files carry this in their name; a build removes stale ones."""
 
 _STR = h5py.string_dtype("utf-8")
@@ -61,48 +66,6 @@ def sha256_file(path: str | os.PathLike, block: int = 1 << 20) -> str:
         while chunk := f.read(block):
             h.update(chunk)
     return h.hexdigest()
-
-
-def temporary_path(path: str | os.PathLike) -> str:
-    """A unique temporary name next to ``path`` (same folder, so ``os.replace`` is atomic)."""
-    path = os.fspath(path)
-    d, name = os.path.split(path)
-    return os.path.join(d, f".{name}{TMP_MARKER}{os.getpid()}-{uuid.uuid4().hex[:8]}")
-
-
-def _fsync_dir(d: str) -> None:
-    try:
-        fd = os.open(d or ".", os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Writes a file atomically: temporary file, fsync, ``os.replace``."""
-    path = os.fspath(path)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = temporary_path(path)
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    _fsync_dir(os.path.dirname(os.path.abspath(path)))
-
-
-def atomic_write_json(path: str | os.PathLike, obj) -> None:
-    """Writes JSON atomically (indented, keys in insertion order)."""
-    atomic_write_bytes(path, (json.dumps(obj, indent=1) + "\n").encode("utf-8"))
 
 
 def write_shard(
@@ -133,20 +96,13 @@ def write_shard(
         raise InvalidArgumentError(
             f"a shard holds sequences of one object; got joint counts {sorted(joints)}"
         )
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = temporary_path(path)
-    try:
+
+    def write(tmp: str) -> None:
         with h5py.File(tmp, "w", libver="latest") as f:
             _write_contents(f, records, rejected, attrs or {})
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        digest = sha256_file(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    _fsync_dir(os.path.dirname(os.path.abspath(path)))
-    return digest
+
+    atomic_write(path, write)
+    return sha256_file(path)
 
 
 def _tail(shape: tuple[int | str, ...], J: int) -> tuple[int, ...]:

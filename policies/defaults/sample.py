@@ -35,20 +35,13 @@ little; a wrong or damaged model moves them far more."""
 
 def save_records(path: str | os.PathLike, records: Sequence[SequenceRecord]) -> None:
     """Writes sequences as one ``.npz`` (``"<i>/<field>"`` keys; numbers and strings only)."""
-    from haoi_envs.data.shard import temporary_path
+    from haoi_envs.atomic import atomic_savez
 
     arrays = {}
     for i, r in enumerate(records):
         for f in dataclasses.fields(r):
             arrays[f"{i}/{f.name}"] = np.asarray(getattr(r, f.name))
-    path = os.fspath(path)
-    tmp = temporary_path(path) + ".npz"
-    try:
-        np.savez_compressed(tmp, allow_pickle=False, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    atomic_savez(path, arrays, compressed=True)
 
 
 def load_records(path: str | os.PathLike) -> list[SequenceRecord]:

@@ -8,6 +8,7 @@ import os
 
 import numpy as np
 
+from haoi_envs.atomic import atomic_write
 from policies.checkpoints import write_text_atomic
 
 TABLE1 = (
@@ -179,10 +180,8 @@ def plot(results: dict, path: str) -> str:
             ax.set_title(f"{task}: {title}", fontsize=9)
             ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp, dpi=90)
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"), suffix=".png")
     plt.close(fig)
-    os.replace(tmp, path)
     return path
 
 

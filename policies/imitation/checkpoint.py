@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -13,6 +12,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from haoi_envs.atomic import atomic_write
 from policies.imitation.errors import ImitationError
 from policies.imitation.features import StandardizedFlatten
 
@@ -48,15 +48,7 @@ def make_policy(
 
 
 def _atomic_bytes(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, write, suffix=path.suffix)
 
 
 def save_policy(run: str | os.PathLike, policy: ActorCriticPolicy, meta: dict) -> None:

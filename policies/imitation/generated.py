@@ -9,11 +9,11 @@ written as ``<out>/<category>_<index>.npz`` in the format ``haoi demos build --g
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from haoi_envs.atomic import atomic_savez
 
 
 def write_generated(
@@ -62,14 +62,7 @@ def write_generated(
             "goal": np.asarray(r["goal"], np.float64),
             "source_index": np.asarray(int(i)),
         }
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=out)
-        os.close(fd)
-        try:
-            np.savez(tmp, **seq.arrays, **meta, **facts)  # type: ignore[arg-type]  # numpy's stub: **arrays might fill allow_pickle
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        atomic_savez(path, {**seq.arrays, **meta, **facts})
         if progress is not None:
             progress()
     ds.close()

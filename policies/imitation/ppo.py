@@ -19,6 +19,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
+from haoi_envs.atomic import atomic_write
 from policies.imitation.checkpoint import policy_kwargs
 from policies.imitation.config import ImitationConfig
 from policies.imitation.features import StandardizedFlatten
@@ -95,9 +96,7 @@ class _Checkpoint(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        tmp = self.path.with_name(f".{self.path.stem}.tmp-{os.getpid()}.zip")
-        self.model.save(tmp)
-        os.replace(tmp, self.path)
+        atomic_write(self.path, self.model.save, suffix=".zip")
 
 
 def run_ppo(

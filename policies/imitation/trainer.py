@@ -21,6 +21,7 @@ from typing import cast
 import numpy as np
 import torch
 
+from haoi_envs.atomic import atomic_write, atomic_write_json
 from policies.imitation import bc
 from policies.imitation.checkpoint import make_policy, save_policy
 from policies.imitation.config import CONFIG_FILE, ImitationConfig
@@ -64,9 +65,7 @@ class TrainSummary:
 
 
 def _write_json(path: Path, obj) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(obj, sort_keys=True, indent=1))
-    os.replace(tmp, path)
+    atomic_write_json(path, obj, sort_keys=True)
 
 
 def _check_run_dir(config: ImitationConfig) -> bool:
@@ -129,16 +128,12 @@ def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
         done = max(done, 0)  # no BC round: PPO starts from fresh weights
 
     def save_state(r: int) -> None:
-        tmp = state_path.with_name(f".{RESUME_FILE}.tmp-{os.getpid()}")
-        torch.save(
-            {
-                "round": r, "policy": policy.state_dict(),
-                "optimizer": policy.optimizer.state_dict(), "obs": obs, "acts": acts,
-                "rng_seed": int(rng.integers(2**31)), "rollout_success": summary.rollout_success,
-            },
-            tmp,
-        )  # fmt: skip
-        os.replace(tmp, state_path)
+        state = {
+            "round": r, "policy": policy.state_dict(),
+            "optimizer": policy.optimizer.state_dict(), "obs": obs, "acts": acts,
+            "rng_seed": int(rng.integers(2**31)), "rollout_success": summary.rollout_success,
+        }  # fmt: skip
+        atomic_write(state_path, lambda tmp: torch.save(state, tmp))
 
     def fit(desc: str) -> None:
         n_steps = config.epochs * -(-len(obs) // config.batch_size)

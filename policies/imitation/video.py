@@ -3,33 +3,12 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
 from pathlib import Path
-
-import numpy as np
 
 from haoi_envs import demo_format as fmt
 from haoi_envs.demo_format import EpisodeSpec
+from haoi_envs.video import write_video
 from policies.imitation.rollout import policy_action
-
-
-def write_mp4(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float) -> Path:
-    """Writes (H, W, 3) uint8 frames as an H.264 MP4, atomically (temporary file, rename)."""
-    import imageio.v2 as imageio
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.mp4")
-    try:
-        with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=8) as w:
-            for f in frames:
-                # imageio's stub types Writer.__enter__ as returning the base class
-                w.append_data(f)  # type: ignore[attr-defined]
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
 
 
 def record_episode(
@@ -55,4 +34,4 @@ def record_episode(
         fps = float(env.unwrapped.metadata.get("render_fps", 25))
     finally:
         env.close()
-    return write_mp4(path, frames, fps), success
+    return Path(write_video(path, frames, fps)), success

@@ -265,7 +265,7 @@ def build_corpus(
 
 def save_corpus(path: str, corpus: Corpus) -> None:
     """Writes a corpus to ``path`` (.npz) atomically."""
-    from haoi_envs.data.shard import temporary_path
+    from haoi_envs.atomic import atomic_savez
 
     arrays = {}
     for f in fields(Corpus):
@@ -276,13 +276,7 @@ def save_corpus(path: str, corpus: Corpus) -> None:
             arrays[f.name] = np.array([json.dumps(list(k)) for k in v]).astype(str)
         else:
             arrays[f.name] = np.asarray(v)
-    tmp = temporary_path(path) + ".npz"
-    try:
-        np.savez(tmp, **arrays)  # type: ignore[arg-type]  # numpy's stub: **arrays might fill allow_pickle
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    atomic_savez(path, arrays)
 
 
 def read_corpus(path: str) -> Corpus:

@@ -87,17 +87,10 @@ class GeneratedSequence:
 
     def save(self, path: str | os.PathLike) -> str:
         """Writes the sequence as ``.npz`` (numbers and strings only; atomic)."""
-        from haoi_envs.data.shard import temporary_path
+        from haoi_envs.atomic import atomic_savez
 
         path = os.fspath(path)
-        tmp = temporary_path(path) + ".npz"
-        meta = {k: np.asarray(v) for k, v in self.meta.items()}
-        try:
-            np.savez(tmp, **self.arrays, **meta)  # type: ignore[arg-type]  # numpy's stub: **arrays might fill allow_pickle
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
+        atomic_savez(path, {**self.arrays, **self.meta})
         return path
 
 

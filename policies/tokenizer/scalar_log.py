@@ -76,10 +76,10 @@ class ScalarLog:
 
         fig = curves_figure(self.read())
         out = path or os.path.join(self.run_dir, CURVES_PNG)
-        tmp = out + ".tmp.png"
-        fig.savefig(tmp, dpi=90)
+        from haoi_envs.atomic import atomic_write
+
+        atomic_write(out, lambda tmp: fig.savefig(tmp, dpi=90, format="png"), suffix=".png")
         plt.close(fig)
-        os.replace(tmp, out)
         return out
 
 

@@ -18,7 +18,6 @@ where it stopped; the Minari datasets are then assembled from the parts.
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from haoi_envs import demo_format as fmt
+from haoi_envs.atomic import atomic_savez, atomic_write_text
 from haoi_envs.cli.outputs import make_dirs
 from haoi_envs.envs.registration import env_id as make_env_id
 from haoi_envs.errors import HaoiError
@@ -98,15 +98,7 @@ def part_path(root: str | os.PathLike, split: str, category: str, index: int) ->
 
 def _save_npz_atomic(path: Path, **arrays) -> None:
     make_dirs(path.parent)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_savez(path, arrays)
 
 
 def _load_part(path: Path) -> dict:
@@ -344,10 +336,7 @@ def assemble(config: DemoBuildConfig, category: str, indices: list[int]) -> tupl
             episodes.append(d)
     path = fmt.episodes_file(config.out, config.split, category)
     make_dirs(path.parent)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        f.write("".join(s.to_json() + "\n" for s in specs))
-    os.replace(tmp, path)
+    atomic_write_text(path, "".join(s.to_json() + "\n" for s in specs))
     eid = make_env_id(category, "Shadow")
     env = gym.make(eid, obs_mode=config.obs_mode)
     try:
@@ -375,9 +364,7 @@ def build_demos(config: DemoBuildConfig, progress: bool = True) -> BuildSummary:
     make_dirs(config.out)
     cfg_path = Path(config.out) / config.split / "build_config.json"
     make_dirs(cfg_path.parent)
-    tmp = cfg_path.with_name(f".{cfg_path.name}.tmp-{os.getpid()}")
-    tmp.write_text(config.to_json())
-    os.replace(tmp, cfg_path)
+    atomic_write_text(cfg_path, config.to_json())
     t0 = time.perf_counter()
     jobs, skipped, counts = _jobs(config)
     processed = dict.fromkeys(config.categories, 0)

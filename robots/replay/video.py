@@ -4,56 +4,22 @@ from __future__ import annotations
 
 import itertools
 import os
-from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 from tqdm import tqdm
 
-from haoi_envs.cli.outputs import make_dirs
 from haoi_envs.constants import FINGER_KEYPOINTS
-from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
+from haoi_envs.errors import InvalidArgumentError
 from haoi_envs.gl_backend import ensure_gl_backend
 from haoi_envs.mjcf import MjcfFragment, compose_scene
 from haoi_envs.model_names import joint_qpos_adr
 from haoi_envs.render import SceneRenderer, look_at_camera
+from haoi_envs.video import write_video
 from robots.shadow.model import build_shadow_scene
 
-VIDEO_SUFFIXES = (".mp4", ".gif")
 MARKER_RGBA = np.array([0.1, 0.6, 1.0, 0.9], dtype=np.float32)
 """Colour of the target keypoint markers drawn over the robot."""
-
-
-def write_video(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float = 30.0) -> str:
-    """Writes frames to an MP4 or GIF atomically (temporary file, then rename).
-
-    Args:
-        path: ``.mp4`` or ``.gif`` file.
-        frames: (H, W, 3) uint8 images.
-        fps: frames per second.
-
-    Returns:
-        The path written.
-    """
-    import imageio.v2 as imageio
-
-    path = os.fspath(path)
-    suffix = os.path.splitext(path)[1].lower()
-    if suffix not in VIDEO_SUFFIXES:
-        raise InvalidChoiceError("video file suffix", suffix, VIDEO_SUFFIXES)
-    if len(frames) == 0:
-        raise InvalidArgumentError("no frames to write")
-    make_dirs(os.path.dirname(os.path.abspath(path)), "folder of the video")
-    tmp = f"{path[: -len(suffix)]}.tmp{os.getpid()}{suffix}"
-    if suffix == ".gif":
-        imageio.mimsave(tmp, list(frames), duration=1000.0 / fps, loop=0)
-    else:
-        with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=8) as w:
-            for f in frames:
-                # imageio's stub types Writer.__enter__ as returning the base class
-                w.append_data(f)  # type: ignore[attr-defined]
-    os.replace(tmp, path)
-    return path
 
 
 def _draw_markers(scene: mujoco.MjvScene, points: np.ndarray, radius: float = 0.005) -> None:
