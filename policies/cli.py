@@ -6,7 +6,7 @@ import argparse
 import json
 from dataclasses import asdict
 
-from haoi_envs.cli.outputs import add_overwrite_argument, check_output
+from haoi_envs.cli.outputs import add_overwrite_argument, add_quiet_argument, check_output
 from policies.tokenizer.config import DEFAULT_SEARCH, VARIANTS, TokenizerConfig
 
 
@@ -56,7 +56,7 @@ def register(subparsers) -> None:
     t.add_argument("--config", default=None, metavar="JSON",
                    help="a tokenizer_config.json to start from (flags override it)")  # fmt: skip
     t.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_argument(t)
     t.set_defaults(func=run_train_tokenizer)
     from policies.lm.cli import add_train_lm_arguments, train_lm_from_args
 

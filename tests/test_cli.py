@@ -107,3 +107,44 @@ def test_demo_keeps_existing_pictures_and_names_a_file_in_the_way(tmp_path, caps
     plain.write_text("x")
     assert main(["objects", "gallery", "--out", str(plain), "--categories", "laptop"]) == 2
     assert "is a file, not a directory" in capsys.readouterr().err
+
+
+def _subparsers(parser, prefix=()):
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield (*prefix, name), sub
+                yield from _subparsers(sub, (*prefix, name))
+
+
+def test_quiet_is_one_flag_everywhere():
+    from haoi_envs.cli.main import build_parser
+
+    with_bar = {
+        ("demo",), ("data", "build"), ("train", "tokenizer"), ("train", "lm"),
+        ("train", "evaluator"), ("eval", "generation"), ("demos", "build"), ("imitate",),
+        ("eval-policy",),
+    }  # fmt: skip
+    seen = set()
+    for path, sub in _subparsers(build_parser()):
+        opts = {o: a.dest for a in sub._actions for o in a.option_strings}
+        if "--no-progress" in opts:  # the older spelling: an alias of --quiet
+            assert opts["--no-progress"] == opts.get("--quiet") == "quiet", path
+        if "--quiet" in opts:
+            seen.add(path)
+    assert with_bar <= seen, with_bar - seen
+
+
+def test_the_dataset_is_given_with_data_everywhere(capsys):
+    from haoi_envs.cli.main import build_parser
+
+    for path, sub in _subparsers(build_parser()):
+        opts = {o for a in sub._actions for o in a.option_strings}
+        takes_dataset = any(a.dest in ("data", "dir") for a in sub._actions if not a.option_strings)
+        assert not takes_dataset or "--data" in opts, path
+    assert main(["data", "stats"]) == 2
+    assert "no dataset given: pass --data DIR" in capsys.readouterr().err
+    assert main(["data", "stats", "--data", "a", "b"]) == 2
+    assert "two datasets given" in capsys.readouterr().err

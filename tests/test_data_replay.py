@@ -62,14 +62,14 @@ def test_point_cloud_follows_the_frame_joint_state(root):
 @pytest.mark.parametrize("ext", [".mp4", ".gif"])
 def test_show_renders_the_sequence_with_its_caption(root, tmp_path, capsys, ext):
     out = tmp_path / f"seq{ext}"
-    assert _run(["data", "show", str(root), "--index", "0", "--out", str(out), "--size",
+    assert _run(["data", "show", "--data", str(root), "--index", "0", "--out", str(out), "--size",
                  "128"]) == 0  # fmt: skip
     printed = capsys.readouterr().out
     rec = HaoiLangDataset(root, split=None).record(0)
     assert rec.caption in printed and str(out) in printed
     frames = iio.imread(out, index=None)
     band = caption_band_height(128, rec.caption, rec.instruction)
-    height = 96 + band + (-(96 + band) % 8)  # the scene, then the caption band below it
+    height = 128 + band + (-(128 + band) % 8)  # the square scene (--size), then the caption band
     if ext == ".mp4":
         assert frames.shape[:3] == (16, height, 128)
     else:  # Pillow merges identical consecutive GIF frames

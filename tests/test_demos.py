@@ -122,7 +122,7 @@ def test_cli_prints_rate_and_kept_fraction(built, tmp_path, capsys):
     data, _ = built
     out = tmp_path / "d"
     code = main(["demos", "build", "--data", str(data), "--out", str(out), "--limit", "1",
-                 "--no-progress"])  # fmt: skip
+                 "--quiet"])  # fmt: skip
     assert code == 0
     text = capsys.readouterr().out
     assert "sequences/min" in text and "kept demos/min" in text and "laptop" in text

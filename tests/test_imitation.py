@@ -120,7 +120,7 @@ def test_evaluate_and_cli(bc_run, demos, capsys):
     assert r.episodes == 1 and 0 <= r.successes <= 1 and r.expert_successes == 1
     assert r.instances == (0,) and r.env_steps > 0 and r.interval[0] <= r.rate <= r.interval[1]
     code = main(["eval-policy", "--run", str(out), "--split", "train", "--episodes", "2",
-                 "--no-progress"])  # fmt: skip
+                 "--quiet"])  # fmt: skip
     assert code == 0
     text = capsys.readouterr().out
     assert "laptop" in text and "success" in text and "/2;" in text
@@ -130,7 +130,7 @@ def test_evaluate_and_cli(bc_run, demos, capsys):
 
 def test_imitate_cli(demos, tmp_path, capsys):
     code = main(["imitate", "--demos", str(demos), "--algo", "bc", "--out", str(tmp_path / "r"),
-                 "--epochs", "1", "--net-arch", "16", "--no-progress"])  # fmt: skip
+                 "--epochs", "1", "--net-arch", "16", "--quiet"])  # fmt: skip
     assert code == 0
     assert "model.zip" in capsys.readouterr().out
     assert (tmp_path / "r" / "policy.safetensors").is_file()

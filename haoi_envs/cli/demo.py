@@ -15,7 +15,12 @@ import json
 import os
 import time
 
-from haoi_envs.cli.outputs import add_overwrite_argument, check_output, make_dirs
+from haoi_envs.cli.outputs import (
+    add_overwrite_argument,
+    add_quiet_argument,
+    check_output,
+    make_dirs,
+)
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.demo_stages import (
     EPISODE_FILE,
@@ -77,7 +82,7 @@ def register(subparsers) -> None:
         help="a models folder ('haoi models pack'; default: the shipped one)",
     )
     p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_argument(p)
     add_overwrite_argument(p, "an earlier demo's files in the folder")
     p.set_defaults(func=cmd_demo)
 

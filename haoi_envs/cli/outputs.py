@@ -163,3 +163,15 @@ def apply_umask(path: str | os.PathLike, directory: bool = False) -> None:
     """
     base = 0o777 if directory else 0o666
     os.chmod(path, base & ~current_umask())
+
+
+def add_quiet_argument(parser) -> None:
+    """Adds ``--quiet`` (no progress bar) to a subcommand, the one name every subcommand uses.
+
+    ``--no-progress``, the older spelling of some subcommands, still works (hidden from the
+    help) and sets the same ``args.quiet``.
+    """
+    import argparse
+
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--no-progress", dest="quiet", action="store_true", help=argparse.SUPPRESS)

@@ -11,7 +11,7 @@ import json
 import os
 import sys
 
-from haoi_envs.cli.outputs import add_overwrite_argument, check_output
+from haoi_envs.cli.outputs import add_overwrite_argument, add_quiet_argument, check_output
 from haoi_envs.constants import CATEGORIES
 
 
@@ -80,7 +80,7 @@ def register(subparsers) -> None:
         action="store_true",
         help="rebuild shards that were made with other arguments",
     )
-    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_quiet_argument(b)
     b.add_argument(
         "--estimate",
         action="store_true",
@@ -95,7 +95,7 @@ def register(subparsers) -> None:
         "is there with the size it lists (--verify: and the SHA-256); a damaged shard is an "
         "error that names it.",
     )
-    s.add_argument("dir", metavar="DIR")
+    add_data_arguments(s)
     s.add_argument("--json", action="store_true", help="print the statistics as JSON")
     s.add_argument(
         "--verify", action="store_true", help="check every shard's SHA-256 too, not only its size"
@@ -103,7 +103,7 @@ def register(subparsers) -> None:
     s.set_defaults(func=cmd_stats)
 
     sh = sub.add_parser("show", help="render one sequence with its caption to MP4 or GIF")
-    sh.add_argument("dir", metavar="DIR")
+    add_data_arguments(sh)
     sh.add_argument("--index", type=int, default=0, help="sequence index within the split")
     sh.add_argument(
         "--split",
@@ -113,10 +113,34 @@ def register(subparsers) -> None:
     )
     sh.add_argument("--out", required=True, metavar="FILE",
                     help="output .mp4 or .gif (an existing file needs --overwrite)")  # fmt: skip
-    sh.add_argument("--size", type=int, default=480, help="image width, pixels")
+    sh.add_argument("--size", type=int, default=480,
+                    help="scene width and height, pixels (caption band below)")  # fmt: skip
     sh.add_argument("--fps", type=int, default=25)
     add_overwrite_argument(sh, "an existing video file")
     sh.set_defaults(func=cmd_show)  # fmt: skip
+
+
+def add_data_arguments(parser) -> None:
+    """The dataset as every subcommand takes it, ``--data DIR`` (a positional ``DIR`` also
+    works here, as it did before)."""
+    parser.add_argument("--data", default=None, metavar="DIR", help="HAOI-Lang dataset directory")
+    parser.add_argument("dir", nargs="?", default=None, metavar="DIR", help=argparse.SUPPRESS)
+
+
+def data_dir(args: argparse.Namespace) -> str:
+    """The dataset directory of :func:`add_data_arguments`.
+
+    Raises:
+        InvalidArgumentError: none given, or two different ones.
+    """
+    from haoi_envs.errors import InvalidArgumentError
+
+    if args.data and args.dir and os.path.abspath(args.data) != os.path.abspath(args.dir):
+        raise InvalidArgumentError(f"two datasets given: --data {args.data!r} and {args.dir!r}")
+    root = args.data or args.dir
+    if not root:
+        raise InvalidArgumentError("no dataset given: pass --data DIR")
+    return root
 
 
 def cmd_build(args: argparse.Namespace) -> int:
@@ -140,7 +164,7 @@ def cmd_build(args: argparse.Namespace) -> int:
 
         print(format_estimate(estimate_build(config), config.workers))
         return 0
-    manifest = build_dataset(config, progress=not args.no_progress, overwrite=args.overwrite)
+    manifest = build_dataset(config, progress=not args.quiet, overwrite=args.overwrite)
     print(format_stats_table(manifest.stats))
     secs = manifest.build.get("seconds", 0.0)
     total = manifest.stats.get("total", {})
@@ -152,8 +176,9 @@ def cmd_build(args: argparse.Namespace) -> int:
 def cmd_stats(args: argparse.Namespace) -> int:
     from haoi_envs.data.manifest import format_stats_table, load_manifest
 
-    m = load_manifest(args.dir)
-    check_shards(args.dir, m, sha256=args.verify)
+    root = data_dir(args)
+    m = load_manifest(root)
+    check_shards(root, m, sha256=args.verify)
     checked = "sha256" if args.verify else "size"
     if args.json:
         print(json.dumps({"stats": m.stats, "splits": m.splits, "build": m.build,
@@ -206,9 +231,10 @@ def cmd_show(args: argparse.Namespace) -> int:
     from haoi_envs.data.replay import render_sequence
     from haoi_envs.errors import InvalidArgumentError
 
-    ds = HaoiLangDataset(args.dir, split=args.split, verify=False)
-    inputs = [os.path.join(args.dir, MANIFEST_NAME)]
-    inputs += [os.path.join(args.dir, s.file) for s in ds.manifest.shards]
+    root = data_dir(args)
+    ds = HaoiLangDataset(root, split=args.split, verify=False)
+    inputs = [os.path.join(root, MANIFEST_NAME)]
+    inputs += [os.path.join(root, s.file) for s in ds.manifest.shards]
     check_output(args.out, inputs=inputs, overwrite=args.overwrite, what="video file")
     if not -len(ds) <= args.index < len(ds):
         raise InvalidArgumentError(
@@ -216,7 +242,7 @@ def cmd_show(args: argparse.Namespace) -> int:
             f"{len(ds)} sequences"
         )
     rec = ds.record(args.index)
-    path = render_sequence(rec, args.out, width=args.size, fps=args.fps)
+    path = render_sequence(rec, args.out, width=args.size, fps=args.fps, scene_height=args.size)
     print(f"{rec.category} {rec.instance} ({rec.variant}), {rec.task}, {rec.num_frames} frames")
     print(rec.caption)
     print(path)

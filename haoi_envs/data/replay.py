@@ -169,12 +169,13 @@ def draw_caption(frames: np.ndarray, text: str, subtitle: str = "", where: str =
 
 
 def render_sequence(record: SequenceRecord, path: str | os.PathLike, width: int = 480,
-                    fps: int = 25) -> str:  # fmt: skip
-    """Renders a sequence to a video file, the scene ``width`` x 3/4 ``width`` pixels with its
-    caption and instruction in a band below it (the height rounded up to a multiple of 8, as
-    video encoders want); returns the path."""
+                    fps: int = 25, scene_height: int | None = None) -> str:  # fmt: skip
+    """Renders a sequence to a video file, the scene ``width`` x ``scene_height`` pixels
+    (default 3/4 ``width``) with its caption and instruction in a band below it (the height
+    rounded up to a multiple of 8, as video encoders want); returns the path."""
     ext = os.path.splitext(os.fspath(path))[1].lower()
     check_choice("video extension", ext, VIDEO_EXTENSIONS)
-    height = round(width * 0.75) + caption_band_height(width, record.caption, record.instruction)
+    scene = round(width * 0.75) if scene_height is None else int(scene_height)
+    height = scene + caption_band_height(width, record.caption, record.instruction)
     height += -height % 8
     return write_video(path, replay_frames(record, width=width, height=height), fps=fps)

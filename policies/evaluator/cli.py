@@ -6,7 +6,7 @@ import argparse
 import json
 from dataclasses import MISSING, fields
 
-from haoi_envs.cli.outputs import add_overwrite_argument
+from haoi_envs.cli.outputs import add_overwrite_argument, add_quiet_argument
 from policies.evaluator.config import EvaluatorTrainConfig
 from policies.evaluator.report import TASK_NAMES, ReportConfig
 
@@ -38,7 +38,7 @@ def add_train_evaluator(sub) -> None:
     p.add_argument("--seed", type=int, default=d["seed"])
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default=d["device"])
     p.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_argument(p)
     p.set_defaults(func=run_train_evaluator)
 
 
@@ -159,7 +159,7 @@ def add_eval_generation(sub) -> None:
         help="score a dataset the evaluator was not trained on",
     )
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default=d["device"])
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_argument(p)
     add_overwrite_argument(p, "an existing report in REPORT")
     p.set_defaults(func=run_eval_generation)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from haoi_envs.cli.outputs import add_quiet_argument
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.data.schema import SPLITS
 from policies.imitation.config import ALGOS, VEC_ENVS
@@ -37,7 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--ppo-timesteps", type=int, default=20_000, help="PPO env-step budget")
     p.add_argument("--n-envs", type=int, default=2, help="PPO's parallel envs")
     p.add_argument("--vec-env", choices=VEC_ENVS, default="subproc")
-    p.add_argument("--no-progress", action="store_true")
+    add_quiet_argument(p)
     p.set_defaults(func=run_imitate)
 
 
@@ -53,7 +54,7 @@ def run_imitate(args: argparse.Namespace) -> int:
         dagger_episodes=args.dagger_episodes, dagger_beta=args.dagger_beta,
         ppo_timesteps=args.ppo_timesteps, n_envs=args.n_envs, vec_env=args.vec_env,
     )  # fmt: skip
-    s = train(config, progress=not args.no_progress)
+    s = train(config, progress=not args.quiet)
     print(
         f"{config.algo}: {s.demos} demos, {s.samples} samples, {s.gradient_steps} gradient "
         f"steps, {s.rounds} DAgger rounds, {s.env_steps} env steps "
@@ -87,7 +88,7 @@ def register_eval_policy(subparsers: argparse._SubParsersAction) -> None:
         "--video", default=None, metavar="DIR",
         help="also write <category>_success.mp4 and <category>_failure.mp4 rollouts here",
     )  # fmt: skip
-    p.add_argument("--no-progress", action="store_true")
+    add_quiet_argument(p)
     p.set_defaults(func=run_eval_policy)
 
 
@@ -105,7 +106,7 @@ def run_eval_policy(args: argparse.Namespace) -> int:
     demos = args.demos or meta["demos"]
     cats = list(args.categories) or list(meta["categories"])
     total = sum(len(episode_specs(demos, args.split, c, args.episodes)) for c in cats)
-    with tqdm(total=total, desc="episodes", disable=args.no_progress) as bar:
+    with tqdm(total=total, desc="episodes", disable=args.quiet) as bar:
         results = evaluate(
             policy, demos, args.split, cats, args.episodes, progress=bar.update,
             video_dir=args.video,

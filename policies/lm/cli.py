@@ -7,6 +7,7 @@ import json
 import os
 from dataclasses import MISSING, fields
 
+from haoi_envs.cli.outputs import add_quiet_argument
 from policies.lm.config import BACKBONES, TASKS
 
 
@@ -83,7 +84,7 @@ def add_train_lm_arguments(t: argparse.ArgumentParser) -> None:
     t.add_argument("--categories", nargs="+", default=None, metavar="CATEGORY")
     t.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     t.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_argument(t)
 
 
 def train_lm_from_args(args: argparse.Namespace) -> int:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from haoi_envs.cli.outputs import add_quiet_argument
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.data.schema import SPLITS
 
@@ -44,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--squeeze", type=float, default=0.2, help="extra finger flexion on the targets, rad"
     )
     b.add_argument("--hold-steps", type=int, default=40, help="steps the last frame is held")
-    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_quiet_argument(b)
     b.set_defaults(func=run_build)
 
 
@@ -62,6 +63,6 @@ def run_build(args: argparse.Namespace) -> int:
         limit=args.limit, workers=args.workers, squeeze=args.squeeze, hold_steps=args.hold_steps,
         generated=args.generated,
     )  # fmt: skip
-    summary = build_demos(config, progress=not args.no_progress)
+    summary = build_demos(config, progress=not args.quiet)
     print("\n".join(summary.lines()))
     return 0
