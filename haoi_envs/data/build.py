@@ -24,6 +24,7 @@ import zlib
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
+from haoi_envs.config import JsonConfig
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.data.errors import BuildMismatchError, DatasetError, OptionalDependencyError
 from haoi_envs.data.manifest import Manifest, ShardEntry, category_stats, save_manifest
@@ -40,7 +41,7 @@ LOCK_NAME = ".build.lock"
 
 
 @dataclass(frozen=True)
-class BuildConfig:
+class BuildConfig(JsonConfig):
     """Arguments of one dataset build.
 
     Attributes:
@@ -114,13 +115,6 @@ class BuildConfig:
             "unit": dataclasses.astuple(unit),
         }
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
-
-    def to_json(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["categories"] = list(self.categories)
-        d["split_fractions"] = list(self.split_fractions)
-        d["variants"] = None if self.variants is None else list(self.variants)
-        return d
 
 
 @dataclass(frozen=True)
@@ -513,7 +507,7 @@ def _manifest(config: BuildConfig, units, done: dict, failures, seconds: float, 
         for u in units
         if u in done
     )
-    build = config.to_json()
+    build = config.to_dict()
     build["out"] = os.path.abspath(config.out)
     build["seconds"] = round(seconds, 3)
     build["generation_seconds_this_run"] = round(gen_seconds, 3)

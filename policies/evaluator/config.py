@@ -4,23 +4,27 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from haoi_envs.config import JsonConfig, check_float, check_int
 from policies.evaluator.errors import EvaluatorInputError
-from policies.lm.config import _check_float, _check_int, _JsonConfig
 
 CONFIG_FILE = "evaluator_config.json"
 
 
-class _Config(_JsonConfig):
-    """JSON round trip whose errors are the evaluator's."""
+def _check_int(name: str, v, lo: int) -> None:
+    check_int(name, v, lo, error=EvaluatorInputError)
+
+
+def _check_float(name: str, v, lo: float, hi: float = float("inf"), open_lo: bool = False) -> None:
+    check_float(name, v, lo, hi, open_lo, error=EvaluatorInputError)
+
+
+class _Config(JsonConfig):
+    """The shared JSON round trip (:class:`haoi_envs.config.JsonConfig`), with the evaluator's
+    errors."""
 
     @classmethod
-    def from_dict(cls, d: dict):
-        from policies.lm.errors import LMInputError
-
-        try:
-            return super().from_dict(d)
-        except LMInputError as e:
-            raise EvaluatorInputError(e.what, str(e).split(": ", 1)[-1]) from None
+    def config_error(cls, what: str, message: str) -> Exception:
+        return EvaluatorInputError(what, message)
 
 
 @dataclass(frozen=True)

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass
+import os
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
+from haoi_envs.config import JsonConfig, check_float, check_int
 from haoi_envs.errors import InvalidArgumentError, check_choice
 
 ALGOS = ("bc", "dagger", "bc+ppo", "ppo")
@@ -17,7 +17,7 @@ CONFIG_FILE = "config.json"
 
 
 @dataclass(frozen=True)
-class ImitationConfig:
+class ImitationConfig(JsonConfig):
     """One imitation run.
 
     Attributes:
@@ -75,50 +75,33 @@ class ImitationConfig:
     def __post_init__(self) -> None:
         check_choice("algorithm", self.algo, ALGOS)
         check_choice("vec_env", self.vec_env, VEC_ENVS)
-        for name in ("ppo_timesteps", "n_envs", "ppo_n_steps"):
-            if getattr(self, name) < 1:
-                raise InvalidArgumentError(f"{name} must be at least 1, got {getattr(self, name)}")
-        for name in ("epochs", "batch_size", "dagger_episodes"):
-            if getattr(self, name) < 1:
-                raise InvalidArgumentError(f"{name} must be at least 1, got {getattr(self, name)}")
-        if self.dagger_rounds < 0:
-            raise InvalidArgumentError(f"dagger_rounds must be >= 0, got {self.dagger_rounds}")
-        if not 0.0 <= self.dagger_beta <= 1.0:
-            raise InvalidArgumentError(f"dagger_beta must be in [0, 1], got {self.dagger_beta}")
-        if not self.learning_rate > 0:
-            raise InvalidArgumentError(f"learning_rate must be positive, got {self.learning_rate}")
-        if not self.net_arch or min(self.net_arch) < 1:
-            raise InvalidArgumentError(f"net_arch must be positive widths, got {self.net_arch}")
-
-    def to_json(self) -> str:
-        """The config as JSON."""
-        return json.dumps(asdict(self), sort_keys=True, indent=1)
+        for name in ("ppo_timesteps", "n_envs", "ppo_n_steps", "epochs", "batch_size",
+                     "dagger_episodes"):  # fmt: skip
+            check_int(name, getattr(self, name), 1)
+        check_int("dagger_rounds", self.dagger_rounds, 0)
+        check_float("dagger_beta", self.dagger_beta, 0.0, 1.0)
+        for name in ("learning_rate", "ppo_learning_rate"):
+            check_float(name, getattr(self, name), 0.0, open_lo=True)
+        if not self.net_arch:
+            raise InvalidArgumentError("net_arch must be positive widths, got ()")
+        for w in self.net_arch:
+            check_int("net_arch width", w, 1)
 
     def replace_demos(self, demos: str, out: str) -> ImitationConfig:
         """The same settings on another demos set and run directory."""
-        d = asdict(self)
-        d.update(demos=demos, out=out)
-        return ImitationConfig.from_dict(d)
+        return replace(self, demos=demos, out=out)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> ImitationConfig:
-        """Inverse of ``asdict`` (lists become tuples)."""
-        d = dict(d)
-        d["categories"] = tuple(d.get("categories", ()))
-        d["net_arch"] = tuple(d.get("net_arch", (256, 256)))
-        return cls(**d)
-
-    @classmethod
-    def load(cls, run: str | Path) -> ImitationConfig:
+    def load(cls, run: str | os.PathLike) -> ImitationConfig:
         """Reads ``RUN/config.json``.
 
         Raises:
             InvalidArgumentError: no config there.
         """
-        path = Path(run) / CONFIG_FILE
+        path = Path(run) / CONFIG_FILE if Path(run).is_dir() else Path(run)
         if not path.is_file():
             raise InvalidArgumentError(
                 f"{str(run)!r} is not an imitation run directory (no {CONFIG_FILE}); train one "
                 "with `haoi imitate --demos DEMOS --algo bc --out RUN`"
             )
-        return cls.from_dict(json.loads(path.read_text()))
+        return cls.from_json(path.read_text())

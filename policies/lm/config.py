@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
+from haoi_envs.config import JsonConfig, check_float, check_int
 from haoi_envs.errors import check_choice
 from policies.lm.errors import LMInputError
 
@@ -21,55 +21,20 @@ LORA_TARGETS: tuple[str, ...] = ("q_proj", "v_proj", "embed_tokens", "lm_head")
 
 
 def _check_int(name: str, v, lo: int) -> None:
-    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-        raise LMInputError(name, f"must be an integer >= {lo}, got {v!r}")
+    check_int(name, v, lo, error=LMInputError)
 
 
 def _check_float(name: str, v, lo: float, hi: float = math.inf, open_lo: bool = False) -> None:
-    ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-    ok = ok and (v > lo if open_lo else v >= lo) and v <= hi
-    if not ok:
-        side = ">" if open_lo else ">="
-        raise LMInputError(name, f"must be a finite number {side} {lo} and <= {hi}, got {v!r}")
+    check_float(name, v, lo, hi, open_lo, error=LMInputError)
 
 
-class _JsonConfig:
-    """JSON round trip shared by the language model's frozen configs (unknown keys refused)."""
-
-    def to_json(self) -> str:
-        """The configuration as a JSON object (sorted keys)."""
-        return json.dumps(asdict(self), indent=2, sort_keys=True)  # type: ignore[call-overload]
+class _JsonConfig(JsonConfig):
+    """The shared JSON round trip (:class:`haoi_envs.config.JsonConfig`), with the language
+    model's errors."""
 
     @classmethod
-    def from_dict(cls, d: dict):
-        """Rebuilds a configuration from a dict, refusing unknown keys.
-
-        Raises:
-            LMInputError: not a dict, unknown keys or invalid values.
-        """
-        if not isinstance(d, dict):
-            raise LMInputError("config", f"must be a JSON object, got {type(d).__name__}")
-        known = {f.name for f in fields(cls)}  # type: ignore[arg-type]
-        extra = sorted(set(d) - known)
-        if extra:
-            raise LMInputError("config", f"unknown keys {extra}; valid: {sorted(known)}")
-        tuples = {f.name for f in fields(cls) if "tuple" in str(f.type)}  # type: ignore[arg-type]
-        return cls(
-            **{k: tuple(v) if k in tuples and isinstance(v, list) else v for k, v in d.items()}
-        )
-
-    @classmethod
-    def from_json(cls, text: str):
-        """Parses :meth:`to_json` output.
-
-        Raises:
-            LMInputError: not JSON, unknown keys or invalid values.
-        """
-        try:
-            d = json.loads(text)
-        except ValueError as e:
-            raise LMInputError("config", f"is not valid JSON ({e})") from None
-        return cls.from_dict(d)
+    def config_error(cls, what: str, message: str) -> Exception:
+        return LMInputError(what, message)
 
 
 @dataclass(frozen=True)

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import json
-import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 
+from haoi_envs.config import JsonConfig, check_float, check_int
 from haoi_envs.errors import check_choice
 from policies.tokenizer.errors import TokenizerInputError
 
@@ -42,7 +41,7 @@ nearest entries and at 4.80 mm with this search. Encoding (paper configuration, 
 
 
 @dataclass(frozen=True)
-class TokenizerConfig:
+class TokenizerConfig(JsonConfig):
     """Architecture and objective of the hierarchical VQ-VAE tokenizer <g, l, r, j>.
 
     Defaults follow the paper (four codebooks of 1024 x 512, 2048 object points, every loss
@@ -144,28 +143,20 @@ class TokenizerConfig:
 
     def __post_init__(self) -> None:
         check_choice("token variant", self.variant, VARIANTS)
+        err = TokenizerInputError
         for name in ("codebook_size", "codebook_dim", "hidden_dim", "num_points",
                      "point_feature_dim", "dead_code_every"):  # fmt: skip
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise TokenizerInputError(name, f"must be a positive integer, got {v!r}")
-        if self.codebook_size < 2:
-            raise TokenizerInputError("codebook_size", f"must be >= 2, got {self.codebook_size}")
-        if isinstance(self.num_layers, bool) or not isinstance(self.num_layers, int):
-            raise TokenizerInputError("num_layers", f"must be an integer, got {self.num_layers!r}")
-        if self.num_layers < 0:
-            raise TokenizerInputError("num_layers", f"must be >= 0, got {self.num_layers}")
-        if not 0.0 < self.ema_decay < 1.0:
-            raise TokenizerInputError("ema_decay", f"must be in (0, 1), got {self.ema_decay}")
+            check_int(name, getattr(self, name), 1, error=err)
+        check_int("codebook_size", self.codebook_size, 2, error=err)
+        check_int("num_layers", self.num_layers, 0, error=err)
+        check_float("ema_decay", self.ema_decay, 0.0, 1.0, open_lo=True, error=err)
+        if self.ema_decay == 1.0:
+            raise err("ema_decay", f"must be in (0, 1), got {self.ema_decay}")
         for f in fields(self):
             if f.name.startswith("weight_") or f.name in ("beta", "dead_code_threshold"):
-                v = getattr(self, f.name)
-                if not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
-                    raise TokenizerInputError(f.name, f"must be a finite number >= 0, got {v!r}")
+                check_float(f.name, getattr(self, f.name), 0.0, error=err)
         for name in ("length_unit_m", "joint_unit_rad", "joint_unit_m"):
-            v = getattr(self, name)
-            if not isinstance(v, int | float) or not math.isfinite(v) or not v > 0:
-                raise TokenizerInputError(name, f"must be a finite number > 0, got {v!r}")
+            check_float(name, getattr(self, name), 0.0, open_lo=True, error=err)
 
     @property
     def num_refine(self) -> int:
@@ -188,34 +179,10 @@ class TokenizerConfig:
         """Names of the distinct codebooks (``("shared",)`` with a shared codebook)."""
         return ("shared",) if self.shared_codebook else self.token_names
 
-    def to_json(self) -> str:
-        """The configuration as a JSON object (sorted keys)."""
-        return json.dumps(asdict(self), indent=2, sort_keys=True)
+    @classmethod
+    def config_error(cls, what: str, message: str) -> Exception:
+        return TokenizerInputError(what, message)
 
     @classmethod
-    def from_dict(cls, d: dict) -> TokenizerConfig:
-        """Rebuilds a configuration, refusing unknown keys.
-
-        Raises:
-            TokenizerInputError: not a dict, unknown keys or invalid values.
-        """
-        if not isinstance(d, dict):
-            raise TokenizerInputError("config", f"must be a JSON object, got {type(d).__name__}")
-        known = {f.name for f in fields(cls)}
-        extra = sorted(set(d) - known)
-        if extra:
-            raise TokenizerInputError("config", f"unknown keys {extra}; valid: {sorted(known)}")
-        return cls(**{**LEGACY_DEFAULTS, **d})
-
-    @classmethod
-    def from_json(cls, text: str) -> TokenizerConfig:
-        """Parses :meth:`to_json` output.
-
-        Raises:
-            TokenizerInputError: not JSON, unknown keys or invalid values.
-        """
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise TokenizerInputError("config", f"is not valid JSON ({e})") from None
-        return cls.from_dict(d)
+    def legacy_defaults(cls) -> dict[str, object]:
+        return dict(LEGACY_DEFAULTS)

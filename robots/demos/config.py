@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import dataclass
 
+from haoi_envs.config import JsonConfig, check_int
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.data.schema import SPLITS
 from haoi_envs.errors import InvalidArgumentError, check_choice
 
 
 @dataclass(frozen=True)
-class DemoBuildConfig:
+class DemoBuildConfig(JsonConfig):
     """What to build demonstrations from, and how.
 
     Attributes:
@@ -49,20 +48,7 @@ class DemoBuildConfig:
             check_choice("category", c, CATEGORIES)
         check_choice("split", self.split, SPLITS)
         check_choice("obs_mode", self.obs_mode, ("state", "state+points"))
-        if self.limit is not None and self.limit < 1:
-            raise InvalidArgumentError(f"limit must be a positive count, got {self.limit}")
-        if self.workers < 1:
-            raise InvalidArgumentError(f"workers must be at least 1, got {self.workers}")
-        if self.hold_steps < 0:
-            raise InvalidArgumentError(f"hold_steps must be >= 0, got {self.hold_steps}")
-
-    def to_json(self) -> str:
-        """The config as JSON."""
-        return json.dumps(asdict(self), sort_keys=True, indent=1)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> DemoBuildConfig:
-        """Inverse of ``asdict``."""
-        d = dict(d)
-        d["categories"] = tuple(d["categories"])
-        return cls(**d)
+        if self.limit is not None:
+            check_int("limit", self.limit, 1)
+        check_int("workers", self.workers, 1)
+        check_int("hold_steps", self.hold_steps, 0)
