@@ -74,6 +74,25 @@ def check_float(
         raise (error or _default_error)(name, msg)
 
 
+def field_default(cls: type, name: str) -> Any:
+    """The default of a dataclass field (what a command's flag defaults to, so the literal lives
+    in one place).
+
+    Raises:
+        InvalidChoiceError: no such field (the valid ones listed).
+    """
+    from haoi_envs.errors import check_choice
+
+    found = {f.name: f for f in dataclasses.fields(cls)}
+    check_choice(f"field of {cls.__name__}", name, list(found))
+    f = found[name]
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    raise InvalidArgumentError(f"{cls.__name__}.{name} has no default")
+
+
 def _default_error(what: str, message: str) -> Exception:
     return InvalidArgumentError(f"{what} {message}")
 

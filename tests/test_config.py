@@ -60,3 +60,24 @@ def test_number_checks():
     for bad in (False, float("nan"), 0.0, 2):
         with pytest.raises(HaoiError, match="x must be a finite number > 0.0 and <= 1.0"):
             check_float("x", bad, 0.0, 1.0, open_lo=True)
+
+
+def test_command_defaults_are_the_configs_defaults():
+    from haoi_envs.cli.main import build_parser
+    from haoi_envs.config import field_default
+
+    parser = build_parser()
+    build = parser.parse_args(["data", "build", "--out", "o"])
+    demos = parser.parse_args(["demos", "build", "--data", "d", "--out", "o"])
+    imit = parser.parse_args(["imitate", "--demos", "d", "--out", "o"])
+    for args, cls, pairs in (
+        (build, BuildConfig, {"instances_per_category": "instances_per_category",
+                              "grasps_per_instance": "grasps_per_instance", "frames": "frames"}),
+        (demos, DemoBuildConfig, {"hold_steps": "hold_steps", "squeeze": "squeeze"}),
+        (imit, ImitationConfig, {"epochs": "epochs", "lr": "learning_rate",
+                                 "dagger_episodes": "dagger_episodes"}),
+    ):  # fmt: skip
+        for flag, field in pairs.items():
+            assert getattr(args, flag) == field_default(cls, field), (cls.__name__, field)
+    with pytest.raises(HaoiError, match="Did you mean 'epochs'"):
+        field_default(ImitationConfig, "epoch")

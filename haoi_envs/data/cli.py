@@ -7,11 +7,13 @@ Registered through the ``haoi.commands`` entry-point group as
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import sys
 
 from haoi_envs.cli.outputs import add_overwrite_argument, add_quiet_argument, check_output
+from haoi_envs.config import field_default
 from haoi_envs.constants import CATEGORIES
 
 
@@ -26,6 +28,8 @@ def available_cpus() -> int:
 
 def register(subparsers) -> None:
     """Adds ``data build``, ``data stats`` and ``data show``."""
+    from haoi_envs.data.build import BuildConfig
+
     p = subparsers.add_parser("data", help="build, inspect and render the HAOI-Lang dataset")
     sub = p.add_subparsers(dest="data_command", metavar="ACTION", required=True)
 
@@ -37,15 +41,18 @@ def register(subparsers) -> None:
         metavar="CATEGORY",
         help=f"categories to build (default: all of {', '.join(CATEGORIES)})",
     )
-    b.add_argument("--instances-per-category", type=int, default=40, metavar="N")
+    d = functools.partial(field_default, BuildConfig)
+    b.add_argument("--instances-per-category", type=int, default=d("instances_per_category"),
+                   metavar="N", help=f"default {d('instances_per_category')}")  # fmt: skip
     b.add_argument(
         "--grasps-per-instance",
         type=int,
-        default=200,
+        default=d("grasps_per_instance"),
         metavar="K",
-        help="grasp points (one attempt each) per instance (default 200)",
+        help=f"grasp points (one attempt each) per instance (default {d('grasps_per_instance')})",
     )
-    b.add_argument("--frames", type=int, default=100, help="frames per sequence (default 100)")
+    b.add_argument("--frames", type=int, default=d("frames"),
+                   help=f"frames per sequence (default {d('frames')})")  # fmt: skip
     cores = available_cpus()
     b.add_argument(
         "--workers",
@@ -55,7 +62,7 @@ def register(subparsers) -> None:
         help=f"worker processes (local) or tasks in flight (ray); default: the {cores} CPU "
         "cores this process may use",
     )
-    b.add_argument("--seed", type=int, default=0, metavar="S")
+    b.add_argument("--seed", type=int, default=d("seed"), metavar="S")
     b.add_argument("--out", required=True, metavar="DIR", help="output directory")
     b.add_argument(
         "--backend",

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import functools
 
 from haoi_envs.cli.outputs import add_quiet_argument
+from haoi_envs.config import field_default
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.data.schema import SPLITS
-from policies.imitation.config import ALGOS, VEC_ENVS
+from policies.imitation.config import ALGOS, VEC_ENVS, ImitationConfig
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -27,17 +29,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--algo", choices=ALGOS, default="bc")
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--categories", nargs="+", default=[], choices=CATEGORIES)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--epochs", type=int, default=30, help="passes over the data per fit")
-    p.add_argument("--batch-size", type=int, default=256)
-    p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate")
-    p.add_argument("--net-arch", type=int, nargs="+", default=[256, 256])
-    p.add_argument("--dagger-rounds", type=int, default=4)
-    p.add_argument("--dagger-episodes", type=int, default=20, help="rollouts per round")
-    p.add_argument("--dagger-beta", type=float, default=0.5)
-    p.add_argument("--ppo-timesteps", type=int, default=20_000, help="PPO env-step budget")
-    p.add_argument("--n-envs", type=int, default=2, help="PPO's parallel envs")
-    p.add_argument("--vec-env", choices=VEC_ENVS, default="subproc")
+    d = functools.partial(field_default, ImitationConfig)
+    p.add_argument("--seed", type=int, default=d("seed"))
+    p.add_argument("--epochs", type=int, default=d("epochs"), help="passes over the data per fit")
+    p.add_argument("--batch-size", type=int, default=d("batch_size"))
+    p.add_argument("--lr", type=float, default=d("learning_rate"), help="Adam learning rate")
+    p.add_argument("--net-arch", type=int, nargs="+", default=list(d("net_arch")))
+    p.add_argument("--dagger-rounds", type=int, default=d("dagger_rounds"))
+    p.add_argument("--dagger-episodes", type=int, default=d("dagger_episodes"),
+                   help="rollouts per round")  # fmt: skip
+    p.add_argument("--dagger-beta", type=float, default=d("dagger_beta"))
+    p.add_argument("--ppo-timesteps", type=int, default=d("ppo_timesteps"),
+                   help="PPO env-step budget")  # fmt: skip
+    p.add_argument("--n-envs", type=int, default=d("n_envs"), help="PPO's parallel envs")
+    p.add_argument("--vec-env", choices=VEC_ENVS, default=d("vec_env"))
     add_quiet_argument(p)
     p.set_defaults(func=run_imitate)
 

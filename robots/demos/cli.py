@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import functools
 
 from haoi_envs.cli.outputs import add_quiet_argument
+from haoi_envs.config import field_default
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.data.schema import SPLITS
+from robots.demos.config import DemoBuildConfig
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -39,12 +42,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--categories", nargs="+", default=["laptop"], choices=CATEGORIES)
     b.add_argument("--split", default="train", choices=SPLITS)
     b.add_argument("--out", required=True, help="demos root directory (DEMOS)")
-    b.add_argument("--workers", type=int, default=1, help="worker processes")
-    b.add_argument("--limit", type=int, default=None, help="at most N sequences per category")
-    b.add_argument(
-        "--squeeze", type=float, default=0.2, help="extra finger flexion on the targets, rad"
-    )
-    b.add_argument("--hold-steps", type=int, default=40, help="steps the last frame is held")
+    d = functools.partial(field_default, DemoBuildConfig)
+    b.add_argument("--workers", type=int, default=d("workers"), help="worker processes")
+    b.add_argument("--limit", type=int, default=d("limit"),
+                   help="at most N sequences per category")  # fmt: skip
+    b.add_argument("--squeeze", type=float, default=d("squeeze"),
+                   help="extra finger flexion on the targets, rad")  # fmt: skip
+    b.add_argument("--hold-steps", type=int, default=d("hold_steps"),
+                   help="steps the last frame is held")  # fmt: skip
     add_quiet_argument(b)
     b.set_defaults(func=run_build)
 
