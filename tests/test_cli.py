@@ -148,3 +148,16 @@ def test_the_dataset_is_given_with_data_everywhere(capsys):
     assert "no dataset given: pass --data DIR" in capsys.readouterr().err
     assert main(["data", "stats", "--data", "a", "b"]) == 2
     assert "two datasets given" in capsys.readouterr().err
+
+
+def test_library_warnings_reach_the_terminal_through_logging(capsys):
+    import logging
+
+    from haoi_envs.cli.main import configure_logging
+
+    configure_logging()
+    configure_logging()  # idempotent: one handler
+    logging.getLogger("policies.evaluator.trainer").warning("%d val sequences", 3)
+    logging.getLogger("robots.demos").info("kept %d", 2)
+    err = capsys.readouterr().err
+    assert err == "warning: 3 val sequences\nkept 2\n"

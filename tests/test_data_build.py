@@ -114,7 +114,7 @@ def test_interrupted_build_resumes_without_duplicates(tmp_path):
         assert sha256_file(out / s.file) == s.sha256
 
 
-def test_damaged_shard_is_rebuilt(tmp_path, capsys):
+def test_damaged_shard_is_rebuilt(tmp_path, caplog):
     cfg = config(tmp_path, categories=("laptop",))
     m = build_dataset(cfg, progress=False)
     p = tmp_path / m.shards[1].file
@@ -122,7 +122,7 @@ def test_damaged_shard_is_rebuilt(tmp_path, capsys):
     raw[len(raw) // 2] ^= 0xFF
     p.write_bytes(bytes(raw))
     m2 = build_dataset(cfg, progress=False)
-    assert "rebuilding damaged shard" in capsys.readouterr().err
+    assert "rebuilding damaged shard" in caplog.text
     assert m2.shards[1].sha256 == m.shards[1].sha256  # deterministic rebuild
     assert sha256_file(p) == m.shards[1].sha256
 

@@ -9,6 +9,7 @@ sets ``func`` on each to a callable ``func(args) -> int``. This is the one place
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from importlib.metadata import entry_points
 
@@ -33,8 +34,47 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+LOGGERS = ("haoi_envs", "policies", "robots")
+"""The packages' loggers, whose records the command prints to stderr."""
+
+
+class _Formatter(logging.Formatter):
+    """``message`` for info, ``warning: message`` (``error: ...``) above."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        text = super().format(record)
+        return text if record.levelno < logging.WARNING else f"{record.levelname.lower()}: {text}"
+
+
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is when a record comes (tests swap it)."""
+
+    def __init__(self) -> None:
+        super().__init__(sys.stderr)
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.stream = sys.stderr
+        super().emit(record)
+
+
+def configure_logging(level: int = logging.INFO) -> None:
+    """Sends the packages' log records of ``level`` and above to stderr (once per process).
+
+    Library code logs (``logging.getLogger(__name__)``) and never prints; the command decides what
+    to show.
+    """
+    for name in LOGGERS:
+        lg = logging.getLogger(name)
+        lg.setLevel(level)
+        if not any(isinstance(h, _StderrHandler) for h in lg.handlers):
+            h = _StderrHandler()
+            h.setFormatter(_Formatter("%(message)s"))
+            lg.addHandler(h)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Runs the ``haoi`` command; returns the exit code."""
+    configure_logging()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -17,6 +17,7 @@ import dataclasses
 import hashlib
 import importlib
 import json
+import logging
 import os
 import sys
 import time
@@ -32,6 +33,8 @@ from haoi_envs.data.schema import REJECTION_REASONS, SCHEMA_VERSION, RejectedAtt
 from haoi_envs.data.shard import TMP_MARKER, atomic_write_json, sha256_file, write_shard
 from haoi_envs.data.splits import DEFAULT_SPLIT_FRACTIONS, assign_splits
 from haoi_envs.errors import InvalidArgumentError, check_choice
+
+logger = logging.getLogger(__name__)
 
 BACKENDS = ("local", "ray")
 DEFAULT_GENERATOR = "haoi_envs.data.synthesis:synthesize_unit"
@@ -234,7 +237,7 @@ def existing_entry(config: BuildConfig, unit: Unit) -> ShardEntry | None:
             f"{config.fingerprint(unit)}); use another --out directory, or --overwrite to rebuild"
         )
     if os.path.getsize(path) != entry.bytes or sha256_file(path) != entry.sha256:
-        print(f"haoi data build: rebuilding damaged shard {path!r}", file=sys.stderr)
+        logger.warning("haoi data build: rebuilding damaged shard %r", path)
         return None
     return entry
 
@@ -460,7 +463,7 @@ def build_dataset(
             if isinstance(out, tuple):
                 u, err = out
                 failures.append((u, err))
-                print(f"haoi data build: {u.shard_file} failed: {err!r}", file=sys.stderr)
+                logger.warning("haoi data build: %s failed: %r", u.shard_file, err)
             else:
                 done[out.unit] = out.entry
                 accepted += out.entry.num_sequences

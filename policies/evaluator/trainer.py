@@ -10,8 +10,8 @@ last one with the same batches.
 from __future__ import annotations
 
 import json
+import logging
 import os
-import sys
 import time
 from dataclasses import asdict, dataclass, fields
 
@@ -26,6 +26,8 @@ from policies.evaluator.features import FeatureExtractor, text_inputs
 from policies.evaluator.metrics import R_PRECISION_POOL, mm_dist, r_precision
 from policies.evaluator.model import Evaluator
 from policies.evaluator.motions import MotionSet, load_motions
+
+logger = logging.getLogger(__name__)
 
 TRAIN_CONFIG_FILE = "evaluator_train_config.json"
 RNG_KEY = "rng.torch"
@@ -124,10 +126,11 @@ def train_evaluator(
     if val is not None and len(val) < R_PRECISION_POOL:
         val = None
     if val is None:
-        print(
-            f"warning: {cfg.data!r} has fewer than {R_PRECISION_POOL} val sequences: the "
-            "evaluator trains without validation (build more instances per category)",
-            file=sys.stderr,
+        logger.warning(
+            "%r has fewer than %d val sequences: the evaluator trains without validation "
+            "(build more instances per category)",
+            cfg.data,
+            R_PRECISION_POOL,
         )
     os.makedirs(cfg.out, exist_ok=True)
     torch.manual_seed(cfg.seed)
