@@ -52,8 +52,8 @@ from policies.lm.sequences import keyframe_indices, upsample
 from policies.lm.text_encoder import SentenceEncoder
 
 PLAN_SAMPLING = SamplingConfig(temperature=0.0)
-"""Greedy decoding: the plans a controller executes (measured in ``benchmarks/bench_lm.py``:
-greedy plans pass the physics check far more often than samples at temperature 1)."""
+"""Greedy decoding: the plans a controller executes (``benchmarks/bench_lm.py`` compares the
+physics check's pass rate of greedy plans and of samples at temperature 1)."""
 TOKENS = "tokens"
 """Key of the (K, columns) int64 keyframe tokens in a generated sequence's file."""
 KEYFRAMES = "keyframes"

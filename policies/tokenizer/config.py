@@ -69,29 +69,24 @@ class TokenizerConfig(JsonConfig):
             decoding), so a hand holding a moving part keeps one global configuration.
         joint_axis_frame: <j> encodes J's value along the moved joint's axis (the one
             component J has: J = axis * value), a scalar, and D_j decodes that scalar back onto
-            the axis. Off by default: on one dimension the <j> codebook clusters (in 1000-step
-            runs on the 280-instance build, held-out <j> coverage 0.14 against 0.25 with the 3
-            values, for a 0.6 mm lower keypoint error). ``False``: the 3 values of J.
+            the axis. Off by default: on one dimension the <j> codebook clusters (fewer entries
+            used on held-out frames; the README's Tokens section has the measured numbers).
+            ``False``: the 3 values of J.
         anchor_translation: the hand's translation is encoded from the grasp anchor of the
             moved part (the mean centre of its grasp regions at rest, see
-            :func:`~policies.tokenizer.frames.grasp_anchor`) instead of from the object origin.
-            On the 280-instance build's held-out frames this halves the spread of cabinet and
-            dishwasher wrist positions (0.22 -> 0.13 m); held-out keypoint error after 1000
-            steps fell from 26.5 to 14.5 mm (with the dead-code placement of the same change).
+            :func:`~policies.tokenizer.frames.grasp_anchor`) instead of from the object origin,
+            so the wrist positions of large objects (cabinet, dishwasher) spread less and are
+            coded more finely (measured in the README's Tokens section).
         residual_encoder: the refinement encoder E_r also sees the coarse hand decoded from
             <g, l, j> (detached), so its tokens could encode what the coarse tokens missed. Off
-            by default: in a 3,000-step run on the 280-instance build its codebook collapsed to
-            7 entries (the encoder's output went constant) and the refinement stopped helping.
+            by default: its codebook can collapse (the encoder's output goes constant), and the
+            refinement then stops helping (README, Tokens section).
         keypoint_input: the hand encoders also read the hand's 21 keypoints (63 values, in
             units of 10 cm, from the hand model with the mean shape): E_g those of the rigid
             hand M(R, 0, T), E_l those of the posed hand in its own frame, E_r those of
             M(R, P, T), all in the tokenised frame. Nearest latents are then nearer in keypoint
-            space, which is what decoding is judged by. In 1000-step runs on the 280-instance
-            build, held-out keypoint error 10.43 mm against 12.84 (7.64 against 10.42 with the
-            encoder's search of 8) and <r> coverage 0.69 against 0.32; trained 14,000 steps,
-            6.94 mm against 8.94 (4.80 against 6.20 with the search) on all 96,800 held-out
-            frames. Configurations saved before this field existed load with it off (see
-            :data:`LEGACY_DEFAULTS`).
+            space, which is what decoding is judged by (README, Tokens section). Configurations
+            saved before this field existed load with it off (see :data:`LEGACY_DEFAULTS`).
         latent_norm: end every encoder with a LayerNorm without affine parameters, so the
             latents keep a fixed scale and cannot drift away from the codebook (without it the
             codebooks collapse to a handful of entries in short runs).
