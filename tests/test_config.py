@@ -58,7 +58,7 @@ def test_number_checks():
         with pytest.raises(HaoiError, match="n must be an integer >= 1"):
             check_int("n", bad, 1)
     for bad in (False, float("nan"), 0.0, 2):
-        with pytest.raises(HaoiError, match="x must be a finite number > 0.0 and <= 1.0"):
+        with pytest.raises(HaoiError, match=r"x must be a finite number > 0\.0 and <= 1\.0"):
             check_float("x", bad, 0.0, 1.0, open_lo=True)
 
 

@@ -235,3 +235,23 @@ def test_variants_build_one_shard_per_variant_of_categories_that_have_them():
     assert files == ["cabinet/cabinet-000-door.h5", "cabinet/cabinet-000-drawer.h5",
                      "cabinet/cabinet-001-door.h5", "cabinet/cabinet-001-drawer.h5",
                      "laptop/laptop-000.h5", "laptop/laptop-001.h5"]  # fmt: skip
+
+
+def test_generators_carry_their_version_and_options_are_checked(tmp_path):
+    from haoi_envs.data.build import UnitGenerator, resolve_generator
+    from haoi_envs.data.synthesis import synthesize_unit
+    from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
+
+    gen = resolve_generator("haoi_envs.data.synthesis:synthesize_unit")
+    assert isinstance(gen, UnitGenerator) and gen.version == "1" and gen is synthesize_unit
+    assert "sequences" in (synthesize_unit.__doc__ or "")
+    with pytest.raises(InvalidArgumentError, match="has no version string"):
+        resolve_generator("os.path:join")
+    cfg = config(tmp_path, categories=("laptop",), options={"hand_shape_stdd": 0.0})
+    from haoi_envs.data.build import plan_units
+
+    with pytest.raises(
+        InvalidChoiceError,
+        match=r"unknown synthesis option 'hand_shape_stdd'.*Did you mean 'hand_shape_std'",
+    ):
+        synthesize_unit(plan_units(cfg)[0], cfg)

@@ -10,7 +10,7 @@ import os
 
 import numpy as np
 
-from haoi_envs.data.build import UnitResult
+from haoi_envs.data.build import UnitResult, unit_generator
 from haoi_envs.data.captions import MotionFacts, describe
 from haoi_envs.data.schema import RejectedAttempt, SequenceRecord, joint_vector
 
@@ -62,6 +62,7 @@ def fake_record(category: str, instance: int, k: int, seed: int, frames: int) ->
     )
 
 
+@unit_generator(version="1")
 def fake_generator(unit, config) -> UnitResult:
     """``grasps_per_instance`` attempts; every fourth is rejected.
 
@@ -88,6 +89,3 @@ def fake_generator(unit, config) -> UnitResult:
         else:
             records.append(fake_record(unit.category, unit.instance, k, seed, config.frames))
     return UnitResult(tuple(records), tuple(rejected), {"joint_names": ["hinge"]}, 0.0)
-
-
-fake_generator.version = "1"

@@ -14,6 +14,7 @@ of an interrupted build are removed at the start. A shard under its final name i
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import importlib
 import json
@@ -24,6 +25,7 @@ import time
 import zlib
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 from haoi_envs.config import JsonConfig
 from haoi_envs.constants import CATEGORIES
@@ -109,7 +111,7 @@ class BuildConfig(JsonConfig):
         d = {
             "schema_version": SCHEMA_VERSION,
             "generator": self.generator,
-            "generator_version": str(getattr(gen, "version", "")),
+            "generator_version": gen.version,
             "grasps_per_instance": self.grasps_per_instance,
             "seed": self.seed,
             "frames": self.frames,
@@ -173,11 +175,50 @@ class UnitOutcome:
     seconds: float
 
 
-def resolve_generator(spec: str) -> Callable[[Unit, BuildConfig], UnitResult]:
-    """Imports a ``module:function`` generator.
+@runtime_checkable
+class UnitGenerator(Protocol):
+    """What ``haoi data build --generator module:name`` calls for each unit.
+
+    Attributes:
+        version: part of every shard's fingerprint: change it when the generator's output for
+            the same arguments changes, and builds made before are rebuilt, not mixed.
+    """
+
+    version: str
+
+    def __call__(self, unit: Unit, config: BuildConfig) -> UnitResult: ...
+
+
+class VersionedGenerator:
+    """A generator function with its version (made by :func:`unit_generator`)."""
+
+    def __init__(self, fn: Callable[[Unit, BuildConfig], UnitResult], version: str):
+        if not isinstance(version, str) or not version:
+            raise InvalidArgumentError(
+                f"a generator's version must be a non-empty string, got {version!r}"
+            )
+        self.fn, self.version = fn, version
+        functools.update_wrapper(self, fn)
+
+    def __call__(self, unit: Unit, config: BuildConfig) -> UnitResult:
+        return self.fn(unit, config)
+
+
+def unit_generator(version: str) -> Callable[[Callable], VersionedGenerator]:
+    """Decorator: a function ``(unit, config) -> UnitResult`` as a :class:`UnitGenerator`."""
+
+    def wrap(fn: Callable[[Unit, BuildConfig], UnitResult]) -> VersionedGenerator:
+        return VersionedGenerator(fn, version)
+
+    return wrap
+
+
+def resolve_generator(spec: str) -> UnitGenerator:
+    """Imports a ``module:name`` generator.
 
     Raises:
-        InvalidArgumentError: the module or function does not exist.
+        InvalidArgumentError: the module or name does not exist, or is not a
+            :class:`UnitGenerator` (a callable with a ``version`` string).
     """
     mod_name, _, fn_name = spec.partition(":")
     try:
@@ -187,6 +228,11 @@ def resolve_generator(spec: str) -> Callable[[Unit, BuildConfig], UnitResult]:
     fn = getattr(mod, fn_name, None)
     if not callable(fn):
         raise InvalidArgumentError(f"generator {spec!r}: {mod_name} has no function {fn_name!r}")
+    if not isinstance(fn, UnitGenerator) or not isinstance(fn.version, str):
+        raise InvalidArgumentError(
+            f"generator {spec!r} has no version string: make it with "
+            "@haoi_envs.data.build.unit_generator(version=...)"
+        )
     return fn
 
 

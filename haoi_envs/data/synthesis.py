@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from haoi_envs.data.build import unit_generator
 from haoi_envs.data.captions import MotionFacts, describe
 from haoi_envs.data.grasps import (
     HOOK_MIN_START,
@@ -496,6 +497,7 @@ def part_noun(obj, part: str) -> str:
     return p.noun
 
 
+@unit_generator(version="1")
 def synthesize_unit(unit, config) -> object:
     """Generates one instance's sequences (the default generator of ``haoi data build``).
 
@@ -514,9 +516,13 @@ def synthesize_unit(unit, config) -> object:
     t0 = time.perf_counter()
     obj = make_object(unit.category, unit.instance, variant=unit.variant or None)
     seed = unit.seed(config.seed)
-    fields_ = {
-        k: v for k, v in dict(config.options).items() if k in SynthesisConfig.__dataclass_fields__
-    }
+    valid = list(SynthesisConfig.__dataclass_fields__)
+    for k in dict(config.options):
+        if k not in valid:
+            from haoi_envs.errors import InvalidChoiceError
+
+            raise InvalidChoiceError("synthesis option", k, valid)
+    fields_ = dict(config.options)
     scfg = SynthesisConfig(frames=config.frames, **fields_)
     rng = np.random.default_rng(seed)
     shape = rng.normal(0.0, scfg.hand_shape_std, 10) if scfg.hand_shape_std > 0 else np.zeros(10)
@@ -627,4 +633,3 @@ def _record(obj, unit, sim: SequenceSimulator, plan: GraspPlan, gp, region, kind
 
 # mypy does not model attributes set on functions (python/mypy#2087); build.py reads this one
 # with getattr.
-synthesize_unit.version = "1"  # type: ignore[attr-defined]
