@@ -18,7 +18,7 @@ and the penetration stayed under 2 mm; otherwise the first failed check names th
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -123,7 +123,7 @@ class SynthesisConfig:
     hand_shape_std: float = 0.0
 
 
-@dataclass
+@dataclass(frozen=True)
 class Attempt:
     """The outcome of one synthesised attempt.
 
@@ -156,7 +156,57 @@ class Attempt:
     grasp_penetration: float = 0.0
     duration: float = 0.0
     frame_dt: float = 0.0
-    stats: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Phase 1's result: the wrist poses of a plan that leave the open hand clear.
+
+    Attributes:
+        grasp_q: (6,) wrist joints of the grasp pose (backed off until clear).
+        pre_q: (6,) wrist joints of the pre-grasp pose (``standoff`` further out).
+    """
+
+    grasp_q: np.ndarray
+    pre_q: np.ndarray
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """The grasp phase's result (approach, close, settle).
+
+    Attributes:
+        moved_contacts: contacts with the moved part once settled.
+        penetration: deepest hand-object penetration then, m.
+    """
+
+    moved_contacts: int
+    penetration: float
+
+
+@dataclass(frozen=True)
+class Recording:
+    """The manipulation phase's frames (manipulate, then hold).
+
+    Attributes:
+        hand_qpos: (T, 27) simulator hand joints (mounted frame).
+        keypoints: (T, 21, 3) m.
+        object_q: (T, J).
+        contacts: (T,) hand-object contacts.
+        moved_contacts: (T,) contacts with the moved part.
+        penetration: (T,) m.
+        duration: manipulation time, s.
+        frame_dt: time between frames, s.
+    """
+
+    hand_qpos: np.ndarray
+    keypoints: np.ndarray
+    object_q: np.ndarray
+    contacts: np.ndarray
+    moved_contacts: np.ndarray
+    penetration: np.ndarray
+    duration: float
+    frame_dt: float
 
 
 def smoothstep(x: np.ndarray) -> np.ndarray:
@@ -256,7 +306,8 @@ class SequenceSimulator:
     # ------------------------------------------------------------------ one attempt
     def run(self, plan: GraspPlan, q_start: np.ndarray, q_goal: np.ndarray,
             observer=None) -> Attempt:  # fmt: skip
-        """Simulates one attempt and checks it (see the module docstring).
+        """Simulates one attempt and checks it (see the module docstring): place, grasp,
+        manipulate, check.
 
         Args:
             plan: the grasp.
@@ -265,17 +316,36 @@ class SequenceSimulator:
             observer: optional ``observer(phase, model, data)`` called after the pre-grasp
                 placement (``"pre"``), the grasp (``"grasped"``) and the end (``"end"``).
         """
-        cfg = self.config
         m, d = self.model, self.data
-        dt = m.opt.timestep
+        self._ctrl = np.empty(m.nu)  # the targets, carried from phase to phase
+        placed = self._place(plan, q_start)
+        if isinstance(placed, Attempt):
+            return placed
+        warn0 = self._warnings()
+        if observer is not None:
+            observer("pre", m, d)
+        grasp = self._grasp(plan, placed, warn0)
+        if isinstance(grasp, Attempt):
+            return grasp
+        if observer is not None:
+            observer("grasped", m, d)
+        rec = self._manipulate(plan, placed.grasp_q, q_goal)
+        if observer is not None:
+            observer("end", m, d)
+        if self._warnings() != warn0 or not np.isfinite(d.qpos).all():
+            return Attempt(False, REJECT_DIVERGED, "diverged while manipulating")
+        return self._check(rec, grasp, q_goal)
+
+    def _place(self, plan: GraspPlan, q_start: np.ndarray) -> Placement | Attempt:
+        """Phase 1: the grasp pose backed off along the approach until the open hand is clear of
+        everything, and the pre-grasp pose; the hand is put at the pre-grasp pose."""
+        m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         self.scene.set_object_q(d, q_start)
-        j = self.joint
-        # Grasp pose: back off along the approach until the open hand is clear of everything.
         grasp_q = self._clear(plan, plan.fingers_open, 0.0)
         if grasp_q is None:
             return Attempt(False, REJECT_GRASP_FAILED, "no collision-free grasp pose")
-        pre_q = self._clear(plan, plan.fingers_open, cfg.standoff, base=grasp_q)
+        pre_q = self._clear(plan, plan.fingers_open, self.config.standoff, base=grasp_q)
         if pre_q is None:
             return Attempt(False, REJECT_GRASP_FAILED, "no collision-free pre-grasp pose")
         d.qpos[self.wrist_adr] = pre_q
@@ -283,14 +353,18 @@ class SequenceSimulator:
         self.scene.set_object_q(d, q_start)
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
-        warn0 = self._warnings()
-        if observer is not None:
-            observer("pre", m, d)
-        # Phase 1: approach; 2: close; 3: settle.
+        return Placement(grasp_q, pre_q)
+
+    def _grasp(self, plan: GraspPlan, placed: Placement, warn0: int) -> Grasp | Attempt:
+        """Phases 2-4: approach the grasp pose, close the fingers (pressing), settle."""
+        cfg = self.config
+        m, d = self.model, self.data
+        dt = m.opt.timestep
+        pre_q, grasp_q = placed.pre_q, placed.grasp_q
         n_app = max(1, round(cfg.approach_s / dt))
         n_close = max(1, round(cfg.close_s / dt))
         n_settle = max(1, round(cfg.settle_s / dt))
-        ctrl = np.empty(m.nu)
+        ctrl = self._ctrl
         s_app = smoothstep(np.arange(1, n_app + 1) / n_app)
         for k in range(n_app):
             ctrl[:6] = pre_q + (grasp_q - pre_q) * s_app[k]
@@ -309,13 +383,20 @@ class SequenceSimulator:
         if self._warnings() != warn0 or not np.isfinite(d.qpos).all():
             return Attempt(False, REJECT_DIVERGED, "diverged while grasping")
         mujoco.mj_forward(m, d)
-        if observer is not None:
-            observer("grasped", m, d)
         _, g_moved, g_pen = self._contacts()
         if g_moved == 0:
             return Attempt(False, REJECT_GRASP_FAILED, "no contact with the part after closing",
                            grasp_contacts=0, grasp_penetration=g_pen)  # fmt: skip
-        # Phase 4: manipulate, 5: hold; record frames over both.
+        return Grasp(g_moved, g_pen)
+
+    def _manipulate(self, plan: GraspPlan, grasp_q: np.ndarray, q_goal: np.ndarray) -> Recording:
+        """Phases 5-6: move the part along the joint to the goal, then hold (leading the
+        reference by the part's remaining lag); frames are recorded over both."""
+        cfg = self.config
+        m, d = self.model, self.data
+        dt = m.opt.timestep
+        j = self.joint
+        ctrl = self._ctrl
         q0 = float(d.qpos[self.scene.obj_qpos_adr[j]])
         span = float(q_goal[j] - q0)
         plan_q = grasp_q
@@ -375,35 +456,39 @@ class SequenceSimulator:
                 mujoco.mj_forward(m, d)
                 record(fi)
                 fi += 1
-        if observer is not None:
-            observer("end", m, d)
-        if self._warnings() != warn0 or not np.isfinite(d.qpos).all():
-            return Attempt(False, REJECT_DIVERGED, "diverged while manipulating")
-        att = Attempt(
-            ok=True,
-            hand_qpos=canonical_hand_qpos(self.mount, qpos_rec),
-            keypoints=kp_rec,
-            object_q=oq_rec,
-            contacts=con,
-            moved_contacts=mcon,
-            penetration=pen,
-            grasp_contacts=g_moved,
-            grasp_penetration=g_pen,
-            duration=dur,
-            frame_dt=total * dt / (T - 1),
-        )
-        err = abs(float(oq_rec[-1, j]) - float(q_goal[j]))
-        gap = _longest_run(mcon == 0)
+        return Recording(qpos_rec, kp_rec, oq_rec, con, mcon, pen, dur, total * dt / (T - 1))
+
+    def _check(self, rec: Recording, grasp: Grasp, q_goal: np.ndarray) -> Attempt:
+        """The recorded attempt, accepted or rejected by the checks (goal reached, contact kept,
+        penetration bounded)."""
+        cfg = self.config
+        j = self.joint
+        reason, detail = "", ""
+        err = abs(float(rec.object_q[-1, j]) - float(q_goal[j]))
+        gap = _longest_run(rec.moved_contacts == 0)
         if err > self.tol:
-            att.ok, att.reason = False, REJECT_GOAL_NOT_REACHED
-            att.detail = f"ended {err:.3f} from the goal (tolerance {self.tol:.3f})"
+            reason = REJECT_GOAL_NOT_REACHED
+            detail = f"ended {err:.3f} from the goal (tolerance {self.tol:.3f})"
         elif gap > cfg.max_contact_gap:
-            att.ok, att.reason = False, REJECT_LOST_CONTACT
-            att.detail = f"no contact with the part for {gap} frames"
-        elif pen.max() > cfg.penetration_limit:
-            att.ok, att.reason = False, REJECT_PENETRATION
-            att.detail = f"penetration {1000 * pen.max():.1f} mm"
-        return att
+            reason, detail = REJECT_LOST_CONTACT, f"no contact with the part for {gap} frames"
+        elif rec.penetration.max() > cfg.penetration_limit:
+            reason = REJECT_PENETRATION
+            detail = f"penetration {1000 * rec.penetration.max():.1f} mm"
+        return Attempt(
+            ok=not reason,
+            reason=reason,
+            detail=detail,
+            hand_qpos=canonical_hand_qpos(self.mount, rec.hand_qpos),
+            keypoints=rec.keypoints,
+            object_q=rec.object_q,
+            contacts=rec.contacts,
+            moved_contacts=rec.moved_contacts,
+            penetration=rec.penetration,
+            grasp_contacts=grasp.moved_contacts,
+            grasp_penetration=grasp.penetration,
+            duration=rec.duration,
+            frame_dt=rec.frame_dt,
+        )
 
     def _duration(self, plan: GraspPlan, span: float) -> float:
         cfg = self.config
