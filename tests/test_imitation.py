@@ -210,3 +210,20 @@ def test_demo_term_decays_in_ppo(demos):
     model.learn(64)  # two updates
     assert model.demo_weight == pytest.approx(0.5)
     venv.close()
+
+
+def test_training_logs_tensorboard_and_resumes_without_unpickling(demos, tmp_path):
+    import torch
+
+    from policies.imitation.trainer import RESUME_FILE
+
+    cfg = ImitationConfig(demos=str(demos), out=str(tmp_path / "run"), algo="bc", epochs=2,
+                          batch_size=64, net_arch=(16,))  # fmt: skip
+    train(cfg, progress=False)
+    run = tmp_path / "run"
+    assert list((run / "tb").glob("events.out.tfevents.*"))
+    rows = [json.loads(x) for x in (run / "scalars.jsonl").read_text().splitlines()]
+    assert {"train/mse", "train/neglogp"} <= {r["tag"] for r in rows}
+    assert (run / "loss_curves.png").stat().st_size > 1000
+    state = torch.load(run / RESUME_FILE, weights_only=True)  # no pickled objects in it
+    assert state["gradient_steps"] > 0 and state["obs"].ndim == 2

@@ -29,6 +29,7 @@ from policies.imitation.demos import load_demos
 from policies.imitation.errors import ImitationError
 from policies.imitation.features import StandardizedFlatten
 from policies.imitation.rollout import run_episode
+from policies.tokenizer.scalar_log import ScalarLog
 
 RESUME_FILE = "resume.pt"
 LOG_FILE = "train_log.json"
@@ -115,14 +116,21 @@ def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
     summary = TrainSummary(demos=len(demos))
     done = -1
     state_path = run / RESUME_FILE
+    resumed_steps = None
     if resume and state_path.is_file():
-        state = torch.load(state_path, weights_only=False)
+        state = torch.load(state_path, weights_only=True)  # tensors and numbers: no code runs
         policy.load_state_dict(state["policy"])
         policy.optimizer.load_state_dict(state["optimizer"])
-        obs, acts, done = state["obs"], state["acts"], int(state["round"])
+        obs, acts = state["obs"].numpy(), state["acts"].numpy()
+        done = int(state["round"])
         rng = np.random.default_rng(state["rng_seed"])
         summary.rollout_success = list(state["rollout_success"])
         summary.resumed_from = done
+        resumed_steps = int(state.get("gradient_steps", 0))
+    # TensorBoard (RUN/tb), scalars.jsonl/csv and loss_curves.png, by gradient step; a resumed
+    # run drops what the interrupted part logged after its last saved round.
+    log = ScalarLog(str(run), after_step=resumed_steps)
+    base = resumed_steps or 0  # gradient steps of the runs before this one
     rounds = config.dagger_rounds if config.algo == "dagger" else 0
     if config.algo == "ppo":
         done = max(done, 0)  # no BC round: PPO starts from fresh weights
@@ -132,7 +140,9 @@ def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
             "round": r, "policy": policy.state_dict(),
             "optimizer": policy.optimizer.state_dict(), "obs": obs, "acts": acts,
             "rng_seed": int(rng.integers(2**31)), "rollout_success": summary.rollout_success,
+            "gradient_steps": base + summary.gradient_steps,
         }  # fmt: skip
+        state["obs"], state["acts"] = torch.from_numpy(obs), torch.from_numpy(acts)
         atomic_write(state_path, lambda tmp: torch.save(state, tmp))
 
     def fit(desc: str) -> None:
@@ -145,6 +155,9 @@ def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
                 bar.update(1)
                 if step % 20 == 0:
                     bar.set_postfix(mse=f"{parts['mse']:.4f}")
+                if step == 1 or step % 20 == 0 or step == n_steps:
+                    scalars = {f"train/{k}": v for k, v in parts.items()}
+                    log.add(base + summary.gradient_steps + step, scalars)
 
             out = bc.fit(
                 policy, obs, acts, epochs=config.epochs, batch_size=config.batch_size,
@@ -168,6 +181,7 @@ def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
             ok += roll.success
             summary.env_steps += roll.steps
         summary.rollout_success.append(ok / len(picks))
+        log.add(base + summary.gradient_steps, {"dagger/rollout_success": ok / len(picks)})
         obs = np.concatenate([obs, *new_obs])
         acts = np.concatenate([acts, *new_acts])
         fit(f"dagger {r}/{rounds} fit")
@@ -192,6 +206,8 @@ def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
          "log_std_init": config.log_std_init, "env_ids": env_ids,
          "categories": sorted({d.spec.category for d in demos}), "demos": config.demos},
     )  # fmt: skip
+    if summary.gradient_steps:
+        log.plot()
     summary.seconds = time.perf_counter() - t0
     _write_json(run / LOG_FILE, {**summary.__dict__, "finished": True})
     return summary
