@@ -1,10 +1,19 @@
-"""Environment step throughput against raw ``mujoco.mj_step`` on the same model, same run.
+"""Environment step time against raw ``mujoco.mj_step`` on the same model, same run.
 
 For each registered id: the time of ``env.step`` (action mapping, physics, observation, reward,
 contacts, checks) against ``mujoco.mj_step(model, data, nstep=frame_skip)`` on the env's own
-compiled model from the same states. Target: overhead at most 1.25x raw physics time.
+compiled model, from the same states with the same controls.
 
-Run: ``python benchmarks/bench_env.py [--hand MANO|Shadow] [--steps 400]``
+The two are timed in alternating chunks of ``--chunk`` steps: the environment steps a chunk, then
+raw physics steps the same chunk from a copy of its start state (``mj_copyData``) with the controls
+the environment wrote. A machine shared with other work then slows both alike. Each repeat's ratio
+is its environment time over its raw time; the ratio reported is the median over ``--repeats``
+repeats (with their range), the times those of the fastest repeat.
+
+Target: every id at most 1.15x raw physics time, mean at most 1.1x.
+
+Run: ``python benchmarks/bench_env.py [--hand MANO|Shadow] [--steps 400] [--repeats 5]
+[--chunk 20] [--clock wall|cpu]``
 """
 
 from __future__ import annotations
@@ -22,31 +31,54 @@ import numpy as np
 import haoi_envs  # noqa: F401
 from haoi_envs.envs.registration import registered_ids
 
+TARGET_MAX, TARGET_MEAN = 1.15, 1.1
+CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
+"""``cpu``: the thread's CPU time, which leaves out the time other processes hold the core."""
 
-def bench(env_name: str, steps: int, frame_skip: int | None, repeats: int = 3):
+
+def bench(
+    env_name: str,
+    steps: int,
+    frame_skip: int | None,
+    repeats: int = 5,
+    chunk: int = 20,
+    clock=time.perf_counter,
+) -> tuple[float, float, list[float]]:
+    """Seconds per step of the environment and of raw physics, and each repeat's ratio.
+
+    Returns:
+        ``(env_s, raw_s, ratios)``: the fastest repeat's environment and raw physics seconds per
+        step, and the ratio of every repeat.
+    """
     kw = {} if frame_skip is None else {"frame_skip": frame_skip}
     env = gym.make(env_name, **kw).unwrapped
     rng = np.random.default_rng(0)
     actions = rng.uniform(-0.3, 0.3, (steps, *env.action_space.shape)).astype(np.float32)
-    best_env, best_raw = np.inf, np.inf
+    m = env.model
+    raw = mujoco.MjData(m)
+    best_env, best_raw, ratios = np.inf, np.inf, []
     for _ in range(repeats):
         env.reset(seed=0)
-        t = time.perf_counter()
-        ctrls = []
-        for a in actions:
-            env.step(a)
-            ctrls.append(env.data.ctrl.copy())
-        best_env = min(best_env, time.perf_counter() - t)
-        # Raw physics: same model, same initial state, same controls, frame_skip steps each.
-        env.reset(seed=0)
-        m, d = env.model, env.data
-        t = time.perf_counter()
-        for c in ctrls:
-            d.ctrl[:] = c
-            mujoco.mj_step(m, d, nstep=env.frame_skip)
-        best_raw = min(best_raw, time.perf_counter() - t)
+        d = env.data
+        t_env = t_raw = 0.0
+        for lo in range(0, steps, chunk):
+            mujoco.mj_copyData(raw, m, d)  # the chunk's start state
+            ctrls = []
+            t = clock()
+            for a in actions[lo : lo + chunk]:
+                env.step(a)
+                ctrls.append(d.ctrl.copy())
+            t_env += clock() - t
+            # Raw physics: the same model, start state and controls, frame_skip steps each.
+            t = clock()
+            for c in ctrls:
+                raw.ctrl[:] = c
+                mujoco.mj_step(m, raw, nstep=env.frame_skip)
+            t_raw += clock() - t
+        best_env, best_raw = min(best_env, t_env), min(best_raw, t_raw)
+        ratios.append(t_env / t_raw)
     env.close()
-    return best_env / steps, best_raw / steps
+    return best_env / steps, best_raw / steps, ratios
 
 
 def main() -> None:
@@ -54,18 +86,28 @@ def main() -> None:
     p.add_argument("--hand", default=None, help="MANO or Shadow (default: all registered)")
     p.add_argument("--steps", type=int, default=400)
     p.add_argument("--frame-skip", type=int, default=None, help="default: the env's (20)")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--chunk", type=int, default=20, help="steps per alternating chunk")
+    p.add_argument("--clock", choices=sorted(CLOCKS), default="wall")
     args = p.parse_args()
-    print(f"{'environment':<32}{'env ms/step':>12}{'raw ms/step':>12}{'ratio':>8}")
+    clock = CLOCKS[args.clock]
+    print(f"clock: {args.clock}, {args.repeats} repeats of {args.steps} steps in chunks of "
+          f"{args.chunk}")  # fmt: skip
+    print(f"{'environment':<32}{'env ms/step':>12}{'raw ms/step':>12}{'ratio':>8}  range")
     ratios = []
     for i in registered_ids(args.hand):
         try:
-            e, r = bench(i, args.steps, args.frame_skip)
+            e, r, rs = bench(i, args.steps, args.frame_skip, args.repeats, args.chunk, clock)
         except ImportError as err:
             print(f"{i:<32} skipped ({err})")
             continue
-        ratios.append(e / r)
-        print(f"{i:<32}{1e3 * e:>12.3f}{1e3 * r:>12.3f}{e / r:>8.3f}")
-    print(f"mean ratio {np.mean(ratios):.3f}  max ratio {np.max(ratios):.3f}  (target <= 1.25)")
+        ratio = float(np.median(rs))
+        ratios.append(ratio)
+        print(f"{i:<32}{1e3 * e:>12.3f}{1e3 * r:>12.3f}{ratio:>8.3f}  {min(rs):.3f}-{max(rs):.3f}")
+    print(
+        f"mean ratio {np.mean(ratios):.3f}  max ratio {np.max(ratios):.3f}  (target: max <= "
+        f"{TARGET_MAX}, mean <= {TARGET_MEAN})"
+    )
 
 
 if __name__ == "__main__":

@@ -13,6 +13,8 @@ _EXPORTS = {
     "ManipulationEnv": "haoi_envs.envs.manipulation_env",
     "ManipulationScene": "haoi_envs.envs.manipulation_scene",
     "ManipulationTask": "haoi_envs.envs.manipulation_task",
+    "RewardWeights": "haoi_envs.envs.manipulation_task",
+    "observation_layout": "haoi_envs.envs.manipulation_task",
     "articulated_id": "haoi_envs.envs.registration",
     "env_id": "haoi_envs.envs.registration",
     "register_all": "haoi_envs.envs.registration",

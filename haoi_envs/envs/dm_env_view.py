@@ -13,6 +13,7 @@ Example:
 from __future__ import annotations
 
 import collections
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -22,6 +23,9 @@ from dm_control.rl import control
 from dm_env import specs
 
 from haoi_envs.envs.registration import MAX_EPISODE_STEPS, env_id
+
+if TYPE_CHECKING:
+    from haoi_envs.envs.manipulation_env import ManipulationEnv
 
 
 class HaoiTask(control.Task):
@@ -35,10 +39,10 @@ class HaoiTask(control.Task):
         seed: seed of the episode sequence.
     """
 
-    def __init__(self, env, seed: int | None = None):
+    def __init__(self, env: ManipulationEnv, seed: int | None = None):
         self._env = env
         self._seed = seed
-        self._last = (0.0, False, {})
+        self._last: tuple[float, bool, dict[str, Any]] = (0.0, False, {})
         self._action = np.zeros(env.action_space.shape)
 
     def initialize_episode(self, physics) -> None:
@@ -49,17 +53,17 @@ class HaoiTask(control.Task):
         physics.forward()
 
     def before_step(self, action, physics) -> None:
-        self._action = self._env._apply_action(action)
+        self._action = self._env.apply_action(action)
 
     def after_step(self, physics) -> None:
-        self._last = self._env._evaluate(self._action, False)
+        self._last = self._env.evaluate(self._action)
 
     def action_spec(self, physics) -> specs.BoundedArray:
         sp = self._env.action_space
         return specs.BoundedArray(sp.shape, np.float64, sp.low, sp.high, name="action")
 
     def get_observation(self, physics) -> collections.OrderedDict:
-        obs = self._env._observation()
+        obs = self._env.observation()
         if isinstance(obs, dict):
             return collections.OrderedDict(obs)
         return collections.OrderedDict(state=obs)
@@ -91,7 +95,8 @@ def load(
     Returns:
         A ``dm_control.rl.control.Environment`` (a ``dm_env.Environment``).
     """
-    env = gym.make(env_id(category, hand), **kwargs).unwrapped
+    # what every haoi id registers
+    env = cast("ManipulationEnv", gym.make(env_id(category, hand), **kwargs).unwrapped)
     if env.instance is None:
         from haoi_envs.errors import InvalidArgumentError
 

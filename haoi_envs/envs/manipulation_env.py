@@ -16,7 +16,8 @@ from gymnasium.utils import EzPickle
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.envs.embodiment import Embodiment
 from haoi_envs.envs.manipulation_scene import ManipulationScene
-from haoi_envs.envs.manipulation_task import ManipulationTask
+from haoi_envs.envs.manipulation_task import ManipulationTask, RewardWeights
+from haoi_envs.envs.scene_reader import SceneReader
 from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError, check_choice
 
 if TYPE_CHECKING:
@@ -29,7 +30,7 @@ WARNINGS_DIVERGED = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
     mujoco.mjtWarning.mjWARN_BADQVEL,
 )
-_DIVERGED_IDX = np.array([int(w) for w in WARNINGS_DIVERGED])
+_W0, _W1, _W2 = (int(w) for w in WARNINGS_DIVERGED)
 MAX_WRIST_STEP = 0.01
 """Wrist translation per step at full action, metres."""
 MAX_WRIST_ROT_STEP = 0.05
@@ -58,7 +59,8 @@ class ManipulationEnv(gym.Env, EzPickle):
     | 6.. | finger actuator targets | ``a = -1..1`` maps linearly onto each actuator's range |
 
     ## Observation space
-    ``obs_mode="state"``: ``Box(-inf, inf, (D,), float64)`` with, in order:
+    ``obs_mode="state"``: ``Box(-inf, inf, (D,), float64)`` with, in order (the entries of
+    :func:`~haoi_envs.envs.manipulation_task.observation_layout`, which also gives their slices):
 
     | slice | size | meaning | unit |
     |---|---|---|---|
@@ -79,11 +81,13 @@ class ManipulationEnv(gym.Env, EzPickle):
     per point ``[on the moved part, graspable]`` in {0, 1}.
 
     ## Rewards
-    ``reward = 0.5 reach + 0.5 contact + 2 joint + 5 success + ctrl`` with the parts in ``info``:
-    ``reward_reach = 1 - tanh(10 d)`` (d: palm-and-fingertip centroid to the grasp region, m),
-    ``reward_contact`` = min(contacts with the moved part, 3) / 3, ``reward_joint`` = progress of
-    the moved joint from start to goal in [-1, 1], ``reward_success`` in {0, 1},
-    ``reward_ctrl = -0.01 |a|^2``.
+    ``reward = 0.5 reach + 0.5 contact + 2 joint + 5 success + ctrl`` with the default
+    ``reward_weights`` (:class:`~haoi_envs.envs.manipulation_task.RewardWeights`; the task computes
+    it, :meth:`~haoi_envs.envs.manipulation_task.ManipulationTask.get_reward`), with the parts in
+    ``info``: ``reward_reach = 1 - tanh(10 d)`` (d: palm-and-fingertip centroid to the grasp
+    region, m), ``reward_contact`` = min(contacts with the moved part, 3) / 3, ``reward_joint`` =
+    progress of the moved joint from start to goal in [-1, 1], ``reward_success`` in {0, 1},
+    ``reward_ctrl = -0.01 |a|^2`` (already weighted; a is the action clipped to [-1, 1]).
 
     ## Info
     ``success``, ``instruction`` (a sentence that states the task), ``joint_error`` (rad or m),
@@ -111,9 +115,13 @@ class ManipulationEnv(gym.Env, EzPickle):
             ``variant`` then do not apply (pass ``category=None``).
         graspable: with a file ``object``, the links or bodies whose boxes become grasp regions
             (or ``{name: label}``); ``None``: one region per moving part.
+        reward_weights: the reward's weights and shapes, a
+            :class:`~haoi_envs.envs.manipulation_task.RewardWeights` or a dict of some of its
+            fields (e.g. ``{"success": 10.0}``); ``None``: the defaults above.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}  # noqa: RUF012
+    action_space: spaces.Box
 
     def __init__(
         self,
@@ -133,6 +141,7 @@ class ManipulationEnv(gym.Env, EzPickle):
         terminate_on_success: bool = False,
         object: str | os.PathLike | ArticulatedObject | None = None,
         graspable: list[str] | Mapping[str, str] | None = None,
+        reward_weights: RewardWeights | Mapping[str, float] | None = None,
     ):
         from haoi_envs.objects import INSTANCES_PER_CATEGORY, variants
 
@@ -141,6 +150,7 @@ class ManipulationEnv(gym.Env, EzPickle):
             target=target, joint=joint, obs_mode=obs_mode, num_points=num_points,
             frame_skip=frame_skip, render_mode=render_mode, width=width, height=height,
             terminate_on_success=terminate_on_success, object=object, graspable=graspable,
+            reward_weights=reward_weights,
         )  # fmt: skip
         imported = None
         if object is not None:
@@ -166,6 +176,7 @@ class ManipulationEnv(gym.Env, EzPickle):
             raise InvalidArgumentError(f"frame_skip must be a positive integer, got {frame_skip!r}")
         if obs_mode == "state+points" and num_points < 1:
             raise InvalidArgumentError(f"num_points must be positive, got {num_points}")
+        self.reward_weights = RewardWeights.coerce(reward_weights)
         self.embodiment = embodiment
         self.category, self.instance, self.variant = category, instance, variant
         self.task_kind, self.target, self.joint = task, target, joint
@@ -178,7 +189,8 @@ class ManipulationEnv(gym.Env, EzPickle):
         self._load(imported if imported is not None else self._make_object(instance, None))
         nu = len(self.scene.actuator_ids)
         self.action_space = spaces.Box(-1.0, 1.0, (nu,), np.float32)
-        state = spaces.Box(-np.inf, np.inf, (self._obs_size,), np.float64)
+        self._action_shape = self.action_space.shape
+        state = spaces.Box(-np.inf, np.inf, (self._reader.size,), np.float64)
         if obs_mode == "state":
             self.observation_space = state
         else:
@@ -242,29 +254,44 @@ class ManipulationEnv(gym.Env, EzPickle):
         self.obj = obj
         self.scene = ManipulationScene(obj, self.embodiment)
         self.model = self.scene.model
-        self.data = mujoco.MjData(self.model)
-        self.task = ManipulationTask.make(obj, self.task_kind, self.target, self.joint)
+        self.task = ManipulationTask.make(
+            obj, self.task_kind, self.target, self.joint, self.reward_weights
+        )
         moved = obj.joints[self.joint].part
         regions = [k for k, r in enumerate(obj.grasp_regions) if r.part == moved]
         self._regions = regions or list(range(len(obj.grasp_regions)))
         self._region = self._regions[0]
         self._moved_part = [p.name for p in obj.parts].index(moved)
-        nh, J = self.scene.num_hand_joints, obj.num_joints
-        self._obs_size = 2 * nh + 7 + 63 + 4 * J + 7
-        self._quat = np.zeros(4)
+        self._reader = SceneReader(self.scene, self.task, self._moved_part)
+        self._reader.set_region(self._region)
         self._good_qpos = np.zeros(self.model.nq)
         self._good_qvel = np.zeros(self.model.nv)
-        self._region_site = int(self.scene.region_site_ids[self._region])
-        self._centroid_sites = np.append(self.scene.tip_site_ids, self.scene.palm_site_id)
-        self._wrist_target = np.zeros(6)
         self._ctrl = np.zeros(self.model.nu)
         lo, hi = self.scene.ctrl_range[6:, 0], self.scene.ctrl_range[6:, 1]
         self._finger_mid, self._finger_half = (lo + hi) / 2, (hi - lo) / 2
         self._wrist_lo, self._wrist_hi = self.scene.ctrl_range[:6, 0], self.scene.ctrl_range[:6, 1]
         self._wrist_scale = np.array([MAX_WRIST_STEP] * 3 + [MAX_WRIST_ROT_STEP] * 3)
-        self._act_wrist = self.scene.actuator_ids[:6]
-        self._act_finger = self.scene.actuator_ids[6:]
+        ids = self.scene.actuator_ids
+        self._act_wrist, self._act_finger = ids[:6], ids[6:]
+        self._act_all = len(ids) == self.model.nu and bool((ids == np.arange(len(ids))).all())
+        self._wrist_target = np.zeros(6)
+        # The step's action mapping runs on Python floats: on ~27 numbers one numpy call costs
+        # more than all the arithmetic. The operations are numpy's (IEEE double, same order).
+        self._wrist_map = list(
+            zip(
+                self._wrist_scale.tolist(),
+                self._wrist_lo.tolist(),
+                self._wrist_hi.tolist(),
+                strict=True,
+            )
+        )
+        self._finger_map = list(
+            zip(self._finger_mid.tolist(), self._finger_half.tolist(), strict=True)
+        )
+        self._wrist_list = [0.0] * 6  # the wrist target, as floats
         self._warn0 = 0
+        self._scratch: mujoco.MjData | None = None  # actuator_targets' data, of this model
+        self.data = mujoco.MjData(self.model)
         if self.obs_mode == "state+points":
             self._init_points()
         if self._renderer is not None:
@@ -282,6 +309,20 @@ class ManipulationEnv(gym.Env, EzPickle):
             [(pid == self._moved_part).astype(np.float32), pc.graspable.astype(np.float32)], 1
         )
 
+    @property
+    def data(self) -> mujoco.MjData:
+        """The simulation state (``MjData``); assigning another one of the same model (as the
+        dm_env view does with its ``Physics``' data) makes the environment read and step it."""
+        return self._data
+
+    @data.setter
+    def data(self, data: mujoco.MjData) -> None:
+        self._data = data
+        self._qpos, self._qvel = data.qpos, data.qvel
+        self._ctrl_out = data.ctrl
+        self._warning_number = data.warning.number
+        self._reader.bind(data)
+
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -291,21 +332,24 @@ class ManipulationEnv(gym.Env, EzPickle):
         mujoco.mj_resetData(m, d)
         s.set_object_q(d, self.task.start)
         self._region = int(self._regions[self.np_random.integers(len(self._regions))])
-        self._region_site = int(s.region_site_ids[self._region])
+        self._reader.set_region(self._region)
         d.qpos[s.wrist_qpos_adr] = self._reset_wrist(d)
         hand = (options or {}).get(RESET_HAND_QPOS)
         if hand is not None:
             d.qpos[s.hand_qpos_adr] = self._check_hand_qpos(hand)
         mujoco.mj_forward(m, d)
-        self._wrist_target = np.clip(d.qpos[s.wrist_qpos_adr], self._wrist_lo, self._wrist_hi)
+        self._wrist_target[:] = np.clip(d.qpos[s.wrist_qpos_adr], self._wrist_lo, self._wrist_hi)
+        self._wrist_list = self._wrist_target.tolist()
         self._ctrl[:] = 0.0
         self._ctrl[self._act_wrist] = self._wrist_target
         # Finger targets start where the fingers are (actuator length = joint or tendon value).
         lengths = d.actuator_length[self._act_finger] / m.actuator_gear[self._act_finger, 0]
         self._ctrl[self._act_finger] = np.clip(lengths, *s.ctrl_range[6:].T)
         d.ctrl[:] = self._ctrl
-        self._warn0 = self._warnings(d)
-        return self._observation(), self._info(0, 0.0, {}, False)
+        self._warn0 = self._diverged_warnings()
+        info = {"success": False, "instruction": self.task.instruction, "joint_error": 0.0,
+                "num_contacts": 0, "diverged": False}  # fmt: skip
+        return self.observation(), info
 
     def _check_hand_qpos(self, hand_qpos) -> np.ndarray:
         nh = self.scene.num_hand_joints
@@ -346,65 +390,81 @@ class ManipulationEnv(gym.Env, EzPickle):
         return np.clip(q, self._wrist_lo, self._wrist_hi)
 
     def step(self, action):
-        a = self._apply_action(action)
-        m, d = self.model, self.data
-        good_qpos, good_qvel = self._good_qpos, self._good_qvel
-        np.copyto(good_qpos, d.qpos)
-        np.copyto(good_qvel, d.qvel)
+        a = self.apply_action(action)
+        m, d = self.model, self._data
+        qpos, qvel = self._qpos, self._qvel
+        self._good_qpos[...] = qpos
+        self._good_qvel[...] = qvel
         # mj_step2, (frame_skip - 1) mj_step, mj_step1: the same physics as frame_skip mj_step
         # calls, with positions, contacts and sites in sync with qpos for the observation.
         mujoco.mj_step2(m, d)
         if self.frame_skip > 1:
             mujoco.mj_step(m, d, nstep=self.frame_skip - 1)
         mujoco.mj_step1(m, d)
-        diverged = self._warnings(d) != self._warn0 or not math.isfinite(d.qpos.sum())
+        diverged = self._diverged_warnings() != self._warn0 or not math.isfinite(
+            np.add.reduce(qpos)
+        )
         if diverged:
-            d.qpos[:], d.qvel[:] = good_qpos, good_qvel
+            qpos[:], qvel[:] = self._good_qpos, self._good_qvel
             d.qacc_warmstart[:] = 0.0
             mujoco.mj_forward(m, d)
-            self._warn0 = self._warnings(d)
-        obs = self._observation()
-        reward, success, info = self._evaluate(a, diverged)
+            self._warn0 = self._diverged_warnings()
+        obs = self.observation()
+        reward, success, info = self.evaluate(a, diverged)
         terminated = success and self.terminate_on_success
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, diverged, info
 
-    def _apply_action(self, action) -> np.ndarray:
+    def apply_action(self, action) -> np.ndarray:
         """Validates an action and writes the actuator targets it maps to into ``data.ctrl``.
 
+        The mapping is the action table's (class docstring); ``step`` calls this, and so does a
+        driver that steps the physics itself (the dm_env view).
+
+        Args:
+            action: (6 + nf,) numbers, clipped to [-1, 1].
+
         Returns:
-            The action, clipped to [-1, 1], float64.
+            (6 + nf,) float64 the action, clipped to [-1, 1] (a new array).
 
         Raises:
             InvalidArgumentError: wrong shape, or NaN/infinite entries (never fed to physics).
         """
         try:
-            a = np.asarray(action, dtype=np.float64)
+            a = np.array(action, dtype=np.float64)
         except (TypeError, ValueError) as e:
             raise InvalidArgumentError(
                 f"action must be {self.action_space.shape} numbers in [-1, 1], got "
                 f"{type(action).__name__} ({e})"
             ) from None
-        if a.shape != self.action_space.shape:
+        if a.shape != self._action_shape:
             raise InvalidArgumentError(
                 f"action has shape {a.shape}, expected {self.action_space.shape}"
             )
-        if not math.isfinite(a.sum()):
+        if not math.isfinite(np.add.reduce(a)):  # a.sum(), without its Python wrapper
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise InvalidArgumentError(
                 f"action contains NaN or infinite values at indices {bad}; they are never fed "
                 "to the physics"
             )
-        a = a.clip(-1.0, 1.0)
-        wt = self._wrist_target
-        wt += a[:6] * self._wrist_scale
-        wt.clip(self._wrist_lo, self._wrist_hi, out=wt)
-        ctrl = self._ctrl
-        ctrl[self._act_wrist] = wt
-        ctrl[self._act_finger] = self._finger_mid + a[6:] * self._finger_half
-        self.data.ctrl[:] = ctrl
-        return a
+        # As numpy's a.clip(-1, 1), wt.clip(lo, hi) (max(x, lo), then min(., hi), each keeping
+        # x unless it passes the bound) and mid + a * half, on floats (the values are finite).
+        c = [(v if v < 1.0 else 1.0) if v > -1.0 else -1.0 for v in a.tolist()]
+        wt = self._wrist_list
+        for i, (step, lo, hi) in enumerate(self._wrist_map):
+            t = wt[i] + c[i] * step
+            t = t if t > lo else lo
+            wt[i] = t if t < hi else hi
+        fingers = zip(self._finger_map, c[6:], strict=True)
+        targets = wt + [mid + x * half for (mid, half), x in fingers]
+        self._wrist_target[:] = wt
+        if self._act_all:
+            self._ctrl_out[:] = targets
+        else:
+            self._ctrl[self.scene.actuator_ids] = targets
+            self._ctrl_out[:] = self._ctrl
+        return np.array(c)
 
     def actuator_targets(self, hand_qpos: np.ndarray) -> np.ndarray:
         """Actuator targets (nu,) that hold the hand at joint positions ``hand_qpos`` (nh,).
@@ -421,7 +481,7 @@ class ManipulationEnv(gym.Env, EzPickle):
         if q.shape != (nh,) or not np.isfinite(q).all():
             raise InvalidArgumentError(f"hand_qpos must be ({nh},) finite values, got {q.shape}")
         m = self.model
-        scratch = getattr(self, "_scratch", None)
+        scratch = self._scratch
         if scratch is None:
             scratch = self._scratch = mujoco.MjData(m)
         scratch.qpos[:] = self.data.qpos
@@ -464,75 +524,44 @@ class ManipulationEnv(gym.Env, EzPickle):
         a[6:] = np.clip((t[6:] - self._finger_mid) / self._finger_half, -1.0, 1.0)
         return a
 
-    def _evaluate(self, a: np.ndarray, diverged: bool) -> tuple[float, bool, dict[str, Any]]:
-        """Reward, success and info of the current state after action ``a``."""
-        d, s = self.data, self.scene
-        j = self.joint
-        qj = float(d.qpos[s.obj_qpos_adr[j]])
-        start, goal = float(self.task.start[j]), float(self.task.goal[j])
-        err = abs(qj - goal)
-        success = err <= self.task.tolerance
-        ncon = 0
-        if d.ncon:
-            parts_hit, _ = s.contacts(d)
-            ncon = int(np.count_nonzero(parts_hit == self._moved_part))
-        diff = d.site_xpos[self._centroid_sites].mean(0) - d.site_xpos[self._region_site]
-        dist = math.sqrt(float(diff @ diff))
-        progress = min(1.0, max(-1.0, (qj - start) / (goal - start)))
-        rew = {
-            "reward_reach": 1.0 - math.tanh(10.0 * dist),
-            "reward_contact": min(ncon, 3) / 3.0,
-            "reward_joint": progress,
-            "reward_success": float(success),
-            "reward_ctrl": -0.01 * float(a @ a),
-        }
-        reward = (
-            0.5 * rew["reward_reach"] + 0.5 * rew["reward_contact"] + 2.0 * progress
-            + 5.0 * rew["reward_success"] + rew["reward_ctrl"]
-        )  # fmt: skip
-        return reward, success, self._info(ncon, err, rew, diverged, success)
+    def evaluate(
+        self, action: np.ndarray, diverged: bool = False
+    ) -> tuple[float, bool, dict[str, Any]]:
+        """The reward, success and info of the current state after an action.
 
-    def _info(self, ncon, err, rew, diverged, success=False) -> dict[str, Any]:
+        The task computes them (:meth:`ManipulationTask.get_reward`) from what this reads of the
+        simulation; ``step`` calls this after the physics, and so does the dm_env view.
+
+        Args:
+            action: (6 + nf,) the clipped action :meth:`apply_action` returned.
+            diverged: whether the step diverged (reported in ``info``).
+
+        Returns:
+            ``(reward, success, info)``, ``info`` as in the class docstring.
+        """
+        meas = self._reader.measure()
+        ev = self.task.get_reward(meas, action)
         info = {
-            "success": success,
+            "success": ev.success,
             "instruction": self.task.instruction,
-            "joint_error": float(err),
-            "num_contacts": ncon,
+            "joint_error": ev.joint_error,
+            "num_contacts": meas.num_contacts,
             "diverged": diverged,
         }
-        info.update(rew)
-        return info
+        info.update(ev.parts)
+        return ev.reward, ev.success, info
 
-    @staticmethod
-    def _warnings(d: mujoco.MjData) -> int:
-        return int(d.warning.number[_DIVERGED_IDX].sum())
+    def _diverged_warnings(self) -> int:
+        """How many times the warnings of a diverging simulation were raised (in ``data``)."""
+        w = self._warning_number
+        return int(w[_W0]) + int(w[_W1]) + int(w[_W2])
 
-    def _observation(self):
-        d, s = self.data, self.scene
-        q = d.qpos[s.obj_qpos_adr]
-        goal = self.task.goal
-        sid = self._region_site
-        Rp = d.site_xmat[s.palm_site_id].reshape(3, 3) @ s.palm_flip
-        rel = Rp.T @ d.site_xmat[sid].reshape(3, 3)
-        quat = self._quat
-        mujoco.mju_mat2Quat(quat, rel.ravel())
-        o = np.concatenate(
-            (
-                d.qpos[s.hand_qpos_adr],
-                d.qvel[s.hand_dof_adr],
-                d.xpos[s.root_body_id],
-                d.xquat[s.root_body_id],
-                d.site_xpos[s.kp_site_ids].ravel(),
-                q,
-                d.qvel[s.obj_dof_adr],
-                goal,
-                goal - q,
-                (d.site_xpos[sid] - d.site_xpos[s.palm_site_id]) @ Rp,
-                quat,
-            )
-        )
-        if not np.isfinite(o.sum()):
-            np.nan_to_num(o, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+    def observation(self) -> np.ndarray | dict[str, np.ndarray]:
+        """The observation of the current state (the class docstring's), new arrays.
+
+        ``step`` and ``reset`` return it; the dm_env view reads it after its own steps.
+        """
+        o = self._reader.observe()
         if self.obs_mode == "state":
             return o
         return {"state": o, "points": self.point_cloud(), "point_labels": self._pc_labels.copy()}

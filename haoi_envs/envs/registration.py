@@ -43,7 +43,7 @@ def registered_ids(hand: str | None = None, *, articulated: bool = False) -> lis
         articulated: also list the ``Articulated-<Hand>-v0`` ids (after each hand's category
             ids), which need ``object=`` to make.
     """
-    out = []
+    out: list[str] = []
     for h, entry in HANDS.items():
         if hand is not None and h != hand:
             continue
@@ -68,7 +68,9 @@ def _importable(entry: str) -> bool:
 def register_all() -> None:
     """Registers every id (idempotent)."""
     for hand, entry in HANDS.items():
-        ids = {env_id(c, hand): {"category": c} for c in CATEGORIES}
+        ids: dict[str, dict[str, str | None]] = {
+            env_id(c, hand): {"category": c} for c in CATEGORIES
+        }
         ids[articulated_id(hand)] = {"category": None}
         for i, kwargs in ids.items():
             if i in gym.registry:

@@ -9,6 +9,28 @@ from haoi_envs.constants import CATEGORIES
 from haoi_envs.data.schema import SPLITS
 from haoi_envs.errors import InvalidArgumentError, check_choice
 
+OBJECT_MODE_SQUEEZE: dict[str, float] = {"stapler": 0.0, "scissors": 0.0, "eyeglasses": 0.0}
+"""The expert's ``squeeze`` (rad) for the categories whose sequences the ``"object"`` retargeting
+mode (``robots.retarget``) tracks better without it: their grasps are pinches, whose grip the
+mode's pressed contacts already make (thumb included); an extra flexion of the four fingers
+there pushes the index off the part. Other categories keep :attr:`DemoBuildConfig.squeeze`."""
+
+
+def tracking_squeeze(category: str, mode: str, squeeze: float) -> float:
+    """The expert's squeeze for a category's sequences retargeted in a mode.
+
+    Args:
+        category: object category.
+        mode: retargeting mode (``robots.retarget.config.MODES``).
+        squeeze: the build's squeeze (rad), used by the plain mode and the other categories.
+
+    Returns:
+        The squeeze (rad).
+    """
+    if mode == "object":
+        return OBJECT_MODE_SQUEEZE.get(category, squeeze)
+    return squeeze
+
 
 @dataclass(frozen=True)
 class DemoBuildConfig(JsonConfig):

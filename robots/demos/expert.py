@@ -1,4 +1,9 @@
-"""The tracking expert's reference: retargeted frames as per-step actuator targets."""
+"""The tracking expert's reference: retargeted frames as per-step actuator targets.
+
+The frames are resampled to the env's control rate, converted to actuator targets, slowed down
+where the wrist would have to move faster than the env's action allows (:func:`retime`), and the
+four fingers' flexion targets are squeezed a little so that fingers on the surface press on it.
+"""
 
 from __future__ import annotations
 
@@ -7,8 +12,13 @@ import numpy as np
 
 from haoi_envs.errors import InvalidArgumentError
 
-FLEX_SUFFIXES = tuple(f"{f}J{k}" for f in ("FF", "MF", "RF", "LF") for k in (1, 2, 3))
-"""Suffixes (after ``A_``) of the ShadowHand's finger flexion actuators."""
+FLEX_SUFFIXES = tuple(f"{f}J{k}" for f in ("FF", "MF", "RF", "LF") for k in (1, 2))
+"""Suffixes (after ``A_``) of the ShadowHand's finger flexion actuators: ``J2`` (MCP flexion)
+and ``J1`` (the PIP/DIP tendon). ``J3`` is the knuckle's abduction in this model (a +0.2 rad
+"squeeze" there slid every fingertip 2 cm toward the thumb), so it is not squeezed."""
+WRIST_SPEED_FRACTION = 0.8
+"""The retimed reference moves the wrist by at most this fraction of the env's per-step wrist
+limit (``env.wrist_step``: 0.01 m, 0.05 rad), leaving the tracking action some slack."""
 
 
 def resample(qpos: np.ndarray, timestep: float, env_dt: float) -> np.ndarray:
@@ -38,14 +48,54 @@ def resample(qpos: np.ndarray, timestep: float, env_dt: float) -> np.ndarray:
     return (1 - w) * q[lo] + w * q[hi]
 
 
-def reference_targets(env, qpos: np.ndarray, timestep: float, squeeze: float = 0.2) -> np.ndarray:
+def retime(targets: np.ndarray, wrist_step: np.ndarray, fraction: float) -> np.ndarray:
+    """Slows a per-step reference down where its wrist moves faster than the env allows.
+
+    The env moves the wrist targets by at most ``wrist_step`` per step (the action's limit), so
+    a reference that asks for more leaves the wrist behind while the fingers (set directly)
+    follow the reference: the hand closes or opens away from the part. Each step ``k -> k+1`` is
+    stretched to ``max(1, max_i |dq_i| / (fraction wrist_step_i))`` steps (linear interpolation),
+    so no wrist coordinate moves by more than ``fraction`` of its limit per step; a reference
+    within the limits is returned unchanged.
+
+    Args:
+        targets: (R, nu) actuator targets, one per env step; the first 6 are the wrist's.
+        wrist_step: (6,) the env's per-step wrist limits, m and rad.
+        fraction: allowed fraction of the limit, (0, 1].
+
+    Returns:
+        (R', nu) targets, ``R' >= R``, same first and last rows.
+    """
+    t = np.asarray(targets, dtype=np.float64)
+    if len(t) < 2:
+        return t
+    step = np.asarray(wrist_step, dtype=np.float64) * fraction
+    stretch = np.maximum(1.0, (np.abs(np.diff(t[:, :6], axis=0)) / step).max(axis=1))
+    if not (stretch > 1.0).any():
+        return t
+    u = np.concatenate([[0.0], np.cumsum(stretch)])  # (R,) new time of each old step
+    grid = np.minimum(np.arange(int(np.ceil(u[-1])) + 1, dtype=np.float64), u[-1])
+    return np.stack([np.interp(grid, u, t[:, k]) for k in range(t.shape[1])], axis=1)
+
+
+def reference_targets(
+    env,
+    qpos: np.ndarray,
+    timestep: float,
+    squeeze: float = 0.2,
+    wrist_fraction: float | None = WRIST_SPEED_FRACTION,
+) -> np.ndarray:
     """The expert's per-step actuator targets for retargeted frames.
 
     Args:
-        env: the unwrapped ShadowHand env (``actuator_targets``).
+        env: the unwrapped ShadowHand env (``actuator_targets``, ``wrist_step``).
         qpos: (T, nh) retargeted hand joint positions in the env's hand joint order, m and rad.
         timestep: seconds between frames.
-        squeeze: extra flexion (rad) on the finger flexion actuators, clipped to their range.
+        squeeze: extra flexion (rad) on the finger flexion actuators (:data:`FLEX_SUFFIXES`),
+            clipped to their range.
+        wrist_fraction: :func:`retime` the reference so that the wrist moves by at most this
+            fraction of the env's per-step limit (``None``: the sequence's own speed, even where
+            the wrist cannot follow).
 
     Returns:
         (R, nu) actuator targets, one per env step (m, rad); the expert's action at step t is
@@ -54,6 +104,12 @@ def reference_targets(env, qpos: np.ndarray, timestep: float, squeeze: float = 0
     dt = float(env.model.opt.timestep) * env.frame_skip
     frames = resample(qpos, timestep, dt)
     targets = np.stack([env.actuator_targets(q) for q in frames])
+    if wrist_fraction is not None:
+        if not 0.0 < wrist_fraction <= 1.0:
+            raise InvalidArgumentError(
+                f"wrist_fraction must be in (0, 1] (or None), got {wrist_fraction}"
+            )
+        targets = retime(targets, np.asarray(env.wrist_step), wrist_fraction)
     if squeeze:
         m = env.model
         names = [

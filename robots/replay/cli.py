@@ -13,7 +13,20 @@ from haoi_envs.constants import CATEGORIES
 def register(subparsers) -> None:
     """Adds ``replay``."""
     p = subparsers.add_parser(
-        "replay", help="render a retargeted sequence to MP4/GIF; optionally replay it with physics"
+        "replay",
+        help="render a retargeted sequence to MP4/GIF; optionally replay it with physics",
+        description=(
+            "Renders a retargeting result (haoi retarget) to a video, with its object; with "
+            "--physics also replays it on the real object (the ShadowHand env's position "
+            "actuators follow the retargeted targets, the object moves only through contact) and "
+            "reports whether the object followed the source's joint motion. --data DIR --index i "
+            "[--split S] takes the object, its joint values per frame, the start state and the "
+            "frame rate from the dataset sequence the result was retargeted from (haoi retarget "
+            "DIR --index i --split S OUT --mode object), instead of --category/--instance/"
+            "--variant/--object-q/--fps; --expert then tracks the result in the env with the "
+            "demos' tracking expert (the check of haoi demos build and "
+            "benchmarks/bench_transfer.py) and films that physics."
+        ),
     )
     p.add_argument("result", help="retargeting result (.npz from `haoi retarget`)")
     p.add_argument("out", help="video file (.mp4 or .gif; an existing file needs --overwrite)")
@@ -24,7 +37,23 @@ def register(subparsers) -> None:
     p.add_argument(
         "--source", default=None, help="MANO-like source (.npz rot/pose/trans) shown beside"
     )
+    p.add_argument(
+        "--data", default=None, help="HAOI-Lang dataset directory of the retargeted sequence"
+    )
+    p.add_argument(
+        "--index", type=int, default=None, help="with --data: the sequence's index in --split"
+    )
+    p.add_argument(
+        "--split", default=None, choices=("train", "val", "test"), help="with --data: the split"
+    )
     p.add_argument("--physics", action="store_true", help="also replay with physics on the object")
+    p.add_argument(
+        "--expert",
+        action="store_true",
+        help="with --data: instead track the result in the ShadowHand env with the demos' tracking "
+        "expert (as haoi demos build and benchmarks/bench_transfer.py), report the env's success "
+        "and write the video of that physics",
+    )
     p.add_argument("--fps", type=float, default=30.0)
     p.add_argument("--size", type=int, default=480)
     p.add_argument(
@@ -46,11 +75,21 @@ def cmd_replay(args: argparse.Namespace) -> int:
         )  # fmt: skip
     result = RetargetResult.load(args.result)
     obj = None
+    start = None
+    if args.data is not None:
+        _from_dataset(args)
+        start = args.start
+    elif args.index is not None or args.split is not None:
+        from haoi_envs.errors import InvalidArgumentError
+
+        raise InvalidArgumentError("--index and --split choose a sequence of --data DIR")
     if args.category is not None:
         from haoi_envs.objects import make_object
 
         obj = make_object(args.category, args.instance, variant=args.variant)
-    object_q = np.load(args.object_q) if args.object_q else None
+    object_q = args.object_q_array if args.data is not None else None
+    if args.object_q:
+        object_q = np.load(args.object_q)
     source_qpos = None
     if args.source:
         from haoi_envs.hand import params_to_qpos
@@ -65,6 +104,15 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.viewer:
         _view(result, obj, object_q)
         return 0
+    if args.expert:
+        if args.data is None:
+            from haoi_envs.errors import InvalidArgumentError
+
+            raise InvalidArgumentError(
+                "--expert tracks a dataset sequence: give --data DIR --index i"
+            )
+        print(_track(args, result))
+        return 0
     path = render_retargeted(
         result, args.out, obj=obj, object_q=object_q, source_qpos=source_qpos,
         size=args.size, fps=args.fps,
@@ -76,11 +124,95 @@ def cmd_replay(args: argparse.Namespace) -> int:
             raise InvalidArgumentError("--physics needs --category and --object-q (the source's)")
         report = physics_replay(
             result, args.category, object_q, instance=args.instance, variant=args.variant,
-            frame_dt=1.0 / args.fps,
+            frame_dt=1.0 / args.fps, start=start,
         )  # fmt: skip
         print(report.summary())
     print(path)
     return 0
+
+
+def _track(args: argparse.Namespace, result) -> str:
+    """Tracks ``result`` in the sequence's ShadowHand env with the demos' tracking expert
+    (``robots.demos.builder.track_sequence``, the expert's squeeze of the result's mode), films
+    it to ``args.out`` and returns a summary line."""
+    import dataclasses
+    import json
+    import os
+
+    from haoi_envs.render import SceneRenderer, look_at_camera
+    from haoi_envs.video import write_video
+    from robots.demos.builder import track_sequence
+    from robots.demos.config import DemoBuildConfig, tracking_squeeze
+
+    class _Retargeted:  # track_sequence's retargeter: the result as it is
+        def retarget_mano(self, *_args, **_kwargs):
+            return result
+
+    mode = json.loads(result.config_json).get("mode", "keypoints")
+    config = DemoBuildConfig(
+        data=args.data, out=os.devnull, categories=(args.category,), split=args.split or "test"
+    )
+    config = dataclasses.replace(
+        config, squeeze=tracking_squeeze(args.category, mode, config.squeeze)
+    )
+    frames: list[np.ndarray] = []
+    scene: dict = {}
+
+    def film(env) -> None:
+        u = env.unwrapped
+        if "renderer" not in scene:
+            b = u.obj.bounds(u.scene.object_q(u.data))
+            pts = np.vstack([b, result.robot_keypoints.reshape(-1, 3)])
+            scene["renderer"] = SceneRenderer(u.model, args.size, args.size)
+            scene["camera"] = look_at_camera(np.stack([pts.min(0), pts.max(0)]), zoom=0.9)
+        frames.append(scene["renderer"].render(u.data, scene["camera"]))
+
+    try:
+        ep = track_sequence(
+            args.record, args.index or 0, config.split, config, retargeter=_Retargeted(),
+            on_step=film,
+        )  # fmt: skip
+    finally:
+        if "renderer" in scene:
+            scene["renderer"].close()
+    path = write_video(args.out, frames, fps=25.0)
+    kept = ep["spec"].kept
+    return (
+        f"tracking expert ({mode} mode, squeeze {config.squeeze:g} rad): {len(ep['actions'])} "
+        f"steps, joint error {ep['spec'].extra['joint_error']:.3f}: "
+        + ("FOLLOWED (the env reports success)" if kept else f"DID NOT FOLLOW ({ep['reason']})")
+        + f"\n{path}"
+    )
+
+
+def _from_dataset(args: argparse.Namespace) -> None:
+    """Fills the object options of ``args`` from ``--data/--index/--split``: ``category``,
+    ``instance``, ``variant``, ``object_q_array`` (T, J), ``start`` (J,), ``fps`` and the raw
+    ``record`` (``HaoiLangDataset.raw``)."""
+    from haoi_envs.data.dataset import HaoiLangDataset
+    from haoi_envs.errors import InvalidArgumentError
+
+    given = [f for f in ("category", "object_q") if getattr(args, f) is not None]
+    if given:
+        raise InvalidArgumentError(
+            f"--data takes the object from the sequence; drop --{given[0].replace('_', '-')}"
+        )
+    ds = HaoiLangDataset(args.data, split=args.split, verify=False)
+    n, index = len(ds), 0 if args.index is None else args.index
+    if not -n <= index < n:
+        raise InvalidArgumentError(
+            f"--index {index} is out of range: the {args.split or 'whole'} split of "
+            f"{args.data!r} holds {n} sequences"
+        )
+    rec = ds.record(index)
+    args.record = ds.raw(index)
+    ds.close()
+    args.category, args.instance, args.variant = rec.category, rec.instance, rec.variant
+    args.object_q_array = np.asarray(rec.object_q, dtype=np.float64)
+    args.start = np.asarray(rec.start, dtype=np.float64)
+    args.fps = 1.0 / float(rec.timestep)
+    where = f"sequence {index} of {args.split or 'all'}"
+    print(f"{where}: {rec.category} {rec.instance}: {rec.caption}")
 
 
 def _view(result, obj, object_q) -> None:

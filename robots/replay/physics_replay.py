@@ -8,6 +8,7 @@ the object moves only through contact, and its joint trajectory is compared with
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import gymnasium as gym
 import mujoco
@@ -18,8 +19,12 @@ from haoi_envs.envs.registration import env_id
 from haoi_envs.errors import InvalidArgumentError
 from haoi_envs.model_names import joint_qpos_adr, name_ids
 
-FLEX_JOINTS = tuple(f"{f}J{k}" for f in ("FF", "MF", "RF", "LF") for k in (1, 2, 3))
-"""Suffixes (after ``A_``) of the ShadowHand's finger flexion actuators."""
+if TYPE_CHECKING:
+    from robots.envs.shadow_env import ShadowManipulationEnv
+
+FLEX_JOINTS = tuple(f"{f}J{k}" for f in ("FF", "MF", "RF", "LF") for k in (1, 2))
+"""Suffixes (after ``A_``) of the ShadowHand's finger flexion actuators (``J3`` is the knuckle's
+abduction in this model, so it is not squeezed)."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +74,7 @@ def physics_replay(
     frame_dt: float = 1.0 / 30.0,
     tolerance: float | None = None,
     squeeze: float = 0.2,
+    start: np.ndarray | None = None,
 ) -> PhysicsReplayReport:
     """Replays a retargeted trajectory with the ShadowHand's actuators on the real object.
 
@@ -81,13 +87,17 @@ def physics_replay(
         variant: object variant.
         frame_dt: seconds between frames of the sequence.
         tolerance: success tolerance (default: the environments' task tolerance).
-        squeeze: extra flexion (rad) added to the finger flexion targets (``*FJ1..3``), so that
-            fingers retargeted to touch the surface press on it and hold.
+        squeeze: extra flexion (rad) added to the finger flexion targets (:data:`FLEX_JOINTS`),
+            so that fingers retargeted to touch the surface press on it and hold.
+        start: (J,) object joint values at the start (default ``source_q[0]``): a dataset
+            sequence's task ``start``, where the ShadowHand envs start it (and where the
+            ``"object"`` retargeting mode puts the hand's first frame).
 
     Returns:
         The report.
     """
-    env = gym.make(env_id(category, "Shadow"), instance=instance, variant=variant).unwrapped
+    made = gym.make(env_id(category, "Shadow"), instance=instance, variant=variant)
+    env = cast("ShadowManipulationEnv", made.unwrapped)  # what the id registers
     env.reset(seed=0)
     m, d, s = env.model, env.data, env.scene
     source_q = np.asarray(source_q, dtype=np.float64)
@@ -109,7 +119,10 @@ def physics_replay(
         ctrl[:, flex] = np.clip(ctrl[:, flex] + squeeze, lo, hi)
     mujoco.mj_resetData(m, d)
     d.qpos[jadr] = result.qpos[0]
-    s.set_object_q(d, source_q[0])
+    q0 = source_q[0] if start is None else np.asarray(start, dtype=np.float64)
+    if q0.shape != (env.obj.num_joints,):
+        raise InvalidArgumentError(f"start must have shape ({env.obj.num_joints},), got {q0.shape}")
+    s.set_object_q(d, q0)
     d.ctrl[aid] = ctrl[0]
     mujoco.mj_forward(m, d)
     moved = int(np.argmax(np.abs(source_q[-1] - source_q[0])))

@@ -20,6 +20,10 @@ SCALE_METHODS: tuple[str, ...] = ("bones", "fit")
 KEYPOINT_TASKS: tuple[str, ...] = ("stacked", "frame_tasks")
 """Formulations of the keypoint objective: one stacked task, or one mink FrameTask per keypoint."""
 
+MODES: tuple[str, ...] = ("keypoints", "object")
+"""Retargeting modes: ``"keypoints"`` (plain: the 21 keypoints, the object only as a collision
+limit at its rest pose) and ``"object"`` (object-aware, :mod:`robots.retarget.object_terms`)."""
+
 SOLVERS: tuple[str, ...] = ("daqp", "quadprog", "osqp", "proxqp", "clarabel")
 """QP solvers accepted (through qpsolvers); daqp is the default and the only one benchmarked."""
 
@@ -29,6 +33,8 @@ class RetargetConfig:
     """Settings of :class:`robots.retarget.Retargeter`. All lengths in metres, angles in radians.
 
     Attributes:
+        mode: ``"keypoints"`` (plain keypoint retargeting, the default) or ``"object"``
+            (object-aware; see :data:`MODES`).
         input_frame: frame of the input keypoints: ``"world"`` (z up), ``"camera"`` (x right,
             y down, z forward) or ``"wrist"`` (the MANO-like hand frame).
         placement: world position (m) given to the mean wrist of a ``"camera"`` sequence, and to
@@ -70,8 +76,33 @@ class RetargetConfig:
         collision_min_distance: clearance kept by collision avoidance (m).
         collision_detection_distance: distance below which a pair is constrained (m).
         fit_frames: frames subsampled by ``scale_method="fit"``.
+        object_detection_distance: ``"object"`` mode: ``collision_detection_distance`` of its
+            collision limit (m; the hand works close to the part, where the plain mode's 2 cm
+            puts most of the hand's geoms in the QP at every step).
+        contact_weight: ``"object"`` mode: cost (1/m) of a contact target (a ShadowHand finger
+            capsule point where the human's finger touched the moved part).
+        penetration_weight: ``"object"`` mode: cost (1/m) pushing a hand collision geom out of
+            the object (or the floor) when closer than ``collision_min_distance``
+            (:class:`~robots.retarget.object_terms.PenetrationTask`).
+        contact_distance: ``"object"`` mode: a human finger segment whose capsule surface is
+            within this of the moved part touches it (m).
+        contact_gap: ``"object"`` mode: distance (m) from the robot capsule's surface to the
+            part's at a contact target (at least ``collision_min_distance``, which the
+            collision limit keeps).
+        contact_press: ``"object"`` mode: depth (m) the contacting fingers are pressed into the
+            part in the output joint positions (their servos then grip; the thumb included).
+        contact_press_ramp: ``"object"`` mode: frames over which the press grows from 0 (the
+            first frame, where the env starts the hand, is not pressed).
+        carry_to_start: ``"object"`` mode: when the replay starts the object elsewhere than
+            the source's first frame, carry the hand targets with the moved part to it.
+        object_init_lm_damping: ``"object"`` mode: keypoint-task damping of the first frame's
+            collision-free convergence (see ``Retargeter._cold_start_object``).
+        object_init_step_tol: ``"object"`` mode: its adaptive-stop threshold (m).
+        object_step_tol: ``"object"`` mode: ``step_tol`` of the warm-started frames (m; its
+            steps cost more, and the contact targets hold the fingers where they matter).
     """
 
+    mode: str = "keypoints"
     input_frame: str = "world"
     placement: tuple[float, float, float] = (0.0, 0.0, 0.3)
     scale: float | None = None
@@ -99,8 +130,20 @@ class RetargetConfig:
     collision_min_distance: float = 0.002
     collision_detection_distance: float = 0.02
     fit_frames: int = 24
+    object_detection_distance: float = 0.005
+    contact_weight: float = 3.0
+    penetration_weight: float = 10.0
+    contact_distance: float = 0.008
+    contact_gap: float = 0.003
+    contact_press: float = 0.005
+    contact_press_ramp: int = 10
+    carry_to_start: bool = True
+    object_init_lm_damping: float = 0.1
+    object_init_step_tol: float = 5e-4
+    object_step_tol: float = 0.004
 
     def __post_init__(self) -> None:
+        check_choice("retargeting mode", self.mode, MODES)
         check_choice("input frame", self.input_frame, INPUT_FRAMES)
         check_choice("scale method", self.scale_method, SCALE_METHODS)
         check_choice("QP solver", self.solver, SOLVERS)
@@ -120,11 +163,14 @@ class RetargetConfig:
             "orientation_weight", "posture_weight", "smoothing_weight",
             "smoothing_weight_translation", "prediction", "robust_delta", "lm_damping",
             "damping", "step_tol", "collision_min_distance", "collision_detection_distance",
+            "object_detection_distance", "contact_weight", "penetration_weight",
+            "contact_distance", "contact_gap", "contact_press", "object_init_lm_damping",
+            "object_init_step_tol", "object_step_tol",
         ):  # fmt: skip
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise InvalidArgumentError(f"{name} must be a finite number >= 0, got {value!r}")
-        for name in ("max_iters", "init_iters", "fit_frames"):
+        for name in ("max_iters", "init_iters", "fit_frames", "contact_press_ramp"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise InvalidArgumentError(f"{name} must be an integer >= 1, got {value!r}")

@@ -201,8 +201,8 @@ def mano_keypoints(
             f"({exc}); give 21x3 keypoints instead"
         ) from exc
     bad = ~(np.isfinite(rot).all(1) & np.isfinite(pose).all(1) & np.isfinite(trans).all(1))
-    clean = [np.where(bad[:, None], 0.0, a) for a in (rot, pose, trans)]
-    out = forward_numpy(*clean, shape=shape)
+    rot0, pose0, trans0 = (np.where(bad[:, None], 0.0, a) for a in (rot, pose, trans))
+    out = forward_numpy(rot0, pose0, trans0, shape=shape)
     kp = np.asarray(out["keypoints"], dtype=np.float64).reshape(frames, 21, 3)
     kp[bad] = np.nan
     return kp
@@ -244,7 +244,8 @@ def load_input(path: str | os.PathLike) -> tuple[np.ndarray, str]:
             for names in ({k: k for k in (*MANO_KEYS, "shape")}, DATASET_KEYS):
                 if {names[k] for k in MANO_KEYS} <= files:
                     shape = z[names["shape"]] if names["shape"] in files else None
-                    kp = mano_keypoints(*(z[names[k]] for k in MANO_KEYS), shape)
+                    rot, pose, trans = (z[names[k]] for k in MANO_KEYS)
+                    kp = mano_keypoints(rot, pose, trans, shape)
                     check_units(kp, f"{path} (MANO-like parameters)")
                     return kp, "mano"
     except RetargetInputError:

@@ -132,7 +132,7 @@ class RetargetResult:
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         try:
             with os.fdopen(fd, "wb") as f:
-                np.savez(f, **arrays)
+                np.savez(f, **arrays)  # type: ignore[arg-type]  # numpy's stub: **arrays might fill allow_pickle
             apply_umask(tmp)
             os.replace(tmp, path)
         except BaseException:

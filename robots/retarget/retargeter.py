@@ -26,6 +26,14 @@ steps or as soon as a step moved no keypoint site by more than ``step_tol`` (ada
 first valid frame starts from an analytic wrist alignment (base pose from the keypoint wrist
 frame, flat fingers) and gets up to ``init_iters`` steps.
 
+Modes (``RetargetConfig.mode``): ``"keypoints"`` (the default) is the above; ``"object"`` adds,
+when the retargeter's model holds an object (``obj``) and :meth:`Retargeter.retarget` gets the
+sequence's object joint values, the terms of :mod:`robots.retarget.object_terms`: the object posed
+at each frame's joint values (MuJoCo-detected collision and finger-against-finger limits), a
+converged and penetration-free first frame, the hand carried with the part to where the replay
+starts it, contact targets on the moved part's surface where the human's fingers touched it, and
+a press of the contacting fingers into it. Without an object it is the plain mode.
+
 Targets: ``t_i = w + s (k_i - w)`` with ``k`` the world-frame keypoints, ``w`` the wrist keypoint
 and ``s`` the human-to-robot scale: the hand is scaled about the wrist, the wrist goes where the
 human's was. Errors are distances from the robot's keypoint sites to these targets, in metres
@@ -36,7 +44,8 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import mink
 import mujoco
@@ -51,12 +60,22 @@ from robots.retarget.frame_task_set import FrameTaskSet
 from robots.retarget.frames import to_world
 from robots.retarget.inputs import check_keypoints, load_input, mano_keypoints
 from robots.retarget.keypoint_task import KeypointTask
+from robots.retarget.object_terms import (
+    ContactPlan,
+    ContactTask,
+    MarginCollisionLimit,
+    ObjectTerms,
+    PenetrationTask,
+)
 from robots.retarget.result import RetargetResult
 from robots.retarget.scale import calibrate_scale
 from robots.retarget.tendon_limit import TendonLimit
 from robots.retarget.wrist_frame import euler_xyz, wrist_frame
 from robots.shadow.model import DEFAULT_PREFIX, build_shadow_model, shadow_names
 from robots.shadow.names import ShadowNames
+
+if TYPE_CHECKING:
+    from haoi_envs.objects import ArticulatedObject
 
 FIT_SCALE_RANGE = (0.85, 1.15)
 """``scale_method="fit"`` searches this range of factors around the bone-length scale."""
@@ -65,6 +84,30 @@ FIT_EVALUATIONS = 10
 FIT_ITERS = 25
 """Cold-start iterations per subsampled frame when fitting the scale."""
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+PENETRATION_TOLERANCE = 5e-4
+"""``"object"`` mode: the first frame is pushed out of the scene until no hand geom is deeper
+than this (m), within ``init_iters`` steps."""
+PUSH_OUT_STEPS = 5
+"""Steps between the penetration checks of that push-out."""
+
+
+@dataclass(frozen=True)
+class _ObjectContext:
+    """Per-sequence data of the ``"object"`` mode.
+
+    Attributes:
+        q: (T, J) object joint values the IK poses the object at, rad or m.
+        poses: (T, 4, 4) the moved part's poses at ``q``.
+        targets: (T, 21, 3) keypoint targets for the IK (carried with the part), m.
+        carried: whether ``targets`` differ from the plain ones.
+        plan: the contact targets, in the moved part's frame.
+    """
+
+    q: np.ndarray
+    poses: np.ndarray
+    targets: np.ndarray
+    carried: bool
+    plan: ContactPlan
 
 
 @dataclass(frozen=True)
@@ -115,6 +158,7 @@ class Retargeter:
         model: mujoco.MjModel | None = None,
         names: ShadowNames | None = None,
         prefix: str = DEFAULT_PREFIX,
+        obj: ArticulatedObject | None = None,
     ):
         """Builds the IK problem.
 
@@ -124,8 +168,11 @@ class Retargeter:
                 object); None builds the standalone hand.
             names: the hand's names in ``model`` (derived from ``prefix`` if None).
             prefix: the hand's name prefix, used when ``names`` is None.
+            obj: the object in ``model`` (attached with prefix ``"obj/"``), needed by the
+                ``"object"`` mode (:mod:`robots.retarget.object_terms`).
         """
         self.config = config or RetargetConfig()
+        self.obj = obj
         if model is None:
             model, names = build_shadow_model(prefix)
         self.names = names or shadow_names(prefix)
@@ -188,8 +235,8 @@ class Retargeter:
             self.tendon_limit,
         ]
         other_geoms = self._other_collision_geoms()
+        hand_geoms = list(n.collision_geom_names)
         if cfg.collision_avoidance and other_geoms:
-            hand_geoms = list(n.collision_geom_names)
             self.limits.append(
                 mink.CollisionAvoidanceLimit(
                     m,
@@ -197,6 +244,36 @@ class Retargeter:
                     minimum_distance_from_collisions=cfg.collision_min_distance,
                     collision_detection_distance=cfg.collision_detection_distance,
                 )
+            )
+        self._obj_qadr = np.zeros(0, dtype=int)
+        self._obj_lo = self._obj_hi = np.zeros(0)
+        if obj is not None:
+            obj_ids = _ids(
+                m, mujoco.mjtObj.mjOBJ_JOINT, tuple(f"obj/{j.name}" for j in obj.joints), "joint"
+            )
+            self._obj_qadr = m.jnt_qposadr[obj_ids]
+            limited = m.jnt_limited[obj_ids].astype(bool)
+            self._obj_lo = np.where(limited, m.jnt_range[obj_ids, 0], -np.inf)
+            self._obj_hi = np.where(limited, m.jnt_range[obj_ids, 1], np.inf)
+        self.object_terms: ObjectTerms | None = None
+        self.contact_task: ContactTask | None = None
+        self.penetration_task: PenetrationTask | None = None
+        if obj is not None and cfg.mode == "object":
+            geom = mujoco.mjtObj.mjOBJ_GEOM
+
+            hand_ids = _ids(m, geom, tuple(n.collision_geom_names), "geom")
+            if len(self.limits) > 2:
+                # Object, floor and finger-against-finger pairs in one limit from MuJoCo's
+                # collision detection (the plain mode lets a pinch put the thumb inside the
+                # index, which the physics then flings apart).
+                self.limits[2] = MarginCollisionLimit(
+                    m, hand_ids, cfg.object_detection_distance, cfg.collision_min_distance
+                )
+            self.penetration_task = PenetrationTask(m, hand_ids, cfg.penetration_weight)
+            self.object_terms = ObjectTerms(m, n, obj, cfg.contact_distance, cfg.contact_gap)
+            t = self.object_terms
+            self.contact_task = ContactTask(
+                m, t.robot_body, t.robot_p0, t.robot_p1, cfg.contact_weight, cfg.robust_delta
             )
         frozen = np.flatnonzero(~hand_dofs).tolist()
         self.constraints: list[mink.Task] = [mink.DofFreezingTask(m, frozen)] if frozen else []
@@ -246,6 +323,89 @@ class Retargeter:
                 out.append(name)
         return out
 
+    def _object_context(
+        self,
+        keypoints: np.ndarray,
+        targets: np.ndarray,
+        object_q: np.ndarray | None,
+        object_start: np.ndarray | None,
+    ) -> _ObjectContext | None:
+        """The ``"object"`` mode's per-sequence data, or None (plain retargeting).
+
+        Args:
+            keypoints: (T, 21, 3) world (object-frame) human keypoints, unscaled, m.
+            targets: (T, 21, 3) the scaled keypoint targets, m.
+            object_q: (T, J) source object joint values, or None.
+            object_start: (J,) the replay's start joint values, or None.
+        """
+        terms = self.object_terms
+        if terms is None or object_q is None:
+            return None
+        num, nj = len(targets), len(self._obj_qadr)
+        q = np.asarray(object_q, dtype=np.float64)
+        if q.shape != (num, nj) or not np.isfinite(q).all():
+            raise RetargetInputError(
+                f"object_q must be finite with shape ({num}, {nj}) (frames, object joints), got "
+                f"{q.shape}"
+            )
+        start = None
+        if object_start is not None and self.config.carry_to_start:
+            start = np.asarray(object_start, dtype=np.float64)
+            if start.shape != (nj,) or not np.isfinite(start).all():
+                raise RetargetInputError(
+                    f"object_start must be ({nj},) finite joint values, got {start.shape}"
+                )
+        part = terms.moved_part(q)
+        q_ik = terms.anticipated_q(q, start)
+        src_poses = terms.part_poses(part, q)
+        ik_poses = src_poses if start is None else terms.part_poses(part, q_ik)
+        carried = start is not None and not np.allclose(q_ik, q)
+        ik_targets = terms.carry(targets, src_poses, ik_poses) if carried else targets
+        plan = terms.contact_plan(keypoints, src_poses, part)
+        return _ObjectContext(q_ik, ik_poses, ik_targets, carried, plan)
+
+    def _pressed(
+        self, ctx: _ObjectContext, f: int, sol: FrameSolution, targets: np.ndarray
+    ) -> FrameSolution:
+        """The frame's solution with the contacting fingers pressed ``contact_press`` into the
+        part (:meth:`ObjectTerms.press_offsets`), errors against the plain targets."""
+        terms, task, cfg = self.object_terms, self.contact_task, self.config
+        assert terms is not None and task is not None
+        qpos = sol.qpos
+        idx = np.flatnonzero(task.active)
+        # Ramped in over the first frames: the env starts the hand at frame 0, where a pressed
+        # finger would start inside the part and be kicked out with it.
+        depth = cfg.contact_press * min(1.0, f / max(cfg.contact_press_ramp, 1))
+        if depth > 0 and len(idx):
+            jac = task.jacobians(self.configuration, idx)
+            normals = ctx.plan.normal_local[f, idx] @ ctx.poses[f][:3, :3].T
+            dv = terms.press_offsets(jac, normals, idx, depth)
+            qpos = qpos + dv[self._dofadr]
+            qpos[6:] = np.clip(qpos[6:], self._q_lo[6:], self._q_hi[6:])
+        return replace(sol, qpos=qpos, error=np.linalg.norm(sol.robot_keypoints - targets, axis=1))
+
+    def _set_object_frame(self, ctx: _ObjectContext, f: int) -> None:
+        """Poses the object at frame f, sets the frame's contact targets, and includes the
+        push-out task in the frame's steps if the part moved into the hand."""
+        self.set_object_q(ctx.q[f])
+        self._penetrating = False
+        if self._has_solution:  # the part moved into the hand: push out in this frame's steps
+            self._check_penetration()
+        terms, task = self.object_terms, self.contact_task
+        assert terms is not None and task is not None
+        plan = ctx.plan
+        pose = ctx.poses[f]
+        world = plan.target_local[f] @ pose[:3, :3].T + pose[:3, 3]
+        task.set_contacts(world, plan.active[f])
+
+    def set_object_q(self, q: np.ndarray) -> None:
+        """Poses the model's object joints (rad or m, clipped to their ranges: the joint limits
+        bind every dof, and a frozen one outside its range makes the QP infeasible) for the next
+        frames' collision limits."""
+        data = self.configuration.data
+        data.qpos[self._obj_qadr] = np.clip(q, self._obj_lo, self._obj_hi)
+        self.configuration.update()
+
     @property
     def hand_qpos(self) -> np.ndarray:
         """(30,) current hand joint positions (``names.joint_names`` order)."""
@@ -292,6 +452,7 @@ class Retargeter:
     def reset(self) -> None:
         """Forgets the previous frame (the next frame is a cold start)."""
         self._has_solution = False
+        self._penetrating = False
         self._q_prev2: np.ndarray | None = None
         self.configuration.update(self._q_neutral_at_origin())
 
@@ -306,22 +467,44 @@ class Retargeter:
         """
         wrapper = wrist_frame(targets) @ self._palm_offset @ self._wrapper_from_palm
         q = self._q_neutral.copy()
+        q[self._obj_qadr] = self.configuration.data.qpos[self._obj_qadr]  # the posed object
         q[self._qadr[3:6]] = euler_xyz(wrapper)
         q[self._qadr[:3]] = targets[0] - wrapper @ self.rest_keypoints[0]
         return q
 
-    def _iterate(self, iters: int) -> tuple[int, bool]:
+    def _iterate(
+        self, iters: int, step_tol: float | None = None, free: bool = False
+    ) -> tuple[int, bool]:
+        """Runs up to ``iters`` IK steps from the current configuration.
+
+        Args:
+            iters: most steps.
+            step_tol: adaptive-stop threshold (m); ``config.step_tol`` if None.
+            free: without the collision limit and the contact task (joint and tendon limits
+                only).
+
+        Returns:
+            (steps taken, whether every step was solved).
+        """
         cfg = self.config
+        tol = cfg.step_tol if step_tol is None else step_tol
+        limits = self.limits[:2] if free else self.limits
         tasks = [*self._keypoint_tasks, self.orientation_task, self.posture_task]
+        if not free and self.contact_task is not None and self.contact_task.active.any():
+            tasks.append(self.contact_task)
+        if not free and self.penetration_task is not None and self._penetrating:
+            tasks.append(self.penetration_task)
         if self.frame_task_set is not None:
-            self.frame_task_set.set_target(self.keypoint_task.target, self.configuration)
+            target = self.keypoint_task.target
+            assert target is not None, "_set_targets runs before _iterate"
+            self.frame_task_set.set_target(target, self.configuration)
         sites = self.configuration.data.site_xpos
         before = sites[self._site_ids]
         for it in range(iters):
             try:
                 v = mink.solve_ik(
                     self.configuration, tasks, 1.0, cfg.solver, damping=cfg.damping,
-                    limits=self.limits, constraints=self.constraints,
+                    limits=limits, constraints=self.constraints,
                 )  # fmt: skip
             except mink.NoSolutionFound:
                 return it, False
@@ -330,10 +513,52 @@ class Retargeter:
             self.configuration.integrate_inplace(v, 1.0)
             after = sites[self._site_ids]
             # Adaptive stop: the step moved no keypoint site by more than step_tol.
-            if np.abs(after - before).max() < cfg.step_tol:
+            if np.abs(after - before).max() < tol:
                 return it + 1, True
             before = after
         return iters, True
+
+    def _cold_start_object(self) -> tuple[int, bool]:
+        """The ``"object"`` mode's first frame: converge free, then with the object.
+
+        From the wrist alignment the fingers must curl round the part, which the collision
+        limit forbids (the plain mode's cold start stops there, up to 40 mm off, and the next
+        frames take 20-60 frames to catch up): the hand is first converged to the keypoints
+        without the collision limit (``lm_damping`` ``object_init_lm_damping``, adaptive stop
+        at ``object_init_step_tol``), then refined with the collision limit and the contact
+        targets (up to ``init_iters`` steps).
+
+        Returns:
+            (steps taken, whether every step was solved).
+        """
+        cfg = self.config
+        task = self.keypoint_task
+        lm = task.lm_damping
+        task.lm_damping = cfg.object_init_lm_damping
+        try:
+            free, ok = self._iterate(cfg.init_iters, cfg.object_init_step_tol, free=True)
+        finally:
+            task.lm_damping = lm
+        if not ok:
+            return free, False
+        refined, ok = self._iterate(cfg.init_iters, cfg.object_init_step_tol)
+        # Push out what the free convergence left inside the part (the adaptive stop sees
+        # keypoints only), a few steps at a time, up to init_iters more.
+        pushed = 0
+        while ok and pushed < cfg.init_iters and self._check_penetration():
+            more, ok = self._iterate(PUSH_OUT_STEPS, 0.0)
+            pushed += more
+        return free + refined + pushed, ok
+
+    def _check_penetration(self) -> bool:
+        """Whether a hand geom is deeper than ``PENETRATION_TOLERANCE`` in the scene (or in
+        another hand geom); sets whether the next steps include the push-out task."""
+        pen = self.penetration_task
+        if pen is None:
+            return False
+        dist, _ = pen.overlaps(self.configuration)
+        self._penetrating = bool(len(dist) and dist.min() < -PENETRATION_TOLERANCE)
+        return self._penetrating
 
     def _set_targets(self, targets: np.ndarray, frame: np.ndarray | None = None) -> bool:
         """Sets the keypoint and palm targets; False if the wrist frame is degenerate.
@@ -377,11 +602,15 @@ class Retargeter:
                 q_pred = q_prev + self.config.prediction * (q_prev - self._q_prev2)
                 q_pred[self._qadr] = np.clip(q_pred[self._qadr], self._q_lo, self._q_hi)
                 self.configuration.update(q_pred)
-            iters, ok = self._iterate(self.config.max_iters)
+            tol = None if self.object_terms is None else self.config.object_step_tol
+            iters, ok = self._iterate(self.config.max_iters, tol)
         else:
             self._set_regularisation(None)
             self.configuration.update(self.aligned_configuration(targets))
-            iters, ok = self._iterate(self.config.init_iters)
+            if self.object_terms is None:
+                iters, ok = self._iterate(self.config.init_iters)
+            else:
+                iters, ok = self._cold_start_object()
         q = self.configuration.data.qpos
         if not ok or not np.isfinite(q).all():
             self.configuration.update(q_prev)
@@ -498,13 +727,25 @@ class Retargeter:
         self.reset()
         return float(c if fc < fd else d)
 
-    def retarget(self, keypoints: np.ndarray, input_frame: str | None = None) -> RetargetResult:
+    def retarget(
+        self,
+        keypoints: np.ndarray,
+        input_frame: str | None = None,
+        object_q: np.ndarray | None = None,
+        object_start: np.ndarray | None = None,
+    ) -> RetargetResult:
         """Retargets a whole keypoint sequence (cold start on its first valid frame).
 
         Args:
             keypoints: (T, 21, 3) or (21, 3) human keypoints, MANO-21 order, metres, in
                 ``input_frame``; NaN marks missing keypoints (the frame is held and flagged).
             input_frame: ``"world"``, ``"camera"`` or ``"wrist"``; ``config.input_frame`` if None.
+            object_q: (T, J) the object's joint values per frame (rad or m) in the source,
+                used by the ``"object"`` mode (:mod:`robots.retarget.object_terms`); None keeps
+                the object at rest. The plain mode ignores it.
+            object_start: (J,) where the replay starts the object (the task's ``start``), if
+                not at ``object_q[0]``: the ``"object"`` mode carries the hand with the moved
+                part to it (fading out as the joint reaches the source's end).
 
         Returns:
             The retargeted trajectory.
@@ -532,9 +773,18 @@ class Retargeter:
         frame_time = np.zeros(num)
         first_valid = None
         t0 = time.perf_counter()
+        ctx = self._object_context(world, targets, object_q, object_start)
+        ik_targets, ik_frames = targets, frames
+        if ctx is not None:
+            ik_targets = ctx.targets
+            ik_frames = wrist_frame(ik_targets) if ctx.carried else frames
         for f in range(num):
             tf = time.perf_counter()
-            sol = self.solve_frame(targets[f], frames[f])
+            if ctx is not None:
+                self._set_object_frame(ctx, f)
+            sol = self.solve_frame(ik_targets[f], ik_frames[f])
+            if ctx is not None and not sol.held:
+                sol = self._pressed(ctx, f, sol, targets[f])
             frame_time[f] = time.perf_counter() - tf
             qpos[f], robot[f], error[f] = sol.qpos, sol.robot_keypoints, sol.error
             held[f], invalid[f], iterations[f] = sol.held, sol.invalid, sol.iterations
@@ -575,6 +825,8 @@ class Retargeter:
         trans: np.ndarray,
         shape: np.ndarray | None = None,
         input_frame: str = "world",
+        object_q: np.ndarray | None = None,
+        object_start: np.ndarray | None = None,
     ) -> RetargetResult:
         """Retargets a MANO-like parameter sequence (keypoints from ``haoi_envs.hand``).
 
@@ -584,11 +836,14 @@ class Retargeter:
             trans: (T, 3) wrist positions, metres.
             shape: (10,) shape coefficients or None.
             input_frame: frame the parameters are expressed in.
+            object_q: (T, J) object joint values per frame (see :meth:`retarget`).
+            object_start: (J,) the replay's start joint values (see :meth:`retarget`).
 
         Returns:
             The retargeted trajectory.
         """
-        return self.retarget(mano_keypoints(rot, pose, trans, shape), input_frame)
+        kp = mano_keypoints(rot, pose, trans, shape)
+        return self.retarget(kp, input_frame, object_q, object_start)
 
     def retarget_file(
         self, path: str | os.PathLike, input_frame: str | None = None

@@ -1,0 +1,456 @@
+"""Functional retargeting: does the ShadowHand move each category's object as the human hand did?
+
+Per category, ``--per-category`` held-out sequences (default: the test split) are taken evenly
+spaced over the split's trackable sequences (so every held-out instance is represented; a
+sequence whose goal is within the task tolerance of its start is refused by the env and skipped,
+with a count). Each is retargeted in its object's frame at scale 1 with the object in the IK
+model (``robots.retarget.object_scene``) and tracked in ``haoi_envs/<Category>-Shadow-v0`` by the
+tracking expert exactly as the demos builder does it (``robots.demos.builder.track_sequence``:
+the first retargeted frame as the start, one reference frame per env step, ``hold_steps`` after
+the last), with the expert's ``squeeze`` each mode uses for the category
+(``robots.demos.config.tracking_squeeze``). A sequence's object *followed* when the env reports
+``success`` (the instructed joint within the task tolerance of its goal) before the steps run
+out; a sequence the retargeter or the env refuses counts as not followed, as in the builder.
+
+Every ``--mode`` given runs on the same sequences in the same process, so the first (by default
+the plain keypoint mode, ``"keypoints"``) is the baseline row. Reported per category and mode:
+followed count and rate with a 95% Wilson score interval, the mean keypoint error (mm, robot
+keypoint sites to the scale-1 human keypoints, over every solved frame and keypoint), the
+retargeting time per frame (ms: the solve loop, the object mode's per-sequence preparation
+included; its ratio to the baseline's in brackets) and the wall time per sequence (s,
+retargeting and tracking). The machine is shared: compare times within one run only.
+
+Run: ``python benchmarks/bench_transfer.py [--data /tmp/lm/data] [--per-category 30]
+[--mode keypoints object] [--json out.json]``
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import time  # noqa: E402
+from dataclasses import asdict, dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from haoi_envs.constants import CATEGORIES  # noqa: E402
+
+WILSON_Z = 1.959963984540054
+"""z of a two-sided 95% interval."""
+TARGET_FOLLOWED = 0.95
+"""The issue's target: at least this followed rate in every category."""
+
+
+def wilson(k: int, n: int, z: float = WILSON_Z) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion.
+
+    Args:
+        k: successes.
+        n: trials.
+        z: normal quantile (1.96: 95%).
+
+    Returns:
+        (low, high) bounds in [0, 1]; (0, 1) when ``n`` is 0.
+    """
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """One tracked sequence.
+
+    Attributes:
+        category: object category.
+        index: sequence index in the category's split.
+        instance: object instance.
+        variant: object variant.
+        mode: retargeting mode.
+        followed: the env reported success.
+        reason: ``""`` when followed, else the builder's reason.
+        joint_error: final |q - goal| of the moved joint, rad or m.
+        keypoint_mm: mean keypoint error over the solved frames, mm.
+        ms_per_frame: retargeting solve time per frame, ms.
+        seconds: wall time of retargeting and tracking, s.
+        cause: with ``--causes``, why a sequence that did not follow failed (:func:`cause_of`).
+    """
+
+    category: str
+    index: int
+    instance: int
+    variant: str
+    mode: str
+    followed: bool
+    reason: str
+    joint_error: float
+    keypoint_mm: float
+    ms_per_frame: float
+    seconds: float
+    cause: str = ""
+
+
+def sequence_indices(n: int, count: int) -> list[int]:
+    """``count`` indices evenly spaced over ``range(n)`` (all of them if ``count >= n``)."""
+    if count >= n:
+        return list(range(n))
+    return sorted({round(float(x)) for x in np.linspace(0, n - 1, count)})
+
+
+CAUSES: tuple[str, ...] = (
+    "hand inside the part at reset",
+    "fingers inside each other at reset",
+    "part pushed the wrong way",
+    "never gripped (no contact with the moved part)",
+    "part ran past the goal",
+    "wrist path (reference faster than the wrist can follow)",
+    "lost contact mid-motion",
+    "grip too weak (stalled short of the goal)",
+)
+"""Failure causes, in the order :func:`cause_of` tests them (the first that holds is named)."""
+RESET_OVERLAP = 0.003
+"""Overlap (m) at the env's reset above which the start counts as a collision."""
+WRIST_LAG_STEPS = 3.0
+"""Wrist-target lag (steps of full-action travel) that counts as a wrist-path failure."""
+
+
+class StepLog:
+    """``track_sequence(on_step=...)`` callback: per env step, the moved joint's value, the
+    hand's contacts with the moved part, the deepest hand-object and hand-hand overlaps (m), and
+    the wrist target (m, rad); and the env's per-step wrist limits."""
+
+    def __init__(self) -> None:
+        self.q: list[float] = []
+        self.contacts: list[int] = []
+        self.overlap: list[float] = []
+        self.self_overlap: list[float] = []
+        self.wrist_target: list[np.ndarray] = []
+        self.wrist_step = np.array([0.01] * 3 + [0.05] * 3)  # the env's, read at the first step
+
+    def __call__(self, env) -> None:
+        u = env.unwrapped
+        self.wrist_step = u.wrist_step
+        d, s = u.data, u.scene
+        parts, _ = s.contacts(d)
+        overlap = self_overlap = 0.0
+        for k in range(d.ncon):
+            g1, g2 = d.contact.geom[k]
+            h1, h2 = bool(s.hand_geom[g1]), bool(s.hand_geom[g2])
+            dist = -float(d.contact.dist[k])
+            if h1 and h2:
+                self_overlap = max(self_overlap, dist)
+            elif h1 != h2 and s.geom_part[g2 if h1 else g1] >= 0:
+                overlap = max(overlap, dist)
+        self.q.append(float(s.object_q(d)[u.joint]))
+        self.contacts.append(int(np.count_nonzero(parts == u._moved_part)))
+        self.overlap.append(overlap)
+        self.self_overlap.append(self_overlap)
+        self.wrist_target.append(u.wrist_target)
+
+
+def cause_of(log: StepLog, reference: np.ndarray, wrist_step: np.ndarray, start: float,
+             goal: float, tolerance: float) -> str:  # fmt: skip
+    """Why a tracked sequence did not follow: the first of :data:`CAUSES` that holds.
+
+    Args:
+        log: the episode's step log.
+        reference: (R, nu) the expert's targets (the first 6: the wrist's).
+        wrist_step: (6,) the env's per-step wrist limits, m and rad.
+        start: the moved joint's start, rad or m.
+        goal: its goal.
+        tolerance: the task's tolerance.
+
+    Returns:
+        One of :data:`CAUSES`.
+    """
+    q, nc = np.asarray(log.q), np.asarray(log.contacts)
+    sign, span = np.sign(goal - start), abs(goal - start)
+    progress = (q - start) * sign / span
+    R = len(reference)
+    lag = max(
+        float(np.abs((reference[min(t, R - 1), :6] - w) / wrist_step).max())
+        for t, w in enumerate(log.wrist_target)
+    )
+    if log.overlap[0] > RESET_OVERLAP:
+        return CAUSES[0]
+    if log.self_overlap[0] > RESET_OVERLAP:
+        return CAUSES[1]
+    if progress.min() < -0.3 and progress[-1] < 0.3:
+        return CAUSES[2]
+    if nc[: max(3, R // 3)].mean() < 0.5 and progress.max() < 0.15:
+        return CAUSES[3]
+    if progress.max() > 1.0 + tolerance / span:
+        return CAUSES[4]
+    if lag > WRIST_LAG_STEPS and progress.max() < 0.9:
+        return CAUSES[5]
+    run = 0
+    for t in range(min(len(nc), R)):
+        run = run + 1 if nc[t] == 0 else 0
+        if run >= 5 and progress[t] < 0.9:
+            return CAUSES[6]
+    return CAUSES[7]
+
+
+def trackable(record: dict) -> bool:
+    """Whether the env accepts the sequence's task: its goal farther than the task tolerance
+    from its start (``ManipulationTask`` refuses the others; the builder rejects them)."""
+    from haoi_envs.envs.manipulation_task import SUCCESS_TOLERANCE
+    from haoi_envs.objects import make_object
+
+    key = (str(record["category"]), int(record["instance"]), str(record["variant"]))
+    if key not in _JOINT_TYPES:
+        _JOINT_TYPES[key] = make_object(key[0], key[1], variant=key[2] or None).joint_type
+    j = int(record["joint"])
+    distance = abs(float(record["goal"][j]) - float(record["start"][j]))
+    return distance > SUCCESS_TOLERANCE[_JOINT_TYPES[key]]
+
+
+_JOINT_TYPES: dict[tuple[str, int, str], str] = {}
+
+
+def run(
+    data: str,
+    split: str,
+    categories: list[str],
+    per_category: int,
+    modes: list[str],
+    progress: bool = True,
+    causes: bool = False,
+) -> list[Outcome]:
+    """Retargets and tracks the sequences of every category in every mode.
+
+    Args:
+        data: the HAOI-Lang dataset directory.
+        split: the split the sequences come from.
+        categories: object categories.
+        per_category: sequences per category (evenly spaced).
+        modes: retargeting modes (``robots.retarget.config.MODES``), all on the same sequences.
+        progress: print one line per category and mode.
+        causes: log every episode's steps and name the cause of each failure (slower).
+
+    Returns:
+        One outcome per (category, mode, sequence).
+    """
+    from haoi_envs.data import HaoiLangDataset
+    from haoi_envs.envs.manipulation_task import SUCCESS_TOLERANCE
+    from haoi_envs.errors import HaoiError
+    from robots.demos.builder import track_sequence
+    from robots.demos.config import DemoBuildConfig
+    from robots.retarget.object_scene import BoundRetargeter, ObjectRetargeters
+
+    out: list[Outcome] = []
+    retargeters = ObjectRetargeters()
+    for c in categories:
+        ds = HaoiLangDataset(data, split, categories=[c], verify=False)
+        eligible = [i for i in range(len(ds)) if trackable(ds.raw(i))]
+        idx = [eligible[k] for k in sequence_indices(len(eligible), per_category)]
+        records = [ds.raw(i) for i in idx]
+        if progress and len(eligible) < len(ds):
+            print(
+                f"  {c:<11} {len(ds) - len(eligible)} of {len(ds)} sequences skipped: their goal "
+                "is within the task tolerance of their start (the env refuses them)"
+            )
+        ds.close()
+        for mode in modes:
+            config = DemoBuildConfig(data=data, out=os.devnull, categories=(c,), split=split)
+            config = retargeters.demo_config(config, c, mode)
+            t_cat = time.perf_counter()
+            for i, rec in zip(idx, records, strict=True):
+                rt = retargeters.get(c, int(rec["instance"]), str(rec["variant"]), mode)
+                t0 = time.perf_counter()
+                log = StepLog() if causes else None
+                try:
+                    ep = track_sequence(
+                        rec, i, split, config, retargeter=BoundRetargeter.for_record(rt, rec),
+                        on_step=log,
+                    )  # fmt: skip
+                except HaoiError as e:  # refused by the retargeter or the env: not followed
+                    out.append(
+                        Outcome(
+                            category=c,
+                            index=i,
+                            instance=int(rec["instance"]),
+                            variant=str(rec["variant"]),
+                            mode=mode,
+                            followed=False,
+                            reason=f"error: {e}",
+                            joint_error=float("nan"),
+                            keypoint_mm=float("nan"),
+                            ms_per_frame=float("nan"),
+                            seconds=time.perf_counter() - t0,
+                        )
+                    )
+                    continue
+                seconds = time.perf_counter() - t0
+                result = ep["result"]
+                cause = ""
+                if log is not None and not ep["spec"].kept:
+                    j = int(rec["joint"])
+                    cause = cause_of(
+                        log, ep["reference"], log.wrist_step,
+                        float(rec["start"][j]), float(rec["goal"][j]),
+                        SUCCESS_TOLERANCE[rt.obj.joint_type if rt.obj else "revolute"],
+                    )  # fmt: skip
+                out.append(
+                    Outcome(
+                        category=c,
+                        index=i,
+                        instance=int(rec["instance"]),
+                        variant=str(rec["variant"]),
+                        mode=mode,
+                        followed=bool(ep["spec"].kept),
+                        reason=str(ep["reason"]),
+                        joint_error=float(ep["spec"].extra["joint_error"]),
+                        keypoint_mm=1e3 * float(np.nanmean(result.valid_errors())),
+                        ms_per_frame=float(result.ms_per_frame),
+                        seconds=seconds,
+                        cause=cause,
+                    )
+                )
+            if progress:
+                rows = [o for o in out if o.category == c and o.mode == mode]
+                k = sum(o.followed for o in rows)
+                print(
+                    f"  {c:<11} {mode:<10} {k:>3}/{len(rows):<3} followed "
+                    f"({time.perf_counter() - t_cat:.1f} s)",
+                    flush=True,
+                )
+    return out
+
+
+def summarise(outcomes: list[Outcome], modes: list[str]) -> dict:
+    """Per (mode, category) and per mode over all categories: counts, Wilson interval, means.
+
+    Returns:
+        ``{mode: {category or "all": {n, followed, rate, low, high, keypoint_mm, ms_per_frame,
+        seconds}}}``.
+    """
+    table: dict = {}
+    for mode in modes:
+        rows = [o for o in outcomes if o.mode == mode]
+        cats = sorted({o.category for o in rows}, key=CATEGORIES.index)
+        table[mode] = {}
+        for c in [*cats, "all"]:
+            sel = rows if c == "all" else [o for o in rows if o.category == c]
+            n, k = len(sel), sum(o.followed for o in sel)
+            lo, hi = wilson(k, n)
+            table[mode][c] = {
+                "n": n,
+                "followed": k,
+                "rate": k / n if n else float("nan"),
+                "low": lo,
+                "high": hi,
+                "keypoint_mm": float(np.nanmean([o.keypoint_mm for o in sel])),
+                "ms_per_frame": float(np.nanmean([o.ms_per_frame for o in sel])),
+                "seconds": float(np.mean([o.seconds for o in sel])),
+            }
+    return table
+
+
+def format_table(table: dict, modes: list[str]) -> str:
+    """The summary as a Markdown table, one row per category and mode, baseline mode first."""
+    lines = [
+        "| category | mode | followed | rate [95% CI] | keypoint error (mm) | ms/frame | "
+        "s/sequence |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    base = modes[0]
+    cats = list(table[base])
+    for c in cats:
+        for mode in modes:
+            r = table[mode][c]
+            ratio = ""
+            if mode != base:
+                b = table[base][c]
+                ratio = f" ({r['ms_per_frame'] / b['ms_per_frame']:.2f}x)"
+            lines.append(
+                f"| {c} | {mode} | {r['followed']}/{r['n']} | {r['rate']:.2f} "
+                f"[{r['low']:.2f}, {r['high']:.2f}] | {r['keypoint_mm']:.2f} | "
+                f"{r['ms_per_frame']:.3f}{ratio} | {r['seconds']:.3f} |"
+            )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    from robots.retarget.config import MODES
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", default="/tmp/lm/data", help="HAOI-Lang dataset directory")
+    parser.add_argument("--split", default="test", choices=("train", "val", "test"))
+    parser.add_argument(
+        "--categories", nargs="+", default=list(CATEGORIES), choices=CATEGORIES, metavar="CAT"
+    )
+    parser.add_argument("--per-category", type=int, default=30, help="sequences per category")
+    parser.add_argument(
+        "--mode",
+        nargs="+",
+        default=["keypoints", "object"],
+        choices=MODES,
+        help="retargeting modes, all on the same sequences; the first is the baseline row",
+    )
+    parser.add_argument("--json", default=None, help="write the outcomes and summary here")
+    parser.add_argument(
+        "--causes",
+        action="store_true",
+        help="instrument every episode and print the failures' breakdown by cause (slower)",
+    )
+    args = parser.parse_args()
+    modes = list(dict.fromkeys(args.mode))
+    print(
+        f"bench_transfer: {args.per_category} {args.split} sequences per category of "
+        f"{args.data}, modes {modes} (baseline {modes[0]}), one process"
+    )
+    t0 = time.perf_counter()
+    outcomes = run(
+        args.data, args.split, args.categories, args.per_category, modes, causes=args.causes
+    )
+    table = summarise(outcomes, modes)
+    print()
+    print(format_table(table, modes))
+    print(f"\ntarget: >= {TARGET_FOLLOWED} followed in every category")
+    for mode in modes:
+        cats = [c for c in table[mode] if c != "all"]
+        missed = [c for c in cats if table[mode][c]["rate"] < TARGET_FOLLOWED]
+        print(
+            f"  {mode}: "
+            + ("PASS" if not missed else f"missed in {', '.join(missed)}")
+            + f"; all {table[mode]['all']['followed']}/{table[mode]['all']['n']}"
+        )
+    if args.causes:
+        print("\nfailures by cause (the first that holds, in this order)")
+        for mode in modes:
+            fails = [o for o in outcomes if o.mode == mode and not o.followed]
+            print(f"  {mode}: {len(fails)} failures")
+            for cause in [*CAUSES, ""]:
+                sel = [o for o in fails if o.cause == cause]
+                if sel:
+                    per = ", ".join(
+                        f"{c} {n}" for c in CATEGORIES if (n := sum(o.category == c for o in sel))
+                    )
+                    print(f"    {len(sel):>3} {cause or 'refused (error)'}: {per}")
+    print(f"total {time.perf_counter() - t0:.1f} s")
+    if args.json:
+        path = Path(args.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        payload = {
+            "args": vars(args),
+            "summary": table,
+            "outcomes": [asdict(o) for o in outcomes],
+        }
+        path.write_text(json.dumps(payload, indent=1))
+        print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,252 @@
+"""Functional retargeting: the ``"object"`` mode, the tracking expert's reference, and the
+command line that retargets and replays a dataset sequence with its object.
+
+Data: one physics-valid scissors sequence (a finger-ring pinch), built once per session with the
+project's own dataset builder.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
+from haoi_envs.model_names import joint_qpos_adr
+from robots.retarget import RetargetConfig, Retargeter
+from robots.retarget.inputs import mano_keypoints
+from robots.retarget.object_scene import BoundRetargeter, ObjectRetargeters, object_retargeter
+from robots.retarget.object_terms import SEGMENTS
+
+MANO_KEYS = ("hand_rot", "hand_pose", "hand_trans", "hand_shape")
+
+
+@pytest.fixture(scope="session")
+def scissors(tmp_path_factory):
+    """(dataset dir, the record of its first sequence): one scissors instance."""
+    from haoi_envs.data import HaoiLangDataset
+    from haoi_envs.data.build import BuildConfig, build_dataset
+
+    out = tmp_path_factory.mktemp("transfer") / "data"
+    build_dataset(
+        BuildConfig(out=str(out), categories=("scissors",), instances_per_category=1,
+                    grasps_per_instance=3, targets_per_instance=2, workers=1, seed=0),
+        progress=False,
+    )  # fmt: skip
+    ds = HaoiLangDataset(out, split=None, verify=False)
+    assert len(ds) >= 1
+    rec = ds.raw(0)
+    ds.close()
+    return out, rec
+
+
+def _mano(rec: dict) -> list[np.ndarray]:
+    return [np.asarray(rec[k], dtype=np.float64) for k in MANO_KEYS]
+
+
+def _penetration(rt: Retargeter, qpos: np.ndarray, object_q: np.ndarray) -> np.ndarray:
+    """(T,) deepest hand-object overlap per frame (m), the object at ``object_q``."""
+    m = rt.model
+    d = mujoco.MjData(m)
+    assert rt.obj is not None
+    adr = joint_qpos_adr(m, rt.names.joint_names)
+    obj_adr = joint_qpos_adr(m, [f"obj/{j.name}" for j in rt.obj.joints])
+    geom = mujoco.mjtObj.mjOBJ_GEOM
+    geoms = {mujoco.mj_name2id(m, geom, g) for g in rt.names.collision_geom_names}
+    out = np.zeros(len(qpos))
+    for t, q in enumerate(qpos):
+        d.qpos[adr], d.qpos[obj_adr] = q, object_q[t]
+        mujoco.mj_forward(m, d)
+        for k in range(d.ncon):
+            g1, g2 = (int(g) for g in d.contact.geom[k])
+            if (g1 in geoms) != (g2 in geoms):
+                out[t] = max(out[t], -float(d.contact.dist[k]))
+    return out
+
+
+@pytest.fixture(scope="session")
+def retargeted(scissors):
+    """Plain and object-mode results of the sequence, the object posed at the source's joint
+    values in both (no carry to the env's start), the object mode without its press."""
+    _, rec = scissors
+    base = RetargetConfig(scale=1.0, carry_to_start=False, contact_press=0.0)
+    out = {}
+    for mode in ("keypoints", "object"):
+        rt = object_retargeter("scissors", int(rec["instance"]), str(rec["variant"]),
+                               base.replace(mode=mode))  # fmt: skip
+        out[mode] = (rt, BoundRetargeter.for_record(rt, rec).retarget_mano(*_mano(rec)))
+    return out
+
+
+def test_mode_is_validated_and_the_error_lists_the_modes():
+    assert RetargetConfig().mode == "keypoints"  # plain stays the default
+    with pytest.raises(InvalidChoiceError, match=r"keypoints.*object"):
+        RetargetConfig(mode="objects")
+    cfg = RetargetConfig(mode="object")
+    assert RetargetConfig.from_json(cfg.to_json()) == cfg
+
+
+def test_object_mode_keeps_the_hand_out_of_the_part(scissors, retargeted):
+    _, rec = scissors
+    q = np.asarray(rec["object_q"], dtype=np.float64)
+    plain = _penetration(retargeted["keypoints"][0], retargeted["keypoints"][1].qpos, q)
+    obj = _penetration(retargeted["object"][0], retargeted["object"][1].qpos, q)
+    # Plain keypoints put robot geoms millimetres inside the ring; the object mode keeps the
+    # IK pose (before its press) out, the first frame included.
+    assert plain.max() > 2e-3
+    assert obj.max() < 1e-3 and obj[0] < 1e-3
+    assert obj.mean() < 0.25 * plain.mean()
+
+
+def test_object_mode_keeps_keypoint_error_bounded_and_converges_the_first_frame(retargeted):
+    plain, obj = retargeted["keypoints"][1], retargeted["object"][1]
+    e_obj = obj.keypoint_error
+    assert not obj.held.any()
+    assert np.nanmean(e_obj) < 0.015  # m, against the plain (human) targets
+    assert np.nanmean(e_obj) <= np.nanmean(plain.keypoint_error) + 0.005
+    # The first frame (where the env starts the hand) is as good as the rest.
+    assert np.nanmean(e_obj[0]) < np.nanmean(e_obj[1:]) + 0.003
+    np.testing.assert_allclose(obj.target_keypoints, plain.target_keypoints)
+
+
+def test_object_mode_touches_the_part_where_the_human_did(scissors, retargeted):
+    _, rec = scissors
+    rt, res = retargeted["object"]
+    terms = rt.object_terms
+    q = np.asarray(rec["object_q"], dtype=np.float64)
+    kp = mano_keypoints(*_mano(rec))
+    part = terms.moved_part(q)
+    plan = terms.contact_plan(kp, terms.part_poses(part, q), part)
+    assert plan.active.any(axis=0).sum() >= 1  # the pinch's fingers
+    m, d = rt.model, mujoco.MjData(rt.model)
+    adr = joint_qpos_adr(m, res.joint_names)
+    obj_adr = joint_qpos_adr(m, [f"obj/{j.name}" for j in rt.obj.joints])
+    part_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == terms.part_body[part]
+                  and (m.geom_contype[g] or m.geom_conaffinity[g])]  # fmt: skip
+    fromto = np.zeros(6)
+    gaps = []
+    for t in range(0, len(q), 10):
+        d.qpos[adr], d.qpos[obj_adr] = res.qpos[t], q[t]
+        mujoco.mj_kinematics(m, d)
+        for s in np.flatnonzero(plan.active[t]):
+            g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, rt.names.prefix + SEGMENTS[s][5])
+            gaps.append(min(mujoco.mj_geomDistance(m, d, g, p, 0.1, fromto) for p in part_geoms))
+    assert np.median(gaps) < 0.006  # m: the contact gap (3 mm) plus the keypoints' pull
+
+
+def test_press_and_carry_to_start(scissors):
+    _, rec = scissors
+    rt = ObjectRetargeters().get("scissors", int(rec["instance"]), str(rec["variant"]), "object")
+    terms = rt.object_terms
+    q = np.asarray(rec["object_q"], dtype=np.float64)
+    start = q[0] + 0.1
+    q_ik = terms.anticipated_q(q, start)
+    np.testing.assert_allclose(q_ik[0], start)  # the env's start
+    np.testing.assert_allclose(q_ik[-1], q[-1])  # the source's end
+    part = terms.moved_part(q)
+    src, ik = terms.part_poses(part, q), terms.part_poses(part, q_ik)
+    pts = mano_keypoints(*_mano(rec))
+    carried = terms.carry(pts, src, ik)
+    # Rigidly with the part: distances to the part's origin are kept.
+    before = np.linalg.norm(pts - src[:, None, :3, 3], axis=-1)
+    after = np.linalg.norm(carried - ik[:, None, :3, 3], axis=-1)
+    np.testing.assert_allclose(before, after, atol=1e-9)
+    # The press moves the contacting fingers (the plain IK pose is what the keypoint error is of).
+    pressed = BoundRetargeter(rt, q, start).retarget_mano(*_mano(rec))
+    unpressed_rt = object_retargeter(
+        "scissors", int(rec["instance"]), str(rec["variant"]),
+        RetargetConfig(scale=1.0, mode="object", contact_press=0.0),
+    )  # fmt: skip
+    unpressed = BoundRetargeter(unpressed_rt, q, start).retarget_mano(*_mano(rec))
+    np.testing.assert_allclose(pressed.qpos[:, :6], unpressed.qpos[:, :6], atol=1e-12)
+    assert np.abs(pressed.qpos[:, 6:] - unpressed.qpos[:, 6:]).max() > 0.02
+    with pytest.raises(InvalidArgumentError, match="object_start"):
+        BoundRetargeter(rt, q, np.zeros(3)).retarget_mano(*_mano(rec))
+
+
+def test_object_mode_without_an_object_is_the_plain_mode(scissors):
+    _, rec = scissors
+    kp = mano_keypoints(*_mano(rec))[:12]
+    plain = Retargeter(RetargetConfig(scale=1.0)).retarget(kp)
+    obj = Retargeter(RetargetConfig(scale=1.0, mode="object")).retarget(kp)
+    np.testing.assert_array_equal(plain.qpos, obj.qpos)
+
+
+def test_expert_reference_respects_the_wrist_limits_and_squeezes_flexion_only():
+    from robots.demos.config import tracking_squeeze
+    from robots.demos.expert import FLEX_SUFFIXES, retime
+
+    step = np.array([0.01] * 3 + [0.05] * 3)
+    t = np.zeros((5, 26))
+    t[:, 0] = [0.0, 0.03, 0.06, 0.06, 0.06]  # 3 steps' travel per step: too fast
+    out = retime(t, step, 0.8)
+    assert np.abs(np.diff(out[:, :6], axis=0)).max() <= 0.008 + 1e-12
+    assert out[0, 0] == 0.0 and out[-1, 0] == 0.06 and len(out) > len(t)
+    slow = np.cumsum(np.full((4, 26), 0.001), axis=0)
+    np.testing.assert_array_equal(retime(slow, step, 0.8), slow)
+    assert not any(s.endswith("J3") for s in FLEX_SUFFIXES)  # J3 is the knuckle's abduction
+    assert tracking_squeeze("scissors", "object", 0.2) == 0.0
+    assert tracking_squeeze("scissors", "keypoints", 0.2) == 0.2
+    assert tracking_squeeze("laptop", "object", 0.2) == 0.2
+
+
+def test_wilson_interval_of_the_benchmark():
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_transfer.py"
+    spec = importlib.util.spec_from_file_location("bench_transfer", path)
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = bench  # its dataclasses resolve their module
+    try:
+        spec.loader.exec_module(bench)
+    finally:
+        del sys.modules[spec.name]
+    lo, hi = bench.wilson(30, 30)
+    assert hi == pytest.approx(1.0) and lo == pytest.approx(0.8865, abs=1e-3)
+    lo, hi = bench.wilson(15, 30)
+    assert lo == pytest.approx(1 - hi) and 0.3 < lo < 0.5
+    assert bench.sequence_indices(10, 3) == [0, 4, 9]
+
+
+def test_cli_retargets_and_replays_a_dataset_sequence_with_its_object(scissors, tmp_path, capsys):
+    import argparse
+
+    from robots.cli import register as register_retarget
+    from robots.replay.cli import register as register_replay
+    from robots.retarget.result import RetargetResult
+
+    data, rec = scissors
+    parser = argparse.ArgumentParser(prog="haoi")
+    sub = parser.add_subparsers(dest="command")
+    register_retarget(sub)
+    register_replay(sub)
+
+    def run(*argv: str) -> int:
+        args = parser.parse_args(list(argv))
+        return args.func(args)
+
+    out = tmp_path / "r.npz"
+    assert run("retarget", str(data), "--index", "0", str(out), "--mode", "object") == 0
+    assert "mode object" in capsys.readouterr().out
+    result = RetargetResult.load(out)
+    assert result.scale == 1.0 and '"mode": "object"' in result.config_json
+    assert result.num_frames == len(rec["object_q"])
+    with pytest.raises(InvalidArgumentError, match="needs the sequence's object"):
+        run("retarget", str(out), str(tmp_path / "x.npz"), "--mode", "object")
+    video = tmp_path / "r.gif"
+    assert run("replay", str(out), str(video), "--data", str(data), "--index", "0",
+               "--physics", "--size", "32") == 0  # fmt: skip
+    printed = capsys.readouterr().out
+    assert "object joint 0" in printed and "FOLLOW" in printed and video.is_file()
+    tracked = tmp_path / "t.gif"
+    assert run("replay", str(out), str(tracked), "--data", str(data), "--index", "0",
+               "--expert", "--size", "32") == 0  # fmt: skip
+    assert "tracking expert (object mode" in capsys.readouterr().out and tracked.is_file()
+    with pytest.raises(InvalidArgumentError, match="drop --category"):
+        run("replay", str(out), str(tmp_path / "s.gif"), "--data", str(data), "--category",
+            "scissors")  # fmt: skip
+    assert math.isfinite(result.keypoint_error[~result.held].mean())
