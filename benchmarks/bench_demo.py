@@ -27,20 +27,11 @@ INSTRUCTIONS = {
 }
 
 
-def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    if n == 0:
-        return 0.0, 1.0
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * ((p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5) / d
-    return max(0.0, c - h), min(1.0, c + h)
-
-
 def main(argv: list[str] | None = None) -> int:
     from tqdm import tqdm
 
     from haoi_envs.cli.main import main as haoi
+    from haoi_envs.stats import wilson
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)

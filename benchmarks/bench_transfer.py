@@ -33,7 +33,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import math  # noqa: E402
 import time  # noqa: E402
 from dataclasses import asdict, dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -41,31 +40,12 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from haoi_envs.constants import CATEGORIES  # noqa: E402
+from haoi_envs.stats import wilson  # noqa: E402
 
 WILSON_Z = 1.959963984540054
 """z of a two-sided 95% interval."""
 TARGET_FOLLOWED = 0.95
 """The issue's target: at least this followed rate in every category."""
-
-
-def wilson(k: int, n: int, z: float = WILSON_Z) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion.
-
-    Args:
-        k: successes.
-        n: trials.
-        z: normal quantile (1.96: 95%).
-
-    Returns:
-        (low, high) bounds in [0, 1]; (0, 1) when ``n`` is 0.
-    """
-    if n == 0:
-        return 0.0, 1.0
-    p = k / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 @dataclass(frozen=True)

@@ -161,11 +161,8 @@ def grasp_side(keypoints: np.ndarray, obj, part: str, q: np.ndarray) -> str:
 
 
 def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95% Wilson score interval of a success rate k / n."""
-    if n == 0:
-        return (float("nan"), float("nan"))
-    p = k / n
-    den = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / den
-    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, c - h), min(1.0, c + h))
+    """95% Wilson score interval of a success rate k / n (:func:`haoi_envs.stats.wilson`;
+    ``(nan, nan)`` when ``n`` is 0)."""
+    from haoi_envs.stats import wilson
+
+    return (float("nan"), float("nan")) if n == 0 else wilson(k, n, z)
