@@ -274,21 +274,18 @@ class ManipulationEnv(gym.Env, EzPickle):
         ids = self.scene.actuator_ids
         self._act_wrist, self._act_finger = ids[:6], ids[6:]
         self._act_all = len(ids) == self.model.nu and bool((ids == np.arange(len(ids))).all())
-        self._wrist_target = np.zeros(6)
-        # The step's action mapping runs on Python floats: on ~27 numbers one numpy call costs
-        # more than all the arithmetic. The operations are numpy's (IEEE double, same order).
-        self._wrist_map = list(
-            zip(
-                self._wrist_scale.tolist(),
-                self._wrist_lo.tolist(),
-                self._wrist_hi.tolist(),
-                strict=True,
-            )
-        )
-        self._finger_map = list(
-            zip(self._finger_mid.tolist(), self._finger_half.tolist(), strict=True)
-        )
-        self._wrist_list = [0.0] * 6  # the wrist target, as floats
+        # The action maps onto the actuator targets (in actuator_ids order) as
+        # clip(a * gain + base, lo, hi): gain and base are the wrist step and the wrist target
+        # (base[:6], kept across steps), then the finger half ranges and midpoints; only the
+        # wrist is clipped (the fingers' bounds are infinite).
+        self._gain = np.concatenate([self._wrist_scale, self._finger_half])
+        self._base = np.concatenate([np.zeros(6), self._finger_mid])
+        self._wrist_target = self._base[:6]  # a view: the wrist target is base[:6]
+        self._ones = np.ones(len(ids))
+        self._minus_ones = -self._ones
+        inf = np.full(len(ids) - 6, np.inf)
+        self._target_lo = np.concatenate([self._wrist_lo, -inf])
+        self._target_hi = np.concatenate([self._wrist_hi, inf])
         self._warn0 = 0
         self._scratch: mujoco.MjData | None = None  # actuator_targets' data, of this model
         self.data = mujoco.MjData(self.model)
@@ -319,7 +316,8 @@ class ManipulationEnv(gym.Env, EzPickle):
     def data(self, data: mujoco.MjData) -> None:
         self._data = data
         self._qpos, self._qvel = data.qpos, data.qvel
-        self._ctrl_out = data.ctrl
+        self._targets = data.ctrl if self._act_all else np.zeros(len(self.scene.actuator_ids))
+        self._targets_wrist = self._targets[:6]
         self._warning_number = data.warning.number
         self._reader.bind(data)
 
@@ -339,7 +337,6 @@ class ManipulationEnv(gym.Env, EzPickle):
             d.qpos[s.hand_qpos_adr] = self._check_hand_qpos(hand)
         mujoco.mj_forward(m, d)
         self._wrist_target[:] = np.clip(d.qpos[s.wrist_qpos_adr], self._wrist_lo, self._wrist_hi)
-        self._wrist_list = self._wrist_target.tolist()
         self._ctrl[:] = 0.0
         self._ctrl[self._act_wrist] = self._wrist_target
         # Finger targets start where the fingers are (actuator length = joint or tendon value).
@@ -448,23 +445,20 @@ class ManipulationEnv(gym.Env, EzPickle):
                 f"action contains NaN or infinite values at indices {bad}; they are never fed "
                 "to the physics"
             )
-        # As numpy's a.clip(-1, 1), wt.clip(lo, hi) (max(x, lo), then min(., hi), each keeping
-        # x unless it passes the bound) and mid + a * half, on floats (the values are finite).
-        c = [(v if v < 1.0 else 1.0) if v > -1.0 else -1.0 for v in a.tolist()]
-        wt = self._wrist_list
-        for i, (step, lo, hi) in enumerate(self._wrist_map):
-            t = wt[i] + c[i] * step
-            t = t if t > lo else lo
-            wt[i] = t if t < hi else hi
-        fingers = zip(self._finger_map, c[6:], strict=True)
-        targets = wt + [mid + x * half for (mid, half), x in fingers]
-        self._wrist_target[:] = wt
-        if self._act_all:
-            self._ctrl_out[:] = targets
-        else:
-            self._ctrl[self.scene.actuator_ids] = targets
-            self._ctrl_out[:] = self._ctrl
-        return np.array(c)
+        # In place, with array operands and positional outputs where numpy allows them (on
+        # these sizes, converting a scalar or parsing a keyword costs as much as the operation).
+        np.maximum(a, self._minus_ones, out=a)  # a.clip(-1, 1): the values are finite
+        np.minimum(a, self._ones, out=a)
+        t = self._targets  # data.ctrl itself when the actuators are all and in order
+        np.multiply(a, self._gain, t)
+        np.add(t, self._base, t)
+        np.maximum(t, self._target_lo, out=t)
+        np.minimum(t, self._target_hi, out=t)
+        self._wrist_target[...] = self._targets_wrist
+        if not self._act_all:
+            self._ctrl[self.scene.actuator_ids] = t
+            self._data.ctrl[...] = self._ctrl
+        return a
 
     def actuator_targets(self, hand_qpos: np.ndarray) -> np.ndarray:
         """Actuator targets (nu,) that hold the hand at joint positions ``hand_qpos`` (nh,).
