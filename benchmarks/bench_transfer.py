@@ -366,7 +366,9 @@ def main() -> None:
     from robots.retarget.config import MODES
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", default="/tmp/lm/data", help="HAOI-Lang dataset directory")
+    parser.add_argument(
+        "--data", default="data/haoi-lang", help="HAOI-Lang dataset directory (the README's build)"
+    )
     parser.add_argument("--split", default="test", choices=("train", "val", "test"))
     parser.add_argument(
         "--categories", nargs="+", default=list(CATEGORIES), choices=CATEGORIES, metavar="CAT"
