@@ -53,18 +53,17 @@ def run_policy(request: DemoRequest) -> StageResult:
     return StageResult(TITLE, np.asarray(rec.frames), rec.dt, metrics, note)
 
 
-def _revolute(spec: EpisodeSpec) -> bool:
+def _object(spec: EpisodeSpec):
     from haoi_envs.objects import make_object
 
     kw = spec.env_kwargs
-    obj = make_object(spec.category, int(kw.get("instance", 0)), variant=kw.get("variant") or None)
-    return obj.joints[int(kw.get("joint", 0))].type == "revolute"
+    return make_object(spec.category, int(kw.get("instance", 0)), variant=kw.get("variant") or None)
+
+
+def _revolute(spec: EpisodeSpec) -> bool:
+    return _object(spec).joints[int(spec.env_kwargs.get("joint", 0))].type == "revolute"
 
 
 def _bounds(spec: EpisodeSpec) -> np.ndarray:
-    from haoi_envs.objects import make_object
-
-    kw = spec.env_kwargs
-    obj = make_object(spec.category, int(kw.get("instance", 0)), variant=kw.get("variant") or None)
-    lo, hi = obj.bounds(np.asarray(spec.start))
+    lo, hi = _object(spec).bounds(np.asarray(spec.start))
     return np.stack([lo - 0.1, hi + 0.1])
