@@ -90,9 +90,9 @@ def register(subparsers) -> None:
 def cmd_demo(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from haoi_envs.data.replay import write_video
     from haoi_envs.demo_stages import compose_panels, load_stage
     from haoi_envs.errors import InvalidArgumentError
+    from haoi_envs.video import write_video
 
     if args.proposals < 1:
         raise InvalidArgumentError(f"--proposals must be at least 1, got {args.proposals}")
