@@ -243,7 +243,7 @@ def test_generators_carry_their_version_and_options_are_checked(tmp_path):
     from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
 
     gen = resolve_generator("haoi_envs.data.synthesis:synthesize_unit")
-    assert isinstance(gen, UnitGenerator) and gen.version == "1" and gen is synthesize_unit
+    assert isinstance(gen, UnitGenerator) and gen.version == "2" and gen is synthesize_unit
     assert "sequences" in (synthesize_unit.__doc__ or "")
     with pytest.raises(InvalidArgumentError, match="has no version string"):
         resolve_generator("os.path:join")

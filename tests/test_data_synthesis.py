@@ -187,3 +187,36 @@ def test_canonical_qpos_keeps_fingers_and_maps_slides():
     np.testing.assert_allclose(out[:, :3], np.tile(M @ [0.1, 0.2, 0.3], (2, 1)))
     np.testing.assert_allclose(out[:, 6:], 0.25)
     np.testing.assert_allclose(euler_xyz_matrix(out[0, 3:6]), M, atol=1e-12)
+
+
+def test_drawn_task_settings_cover_the_range_in_both_directions():
+    from haoi_envs.data.synthesis import MIN_TASK_SPAN, SynthesisConfig, sampled_task_settings
+
+    drawn = [s for seed in range(60) for s in sampled_task_settings(seed, 10)]
+    assert sampled_task_settings(7, 10) == sampled_task_settings(7, 10)
+    assert sampled_task_settings(7, 10) != sampled_task_settings(8, 10)
+    assert [k for k, _, _ in sampled_task_settings(0, 4)] == ["open", "close", "open", "close"]
+    for kind, a, b in drawn:
+        assert 0.0 <= min(a, b) and max(a, b) <= 1.0
+        assert (b - a if kind == "open" else a - b) >= MIN_TASK_SPAN - 1e-9
+    opens = np.array([b for k, _, b in drawn if k == "open"])
+    closes = np.array([b for k, _, b in drawn if k == "close"])
+    # Every fifth of the range is asked for as an opening's goal, and closings stop part-way
+    # as well as fully closed (the table's ten settings had one value per cluster).
+    assert np.histogram(opens, bins=4, range=(0.2, 1.0))[0].min() > 0
+    assert (closes == 0).mean() > 0.2 and (closes > 0.4).any()
+    assert len({round(b, 6) for b in opens}) == len(opens)
+    with pytest.raises(InvalidChoiceError, match="uniform"):
+        SynthesisConfig(task_sampling="random")
+
+
+def test_the_table_of_settings_is_still_available():
+    from haoi_envs.data.synthesis import TASK_FRACTIONS
+
+    cfg = BuildConfig(out="unused", categories=("laptop",), grasps_per_instance=4, seed=3,
+                      targets_per_instance=2, options={"task_sampling": "table"})  # fmt: skip
+    res = synthesize_unit(Unit("laptop", 1), cfg)
+    rng = make_object("laptop", 1).joint_ranges[0]
+    for rec in res.records:
+        goal = (rec.goal[rec.joint] - rng[0]) / (rng[1] - rng[0])
+        assert min(abs(goal - b) for _, _, b in TASK_FRACTIONS[:2]) < 0.04

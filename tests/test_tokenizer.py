@@ -571,4 +571,4 @@ def test_codebook_stats_coverage_and_perplexity():
     assert cuc == 0.5 and ppl == pytest.approx(4.0)
     cuc, ppl = codebook_stats(torch.tensor([5, 5, 5]), 8)
     assert cuc == 0.125 and ppl == pytest.approx(1.0)
-    assert set(VARIANTS) == {"gl", "glr", "glrj", "glr2j", "glr3j"}
+    assert set(VARIANTS) == {"gl", "glr", "glrj", "glr2j", "glr3j", "single"}

@@ -359,7 +359,7 @@ def test_a_run_refused_during_its_set_up_leaves_no_directory(data_root, tmp_path
     def refuse(config):
         raise TokenizerInputError("hidden_dim", "refused for the test")
 
-    monkeypatch.setattr(trainer, "TokenizerModel", refuse)
+    monkeypatch.setattr(trainer, "build_model", refuse)
     with pytest.raises(TokenizerInputError, match="refused for the test"):
         train_tokenizer(_cfg(data_root, tmp_path / "new"), tiny_config())
     assert not (tmp_path / "new").exists()

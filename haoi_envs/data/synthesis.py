@@ -51,7 +51,7 @@ from haoi_envs.data.schema import (
 )
 from haoi_envs.envs.manipulation_scene import ManipulationScene
 from haoi_envs.envs.manipulation_task import SUCCESS_TOLERANCE
-from haoi_envs.errors import InvalidArgumentError
+from haoi_envs.errors import InvalidArgumentError, check_choice
 
 PENETRATION_LIMIT = 0.002
 """Deepest hand-object penetration (m) a kept sequence may show in any frame."""
@@ -68,8 +68,23 @@ TASK_FRACTIONS: tuple[tuple[str, float, float], ...] = (
     ("close", 0.75, 0.35),
     ("close", 0.6, 0.1),
 )
-"""(task, start, goal) as fractions of the joint range: the ten settings of an instance (each
-jittered per instance by :data:`TASK_JITTER`)."""
+"""(task, start, goal) as fractions of the joint range: the ten settings of an instance under
+``SynthesisConfig(task_sampling="table")`` (each jittered per instance by :data:`TASK_JITTER`).
+Ten goal values per category, so a model trained on them cannot be asked for another amount."""
+TASK_SAMPLING: tuple[str, ...] = ("uniform", "table")
+"""How an instance's (task, start, goal) settings are chosen: ``"uniform"`` draws them over the
+range (:func:`sampled_task_settings`, the default); ``"table"`` jitters :data:`TASK_FRACTIONS`
+(the generator's version 1)."""
+MIN_TASK_SPAN = 0.2
+"""Smallest motion of a drawn setting, fraction of the range."""
+OPEN_FROM_CLOSED = 0.5
+"""Share of drawn openings that start fully closed (the rest start 5-45% open)."""
+CLOSE_FROM_OPEN = 0.25
+"""Share of drawn closings that start fully open (the rest start 45-95% open)."""
+CLOSE_FULLY = 0.4
+"""Share of drawn closings that end fully closed (the rest stop 5% up the range or more)."""
+MAX_OPEN_GOAL = 0.95
+"""Highest goal of a drawn opening, fraction of the range."""
 CORRECT_EVERY = 10
 """Steps between lag corrections of the reference during the hold."""
 CORRECT_GAIN = 0.5
@@ -106,6 +121,8 @@ class SynthesisConfig:
         max_correction: largest lead of the reference over the goal while holding, rad (and
             0.15 of it in metres for slides): the hand corrects the part's lag.
         hand_shape_std: standard deviation of the per-instance hand shape (0: mean hand).
+        task_sampling: how an instance's start and goal values are chosen, one of
+            :data:`TASK_SAMPLING`.
     """
 
     frames: int = 100
@@ -121,6 +138,10 @@ class SynthesisConfig:
     max_contact_gap: int = 3
     max_correction: float = 0.35
     hand_shape_std: float = 0.0
+    task_sampling: str = "uniform"
+
+    def __post_init__(self) -> None:
+        check_choice("task_sampling", self.task_sampling, TASK_SAMPLING)
 
 
 @dataclass(frozen=True)
@@ -571,6 +592,36 @@ def task_settings(obj, seed: int) -> list[tuple[str, float, float]]:
     return out
 
 
+def sampled_task_settings(seed: int, count: int) -> list[tuple[str, float, float]]:
+    """``count`` (task, start fraction, goal fraction) settings drawn over the joint range.
+
+    Openings and closings alternate (an opening first). An opening starts fully closed with
+    probability :data:`OPEN_FROM_CLOSED`, otherwise 5-45% open, and ends uniformly between
+    :data:`MIN_TASK_SPAN` beyond its start and :data:`MAX_OPEN_GOAL`; a closing starts fully
+    open with probability :data:`CLOSE_FROM_OPEN`, otherwise 45-95% open, and ends fully closed
+    with probability :data:`CLOSE_FULLY`, otherwise uniformly between 5% and
+    :data:`MIN_TASK_SPAN` below its start. Across instances every amount of the range is asked
+    for, in both directions.
+
+    Args:
+        seed: the instance's seed.
+        count: settings to draw.
+    """
+    rng = np.random.default_rng([seed, 2])
+    out = []
+    for k in range(count):
+        u = rng.random(4)
+        if k % 2 == 0:
+            a = 0.0 if u[0] < OPEN_FROM_CLOSED else 0.05 + 0.4 * u[1]
+            b = a + MIN_TASK_SPAN + (MAX_OPEN_GOAL - a - MIN_TASK_SPAN) * u[2]
+            out.append(("open", float(a), float(b)))
+        else:
+            a = 1.0 if u[0] < CLOSE_FROM_OPEN else 0.45 + 0.5 * u[1]
+            b = 0.0 if u[2] < CLOSE_FULLY else 0.05 + (a - MIN_TASK_SPAN - 0.05) * u[3]
+            out.append(("close", float(a), float(b)))
+    return out
+
+
 def part_noun(obj, part: str) -> str:
     """The caption noun of a part, with its side when the object has two parts of that noun."""
     p = obj.parts[obj.part_index(part)]
@@ -582,7 +633,7 @@ def part_noun(obj, part: str) -> str:
     return p.noun
 
 
-@unit_generator(version="1")
+@unit_generator(version="2")
 def synthesize_unit(unit, config) -> object:
     """Generates one instance's sequences (the default generator of ``haoi data build``).
 
@@ -612,7 +663,10 @@ def synthesize_unit(unit, config) -> object:
     rng = np.random.default_rng(seed)
     shape = rng.normal(0.0, scfg.hand_shape_std, 10) if scfg.hand_shape_std > 0 else np.zeros(10)
     points = sample_grasp_points(obj, config.grasps_per_instance, seed=seed % (2**31))
-    settings = task_settings(obj, seed)[: config.targets_per_instance]
+    if scfg.task_sampling == "table":
+        settings = task_settings(obj, seed)[: config.targets_per_instance]
+    else:
+        settings = sampled_task_settings(seed, config.targets_per_instance)
     sims: dict[int, SequenceSimulator] = {}
     records, rejected = [], []
     joint_of_part = {jt.part: k for k, jt in enumerate(obj.joints)}

@@ -14,12 +14,18 @@ VARIANTS: dict[str, tuple[int, bool]] = {
     "glrj": (1, True),
     "glr2j": (2, True),
     "glr3j": (3, True),
+    "single": (0, True),
 }
-"""Token variants: name -> (refinement tokens per frame, whether the joint token is present).
+"""Token variants: name -> (refinement tokens per frame, whether J is reconstructed).
 
 ``"glrj"`` is the paper's <g, l, r, j>; ``"gl"`` is <g, l>, ``"glr"`` <g, l, r>, ``"glr2j"``
 <g, l, r x2, j> and ``"glr3j"`` <g, l, r x3, j> (residual quantisation of the refinement latent).
+``"single"`` is the evaluation's single-codebook baseline (T2M-GPT-like): one token <s> per frame
+codes the whole hand and J with one codebook, no hierarchy
+(:class:`~policies.tokenizer.single_codebook.SingleCodebookModel`).
 """
+SINGLE_VARIANT = "single"
+"""The variant of one token per frame."""
 DEFAULT_VARIANT = "glrj"
 PAPER_CODEBOOK_SIZES: tuple[int, ...] = (512, 1024, 2048)
 """Codebook sizes of the paper's ablation (1024 is the default); any size >= 2 is accepted."""
@@ -32,12 +38,9 @@ describes was built with (a field missing from a file means the older behaviour)
 DEFAULT_SEARCH = 8
 """Candidates per searched token of ``Tokenizer.encode`` (``TokenizerModel.encode`` searches
 nothing by default): the encoder decodes the 8 <g> entries nearest its latent and keeps the one
-whose hand is nearest the frame's, then the same for <r>. On the 96,800 held-out frames of the
-280-instance build, the default model trained 14,000 steps reconstructs at 6.94 mm with the
-nearest entries and at 4.80 mm with this search. Encoding (paper configuration, 2 CPU cores,
-8,192 frames) runs at about 3,000 frames/s with it against about 17,000-20,000 without; on
-8,192 held-out frames a search of 2, 3 or 4 gives 5.68, 5.25 or 5.06 mm at 6,900, 6,000 or
-4,500 frames/s."""
+whose hand is nearest the frame's, then the same for <r>. It costs about ``2 * search`` keypoint
+decodes per frame; what it gains and costs per search size is measured in the README's Tokens
+section."""
 
 
 @dataclass(frozen=True)
@@ -66,7 +69,8 @@ class TokenizerConfig(JsonConfig):
             checks, which initialises the codebook from data).
         articulated_frame: with <j>, tokenise the hand in the moved part's rest frame (the joint
             motion of the true J undone before encoding, that of the decoded J applied after
-            decoding), so a hand holding a moving part keeps one global configuration.
+            decoding), so a hand holding a moving part keeps one global configuration. The
+            single variant has no <j> to take the frame from and codes the object frame.
         joint_axis_frame: <j> encodes J's value along the moved joint's axis (the one
             component J has: J = axis * value), a scalar, and D_j decodes that scalar back onto
             the axis. Off by default: on one dimension the <j> codebook clusters (fewer entries
@@ -160,12 +164,19 @@ class TokenizerConfig(JsonConfig):
 
     @property
     def has_joint(self) -> bool:
-        """Whether the joint token <j> is present (and J is reconstructed)."""
+        """Whether J is reconstructed: by the joint token <j>, or by <s> of the single variant."""
         return VARIANTS[self.variant][1]
+
+    @property
+    def single(self) -> bool:
+        """Whether one token <s> codes each frame (the ``"single"`` variant)."""
+        return self.variant == SINGLE_VARIANT
 
     @property
     def token_names(self) -> tuple[str, ...]:
         """Names of the tokens of one frame in order, e.g. ``("g", "l", "r1", "j")``."""
+        if self.single:
+            return ("s",)
         names = ["g", "l", *[f"r{k + 1}" for k in range(self.num_refine)]]
         return (*names, "j") if self.has_joint else tuple(names)
 

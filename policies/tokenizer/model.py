@@ -138,6 +138,9 @@ class TokenizerModel(nn.Module):
 
     eye6: torch.Tensor
     eye_pose6: torch.Tensor
+    coarse_tokens: tuple[str, ...] = ("g", "l")
+    """The tokens D_g and D_l read (the encoder's search decodes the coarse hand again for a
+    candidate of one of these, and reuses it for the others)."""
 
     def __init__(self, config: TokenizerConfig):
         super().__init__()
@@ -509,3 +512,13 @@ class TokenizerModel(nn.Module):
         from policies.tokenizer.decoding import decode_latents
 
         return decode_latents(self, latents, object_index, objects, joint)
+
+
+def build_model(config: TokenizerConfig) -> TokenizerModel:
+    """The network of a configuration's variant: a :class:`TokenizerModel`, or a
+    :class:`~policies.tokenizer.single_codebook.SingleCodebookModel` for ``"single"``."""
+    if config.single:
+        from policies.tokenizer.single_codebook import SingleCodebookModel
+
+        return SingleCodebookModel(config)
+    return TokenizerModel(config)

@@ -53,8 +53,8 @@ def search_token(
     zq_frames = model._pieces(cols)
     # D_j reads only <j>, D_g and D_l no refinement token: what they decode per frame is
     # shared by the frame's candidates.
-    jv = model._decode_joint(zq_frames["j"], ctx) if c.has_joint else None
-    fixed = None if token in ("g", "l") else model._coarse(zq_frames, feat)
+    jv = model._decode_joint(zq_frames["j"], ctx) if "j" in zq_frames else None
+    fixed = None if token in model.coarse_tokens else model._coarse(zq_frames, feat)
     chosen = []
     step = max(1, SEARCH_CHUNK // k)
     for s in range(0, len(z), step):

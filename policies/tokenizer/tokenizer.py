@@ -14,7 +14,7 @@ from policies.tokenizer.checkpoint import load_checkpoint, load_model_state, sav
 from policies.tokenizer.config import DEFAULT_SEARCH, TokenizerConfig
 from policies.tokenizer.errors import TokenizerInputError
 from policies.tokenizer.frames import ObjectBank, frames_from_sequence
-from policies.tokenizer.model import TokenizerModel
+from policies.tokenizer.model import TokenizerModel, build_model
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,7 @@ class Tokenizer:
         """An untrained tokenizer, initialised deterministically from ``seed``."""
         with torch.random.fork_rng():
             torch.manual_seed(seed)
-            return cls(TokenizerModel(config))
+            return cls(build_model(config))
 
     @classmethod
     def load(cls, path: str | os.PathLike, device: str | torch.device = "cpu") -> Tokenizer:
@@ -106,7 +106,7 @@ class Tokenizer:
             CheckpointError: missing, damaged or foreign checkpoint.
         """
         ck = load_checkpoint(path)
-        model = TokenizerModel(ck.config)
+        model = build_model(ck.config)
         load_model_state(model, ck.model_state, ck.path)
         return cls(model.to(device))
 

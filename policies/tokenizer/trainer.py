@@ -28,7 +28,7 @@ from policies.tokenizer.config import TokenizerConfig
 from policies.tokenizer.errors import CheckpointError, TokenizerInputError
 from policies.tokenizer.frames import FrameTable
 from policies.tokenizer.metrics import evaluate
-from policies.tokenizer.model import TokenizerModel
+from policies.tokenizer.model import build_model
 from policies.tokenizer.quantizer import VectorQuantizer
 from policies.tokenizer.scalar_log import ScalarLog
 
@@ -260,7 +260,7 @@ def train_tokenizer(cfg: TrainConfig, config: TokenizerConfig | None = None) -> 
     make_dirs(cfg.out, "run directory")
     try:
         torch.manual_seed(cfg.seed)
-        model = TokenizerModel(config).to(device)
+        model = build_model(config).to(device)
         params = [p for p in model.parameters() if p.requires_grad]
         opt = torch.optim.Adam(params, lr=cfg.lr)
         step = 0
