@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
 
@@ -348,6 +349,24 @@ def test_temporal_loss_is_zero_when_the_hand_turns_with_the_joint():
     )
 
 
+def test_joint_value_loss_is_in_tolerance_units_over_real_frames():
+    from policies.lm.temporal_loss import JOINT_UNIT_M, JOINT_UNIT_RAD, joint_value_loss
+
+    real = torch.tensor([[0.1, 0.2, 0.3, 0.0], [0.01, 0.02, 0.0, 0.0]])
+    valid = torch.tensor([[True, True, True, False], [True, True, False, False]])
+    rev = torch.tensor([True, False])
+    assert joint_value_loss(real, real, valid, rev).item() == 0.0
+    # Off by 4 units past the last real frame of each row: not counted.
+    off = real + torch.tensor([[0, 0, 0, 4 * JOINT_UNIT_RAD], [0, 0, 4 * JOINT_UNIT_M, 0]])
+    assert joint_value_loss(off, real, valid, rev).item() == 0.0
+    # Smooth L1 in units: 3 units (revolute: 15 degrees; prismatic: 3 cm) costs 2.5 a frame.
+    far = real + 3 * torch.where(rev[:, None], JOINT_UNIT_RAD, JOINT_UNIT_M)
+    assert joint_value_loss(far, real, valid, rev).item() == pytest.approx(2.5, rel=1e-5)
+    half = real + 0.5 * torch.where(rev[:, None], JOINT_UNIT_RAD, JOINT_UNIT_M)
+    assert joint_value_loss(half, real, valid, rev).item() == pytest.approx(0.125, rel=1e-4)
+    assert joint_value_loss(far, real, torch.zeros_like(valid), rev).item() == 0.0
+
+
 def test_soft_latents_carry_gradients_to_the_logits():
     cfg = tiny_lm_config()
     torch.manual_seed(0)
@@ -368,6 +387,12 @@ def test_config_round_trip_and_errors():
     assert again == cfg
     with pytest.raises(LMInputError, match="unknown keys"):
         LMConfig.from_dict({"d_modle": 3})
+    with pytest.raises(LMInputError, match="lambda_joint"):
+        tiny_lm_config(lambda_joint=-1.0)
+    # A configuration saved before L_J existed loads with it off.
+    old = json.loads(cfg.to_json())
+    del old["lambda_joint"]
+    assert LMConfig.from_dict(old).lambda_joint == 0.0
     with pytest.raises(LMInputError, match="num_heads"):
         replace(cfg, num_heads=3)
     with pytest.raises(Exception, match="Did you mean 'small'"):

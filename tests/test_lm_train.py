@@ -127,6 +127,33 @@ def test_training_runs_logs_and_checkpoints(lm_run):
     )
 
 
+def test_the_joint_value_term_trains_and_is_logged(lm_data, tok_run, tmp_path):
+    from policies.lm.batches import BatchMaker
+    from policies.lm.text_encoder import SentenceEncoder
+    from policies.lm.trainer import Objective
+
+    cfg = lm_config(lambda_joint=1.0, lambda_temp=0.0, temp_every=1)
+    res = train_lm(_cfg(lm_data, tok_run, tmp_path / "run", steps=3, val_every=3), cfg)
+    tags = {json.loads(ln)["tag"] for ln in open(tmp_path / "run" / "scalars.jsonl")}
+    assert "train/joint" in tags and "train/temp" not in tags and all(np.isfinite(res.losses))
+    # The term reaches the model's weights, and is the decoded joint's error in tolerance units.
+    policy = TokenPolicy.load(tmp_path / "run")
+    tok = Tokenizer.load(tok_run)
+    _, sha = tokenizer_checksum(tok_run)
+    config = load_lm_checkpoint(tmp_path / "run").config
+    corpus = load_corpus(lm_data, "train", tok, sha, config, str(tmp_path / "cache"))
+    batch = BatchMaker(corpus, config, SentenceEncoder(config.max_text_tokens)).make(
+        np.arange(4), np.random.default_rng(0), task="generation"
+    )
+    model = policy.model.train()
+    objective = Objective(config, tok, corpus)
+    out, _ = model(batch.cond, batch.ids, batch.frames, batch.targets, batch.rows, token_count=1)
+    terms = objective.soft_terms(model, out, batch)
+    assert set(terms) == {"joint"} and float(terms["joint"].detach()) > 0
+    terms["joint"].backward()
+    assert model.head.weight.grad is not None and float(model.head.weight.grad.abs().sum()) > 0
+
+
 def test_resume_gives_the_uninterrupted_run(lm_data, tok_run, tmp_path):
     full = train_lm(_cfg(lm_data, tok_run, tmp_path / "a"), lm_config())
     train_lm(_cfg(lm_data, tok_run, tmp_path / "b", steps=2), lm_config())

@@ -71,6 +71,7 @@ def add_train_lm_arguments(t: argparse.ArgumentParser) -> None:
         ("num_heads", int, "attention heads"),
         ("frame_stride", int, "source frames per keyframe"),
         ("lambda_temp", float, "weight of L_temp (0: off)"),
+        ("lambda_joint", float, "weight of L_J, the decoded joint value's error (0: off)"),
         ("corrupt_prob", float, "input id corruption in training"),
         ("temp_every", int, "steps between L_temp evaluations"),
     ):
@@ -119,6 +120,7 @@ def train_lm_from_args(args: argparse.Namespace) -> int:
             "num_heads",
             "frame_stride",
             "lambda_temp",
+            "lambda_joint",
             "corrupt_prob",
             "temp_every",
         )

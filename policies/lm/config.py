@@ -79,8 +79,11 @@ class LMConfig(_JsonConfig):
         use_nll: train with L_NLL.
         lambda_temp: weight of L_temp, the pose-consistency term (0 switches it off; the
             paper's is 1.0).
-        temp_every: compute L_temp every this many steps (it decodes through the tokenizer;
-            every step costs about a quarter more training time on the CPU).
+        lambda_joint: weight of L_J, the moved joint's value decoded from the soft tokens of
+            each output keyframe against the real keyframe's, in units of the amount tolerance
+            (:func:`~policies.lm.temporal_loss.joint_value_loss`; 0 switches it off).
+        temp_every: compute L_temp (and L_J) every this many steps (they decode through the
+            tokenizer; every step costs about a quarter more training time on the CPU).
         timestep: seconds between the frames of a decoded (upsampled) sequence: the training
             data's keyframe spacing divided by ``frame_stride`` (set from the dataset).
         hf_model_dir: the Hugging Face model directory (``backbone="hf"``).
@@ -112,6 +115,7 @@ class LMConfig(_JsonConfig):
     env_instruction_prob: float = 0.25
     use_nll: bool = True
     lambda_temp: float = 1.0
+    lambda_joint: float = 0.0
     temp_every: int = 4
     timestep: float = 0.02
     hf_model_dir: str = ""
@@ -151,6 +155,7 @@ class LMConfig(_JsonConfig):
         for name in ("dropout", "corrupt_prob", "env_instruction_prob", "lora_dropout"):
             _check_float(name, getattr(self, name), 0.0, 1.0)
         _check_float("lambda_temp", self.lambda_temp, 0.0)
+        _check_float("lambda_joint", self.lambda_joint, 0.0)
         _check_float("timestep", self.timestep, 0.0, open_lo=True)
         _check_float("prediction_fraction", self.prediction_fraction, 0.0, 1.0, open_lo=True)
         if len(self.task_weights) != len(TASKS) or sum(self.task_weights) <= 0:
@@ -165,7 +170,7 @@ class LMConfig(_JsonConfig):
             raise LMInputError(
                 "gap_fraction", f"must be (lo, hi) with 0 < lo <= hi < 1, got {self.gap_fraction}"
             )
-        if not self.use_nll and self.lambda_temp == 0:
+        if not self.use_nll and self.lambda_temp == 0 and self.lambda_joint == 0:
             raise LMInputError("use_nll", "with lambda_temp=0 no loss term is left")
         if not self.token_names:
             raise LMInputError("token_names", "must name the tokenizer's columns")

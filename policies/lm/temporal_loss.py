@@ -25,6 +25,10 @@ from policies.lm.vocab import Vocabulary
 
 PRISMATIC_UNIT_M = 0.1
 SQRT_EPS = 1e-12
+JOINT_UNIT_RAD = 0.08726646
+"""Unit of L_J's revolute errors: 5 degrees, the instructed-amount tolerance."""
+JOINT_UNIT_M = 0.01
+"""Unit of L_J's prismatic errors: 1 cm."""
 
 
 def soft_latents(
@@ -106,3 +110,29 @@ def temporal_loss(
     lin = (dJ - dT).norm(dim=-1) / PRISMATIC_UNIT_M
     per = torch.where(revolute[:, None], ang, lin)
     return per[pair].mean()
+
+
+def joint_value_loss(
+    value: torch.Tensor, real: torch.Tensor, valid: torch.Tensor, revolute: torch.Tensor
+) -> torch.Tensor:
+    """L_J: the moved joint's value decoded from the soft tokens against the real one.
+
+    The NLL scores every wrong <j> entry alike, whether it decodes 1 or 40 degrees off; this
+    term weighs the error by how far the expected entry's joint value is from the real
+    keyframe's, in units of the amount tolerance (:data:`JOINT_UNIT_RAD`, :data:`JOINT_UNIT_M`),
+    as a smooth L1 (quadratic within one unit).
+
+    Args:
+        value: (B, M) decoded joint values along the axis, rad or m.
+        real: (B, M) the real keyframes' joint values.
+        valid: (B, M) bool, real output frames.
+        revolute: (B,) bool, the moved joint's type.
+
+    Returns:
+        The mean over the valid frames (0 without any).
+    """
+    if not bool(valid.any()):
+        return value.sum() * 0.0
+    unit = torch.where(revolute[:, None], JOINT_UNIT_RAD, JOINT_UNIT_M).to(value.dtype)
+    err = (value - real.to(value.dtype)) / unit
+    return torch.nn.functional.smooth_l1_loss(err[valid], torch.zeros_like(err[valid]))

@@ -35,7 +35,7 @@ from policies.lm.config import TASKS, LMConfig, _check_float, _check_int, _JsonC
 from policies.lm.corpus import Corpus, load_corpus
 from policies.lm.errors import LMCheckpointError, LMInputError
 from policies.lm.model import LMOutput, ManipulationLM
-from policies.lm.temporal_loss import soft_latents, temporal_loss
+from policies.lm.temporal_loss import joint_value_loss, soft_latents, temporal_loss
 from policies.lm.text_encoder import SentenceEncoder
 
 TRAIN_CONFIG_FILE = "lm_train_config.json"
@@ -152,11 +152,12 @@ def _dist() -> tuple[int, int]:
 
 
 class Objective:
-    """L_NLL + lambda_temp L_temp of a batch (each term switchable by the configuration).
+    """L_NLL + lambda_temp L_temp + lambda_joint L_J of a batch (each term switchable by the
+    configuration).
 
     Args:
         config: the language model's configuration.
-        tokenizer: the frozen tokenizer (decodes soft tokens for L_temp).
+        tokenizer: the frozen tokenizer (decodes soft tokens for L_temp and L_J).
         corpus: the corpus the batches index (objects, moved joints, joint types).
     """
 
@@ -169,26 +170,38 @@ class Objective:
         for p in tokenizer.model.parameters():
             p.requires_grad_(False)
 
-    def temp(self, model, out: LMOutput, batch: Batch) -> torch.Tensor:
-        """L_temp of a batch's outputs (see :mod:`policies.lm.temporal_loss`)."""
+    def soft_terms(self, model, out: LMOutput, batch: Batch) -> dict[str, torch.Tensor]:
+        """L_temp and L_J of a batch's outputs, from one decoding of the soft tokens
+        (:mod:`policies.lm.temporal_loss`): ``{"temp": ..., "joint": ...}``, each term only
+        where its weight is positive."""
+        c = self.config
         tm = self.tok.model
-        names = self.config.token_names
+        names = c.token_names
         books = [tm.codebook(n).embedding.to(out.logits.device) for n in names]
         vocab = getattr(model, "module", model).vocab  # unwrap DistributedDataParallel
         z, valid = soft_latents(out, batch.output_frames, books, vocab)
         B, M = valid.shape
-        seqs = batch.sequences.cpu()
-        obj = self.bank_index[self.corpus.object_id[seqs.numpy()]]
-        joint = torch.as_tensor(self.corpus.joint[seqs.numpy()])
+        seqs = batch.sequences.cpu().numpy()
+        obj = self.bank_index[self.corpus.object_id[seqs]].repeat_interleave(M)
+        joint = torch.as_tensor(self.corpus.joint[seqs]).repeat_interleave(M)
         flat = z.reshape(B * M, len(names), -1)
         lat = {n: flat[:, k] for k, n in enumerate(names)}
-        rot6, trans, jv = tm.decode_latents(
-            lat, obj.repeat_interleave(M), self.tok.objects, joint.repeat_interleave(M)
-        )
+        rot6, trans, jv = tm.decode_latents(lat, obj, self.tok.objects, joint)
         if jv is None:
-            return out.logits.sum() * 0.0
-        rev = torch.as_tensor(self.corpus.revolute[seqs.numpy()], device=rot6.device)
-        return temporal_loss(rot6.view(B, M, 6), trans.view(B, M, 3), jv.view(B, M, 3), valid, rev)
+            zero = out.logits.sum() * 0.0
+            return {"temp": zero} if c.lambda_temp > 0 else {"joint": zero}
+        rev = torch.as_tensor(self.corpus.revolute[seqs], device=rot6.device)
+        terms = {}
+        if c.lambda_temp > 0:
+            terms["temp"] = temporal_loss(
+                rot6.view(B, M, 6), trans.view(B, M, 3), jv.view(B, M, 3), valid, rev
+            )
+        if c.lambda_joint > 0:
+            axis, _, _ = self.tok.objects.joint_frames(obj.to(jv.device), joint.to(jv.device))
+            frames = batch.output_frames.cpu().clamp(min=0).numpy()
+            real = torch.as_tensor(self.corpus.joint_value[seqs[:, None], frames], device=jv.device)
+            terms["joint"] = joint_value_loss((jv * axis).sum(-1).view(B, M), real, valid, rev)
+        return terms
 
     def __call__(
         self, model, batch: Batch, token_count: int, step: int, scale: float = 1.0
@@ -200,10 +213,11 @@ class Objective:
         )
         terms = {"nll_per_id": float(loss.terms["nll"].detach()) * scale}
         total = loss.terms["nll"] * scale if c.use_nll else loss.terms["nll"] * 0.0
-        if c.lambda_temp > 0 and step % c.temp_every == 0:
-            lt = self.temp(model, out, batch)
-            terms["temp"] = float(lt.detach())
-            total = total + c.lambda_temp * lt
+        if (c.lambda_temp > 0 or c.lambda_joint > 0) and step % c.temp_every == 0:
+            weights = {"temp": c.lambda_temp, "joint": c.lambda_joint}
+            for name, value in self.soft_terms(model, out, batch).items():
+                terms[name] = float(value.detach())
+                total = total + weights[name] * value
         return total, terms
 
 
