@@ -1,10 +1,26 @@
-"""Human-to-robot scale calibration from bone lengths."""
+"""Human-to-robot scale: the hand scaled about its wrist, calibrated from bone lengths or fitted
+by the solver's keypoint error."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from robots.retarget.errors import RetargetInputError
+
+if TYPE_CHECKING:
+    from robots.retarget.frame_solver import FrameSolver
+
+FIT_SCALE_RANGE = (0.85, 1.15)
+"""``scale_method="fit"`` searches this range of factors around the bone-length scale."""
+FIT_EVALUATIONS = 10
+"""Most cost evaluations of ``scale_method="fit"`` (bounded Brent search)."""
+FIT_ITERS = 25
+"""Cold-start iterations per subsampled frame when fitting the scale."""
+FIT_TOLERANCE = 1e-3
+"""Bracket width at which the fit stops, as a fraction of the bone-length scale."""
 
 KEYPOINT_PARENTS: tuple[int, ...] = (
     -1, 0, 1, 2, 3, 0, 5, 6, 7, 0, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19,
@@ -56,3 +72,56 @@ def calibrate_scale(human_keypoints: np.ndarray, robot_keypoints: np.ndarray) ->
             "keypoints; give RetargetConfig(scale=...) or valid keypoints"
         )
     return float(robot[ok] @ human[ok] / (human[ok] @ human[ok]))
+
+
+def scaled_targets(keypoints: np.ndarray, scale: float) -> np.ndarray:
+    """Targets ``w + s (k - w)``: the hand scaled about its wrist.
+
+    Args:
+        keypoints: (T, 21, 3) world-frame keypoints, metres.
+        scale: human-to-robot scale.
+
+    Returns:
+        (T, 21, 3) targets, metres.
+    """
+    wrist = keypoints[:, :1]
+    return wrist + scale * (keypoints - wrist)
+
+
+def fit_scale(solver: FrameSolver, keypoints: np.ndarray, scale0: float, frames: int) -> float:
+    """The scale whose targets the solver reaches best (``scale_method="fit"``).
+
+    The cost of a scale is the mean keypoint error, after a cold start of :data:`FIT_ITERS`
+    steps, over ``frames`` frames subsampled evenly; it is minimised over
+    :data:`FIT_SCALE_RANGE` times ``scale0`` by ``scipy.optimize.minimize_scalar`` (bounded),
+    with at most :data:`FIT_EVALUATIONS` evaluations. The solver is reset afterwards (the next
+    frame is a cold start).
+
+    Args:
+        solver: the frame solver (its model and limits decide what is reachable).
+        keypoints: (T, 21, 3) valid world-frame keypoints, metres.
+        scale0: the bone-length scale (:func:`calibrate_scale`).
+        frames: frames subsampled.
+
+    Returns:
+        The fitted scale.
+    """
+    idx = np.unique(np.linspace(0, len(keypoints) - 1, frames).round().astype(int))
+    sample = keypoints[idx]
+
+    def cost(s: float) -> float:
+        errs = [solver.cold_error(t, FIT_ITERS) for t in scaled_targets(sample, s)]
+        kept = [e for e in errs if e is not None]
+        return float(np.mean(kept)) if kept else float("inf")
+
+    lo, hi = scale0 * FIT_SCALE_RANGE[0], scale0 * FIT_SCALE_RANGE[1]
+    try:
+        res = minimize_scalar(
+            cost,
+            bounds=(lo, hi),
+            method="bounded",
+            options={"maxiter": FIT_EVALUATIONS, "xatol": FIT_TOLERANCE * scale0},
+        )
+    finally:
+        solver.reset()
+    return float(res.x)
