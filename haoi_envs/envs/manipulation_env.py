@@ -13,12 +13,14 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from haoi_envs.constants import CATEGORIES
+from haoi_envs.envs.action_map import ActionMap
 from haoi_envs.envs.embodiment import Embodiment
+from haoi_envs.envs.env_object import EnvObject
+from haoi_envs.envs.env_view import EnvView
 from haoi_envs.envs.manipulation_scene import ManipulationScene
 from haoi_envs.envs.manipulation_task import ManipulationTask, RewardWeights
 from haoi_envs.envs.scene_reader import SceneReader
-from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError, check_choice
+from haoi_envs.errors import InvalidArgumentError, check_choice
 
 if TYPE_CHECKING:
     from haoi_envs.objects import ArticulatedObject
@@ -31,12 +33,6 @@ WARNINGS_DIVERGED = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
 )
 _W0, _W1, _W2 = (int(w) for w in WARNINGS_DIVERGED)
-MAX_WRIST_STEP = 0.01
-"""Wrist translation per step at full action, metres."""
-MAX_WRIST_ROT_STEP = 0.05
-"""Wrist rotation per step at full action (Euler-angle increment), radians."""
-APPROACH_STANDOFF = 0.06
-"""Distance of the palm from the grasp region at reset, metres."""
 RESET_HAND_QPOS = "hand_qpos"
 """``reset(options={"hand_qpos": q})`` starts the hand at joint positions q (nh,) instead of a
 few centimetres out from a grasp region (a planner's first frame, a demonstration's start)."""
@@ -143,8 +139,6 @@ class ManipulationEnv(gym.Env, EzPickle):
         graspable: list[str] | Mapping[str, str] | None = None,
         reward_weights: RewardWeights | Mapping[str, float] | None = None,
     ):
-        from haoi_envs.objects import INSTANCES_PER_CATEGORY, variants
-
         EzPickle.__init__(
             self, category=category, instance=instance, variant=variant, task=task,
             target=target, joint=joint, obs_mode=obs_mode, num_points=num_points,
@@ -152,22 +146,12 @@ class ManipulationEnv(gym.Env, EzPickle):
             terminate_on_success=terminate_on_success, object=object, graspable=graspable,
             reward_weights=reward_weights,
         )  # fmt: skip
-        imported = None
-        if object is not None:
-            imported = self._imported_object(object, category, variant, graspable)
-            category, instance, variant = imported.category, None, None
-        elif category is None:
-            raise InvalidArgumentError(
-                "no object: pass object= (a URDF or MJCF path, or an ArticulatedObject) to an "
-                "Articulated-<Hand>-v0 id, or category= (one of "
-                f"{', '.join(map(repr, CATEGORIES))})"
-            )
-        else:
-            check_choice("category", category, CATEGORIES)
-            if instance is not None:
-                check_choice("instance", instance, list(range(INSTANCES_PER_CATEGORY)))
-            if variant is not None:
-                check_choice(f"variant of {category}", variant, variants(category))
+        self._object = EnvObject.of(category, instance, variant, object, graspable)
+        category, instance, variant = (
+            self._object.category,
+            self._object.instance,
+            self._object.variant,
+        )
         check_choice("task", task, ("open", "close"))
         check_choice("obs_mode", obs_mode, OBS_MODES)
         if render_mode is not None:
@@ -183,10 +167,8 @@ class ManipulationEnv(gym.Env, EzPickle):
         self.obs_mode, self.num_points, self.frame_skip = obs_mode, int(num_points), int(frame_skip)
         self.render_mode, self.width, self.height = render_mode, width, height
         self.terminate_on_success = terminate_on_success
-        self._renderer = None
-        self._viewer = None
-        self._imported = imported is not None
-        self._load(imported if imported is not None else self._make_object(instance, None))
+        self._view: EnvView | None = None
+        self._load(self._object.make(None))
         nu = len(self.scene.actuator_ids)
         self.action_space = spaces.Box(-1.0, 1.0, (nu,), np.float32)
         self._action_shape = self.action_space.shape
@@ -203,45 +185,6 @@ class ManipulationEnv(gym.Env, EzPickle):
             )
 
     # ------------------------------------------------------------------ construction
-    @staticmethod
-    def _imported_object(obj, category, variant, graspable) -> ArticulatedObject:
-        """The ``object=`` argument as an :class:`ArticulatedObject` (loading a file)."""
-        from haoi_envs.objects import ArticulatedObject, load_object
-
-        if category is not None or variant is not None:
-            given, value = ("category", category) if category is not None else ("variant", variant)
-            raise InvalidArgumentError(
-                f"{given}={value!r} and object= both "
-                "given: an imported object has no category or variant; use an "
-                "Articulated-<Hand>-v0 id (e.g. haoi_envs/Articulated-MANO-v0) for object=, or "
-                "pass category=None"
-            )
-        if isinstance(obj, ArticulatedObject):
-            if graspable is not None:
-                raise InvalidArgumentError(
-                    "graspable= applies to an object file; an ArticulatedObject has its regions"
-                )
-            return obj
-        if not isinstance(obj, str | os.PathLike):
-            raise InvalidArgumentError(
-                "object must be a path to a URDF or MJCF file or an ArticulatedObject, got "
-                f"{type(obj).__name__}"
-            )
-        return load_object(obj, graspable)
-
-    def _make_object(self, instance: int | None, rng: np.random.Generator | None):
-        from haoi_envs.objects import make_object
-
-        if instance is not None:
-            return make_object(self.category, instance, variant=self.variant)
-        seed = int((rng or np.random.default_rng(0)).integers(2**31))
-        variant = self.variant
-        if variant is None:
-            from haoi_envs.objects import variants
-
-            variant = variants(self.category)[0]
-        return make_object(self.category, instance=None, variant=variant, seed=seed)
-
     def _load(self, obj) -> None:
         old = getattr(self, "scene", None)
         if old is not None and old.obj is obj:
@@ -267,33 +210,18 @@ class ManipulationEnv(gym.Env, EzPickle):
         self._good_qpos = np.zeros(self.model.nq)
         self._good_qvel = np.zeros(self.model.nv)
         self._ctrl = np.zeros(self.model.nu)
-        lo, hi = self.scene.ctrl_range[6:, 0], self.scene.ctrl_range[6:, 1]
-        self._finger_mid, self._finger_half = (lo + hi) / 2, (hi - lo) / 2
-        self._wrist_lo, self._wrist_hi = self.scene.ctrl_range[:6, 0], self.scene.ctrl_range[:6, 1]
-        self._wrist_scale = np.array([MAX_WRIST_STEP] * 3 + [MAX_WRIST_ROT_STEP] * 3)
+        self.actions = ActionMap(self.scene.ctrl_range)
         ids = self.scene.actuator_ids
         self._act_wrist, self._act_finger = ids[:6], ids[6:]
         self._act_all = len(ids) == self.model.nu and bool((ids == np.arange(len(ids))).all())
-        # The action maps onto the actuator targets (in actuator_ids order) as
-        # clip(a * gain + base, lo, hi): gain and base are the wrist step and the wrist target
-        # (base[:6], kept across steps), then the finger half ranges and midpoints; only the
-        # wrist is clipped (the fingers' bounds are infinite).
-        self._gain = np.concatenate([self._wrist_scale, self._finger_half])
-        self._base = np.concatenate([np.zeros(6), self._finger_mid])
-        self._wrist_target = self._base[:6]  # a view: the wrist target is base[:6]
-        self._ones = np.ones(len(ids))
-        self._minus_ones = -self._ones
-        inf = np.full(len(ids) - 6, np.inf)
-        self._target_lo = np.concatenate([self._wrist_lo, -inf])
-        self._target_hi = np.concatenate([self._wrist_hi, inf])
         self._warn0 = 0
         self._scratch: mujoco.MjData | None = None  # actuator_targets' data, of this model
         self.data = mujoco.MjData(self.model)
         if self.obs_mode == "state+points":
             self._init_points()
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        if self._view is not None:
+            self._view.close()
+            self._view = None
 
     def _init_points(self) -> None:
         pc = self.obj.sample_point_cloud(self.num_points, q=None, seed=0)
@@ -324,21 +252,23 @@ class ManipulationEnv(gym.Env, EzPickle):
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        if self.instance is None and not self._imported:
-            self._load(self._make_object(None, self.np_random))
+        if self.instance is None and self._object.imported is None:
+            self._load(self._object.make(self.np_random))
         m, d, s = self.model, self.data, self.scene
         mujoco.mj_resetData(m, d)
         s.set_object_q(d, self.task.start)
         self._region = int(self._regions[self.np_random.integers(len(self._regions))])
         self._reader.set_region(self._region)
-        d.qpos[s.wrist_qpos_adr] = self._reset_wrist(d)
+        d.qpos[s.wrist_qpos_adr] = self.actions.clip_wrist(
+            s.approach_wrist(d, self._region, self.np_random)
+        )
         hand = (options or {}).get(RESET_HAND_QPOS)
         if hand is not None:
             d.qpos[s.hand_qpos_adr] = self._check_hand_qpos(hand)
         mujoco.mj_forward(m, d)
-        self._wrist_target[:] = np.clip(d.qpos[s.wrist_qpos_adr], self._wrist_lo, self._wrist_hi)
+        self.actions.wrist_target[:] = self.actions.clip_wrist(d.qpos[s.wrist_qpos_adr])
         self._ctrl[:] = 0.0
-        self._ctrl[self._act_wrist] = self._wrist_target
+        self._ctrl[self._act_wrist] = self.actions.wrist_target
         # Finger targets start where the fingers are (actuator length = joint or tendon value).
         lengths = d.actuator_length[self._act_finger] / m.actuator_gear[self._act_finger, 0]
         self._ctrl[self._act_finger] = np.clip(lengths, *s.ctrl_range[6:].T)
@@ -360,31 +290,6 @@ class ManipulationEnv(gym.Env, EzPickle):
                 f"{np.shape(hand_qpos)}"
             )
         return q
-
-    def _reset_wrist(self, d: mujoco.MjData) -> np.ndarray:
-        """Places the palm a few centimetres out from the target grasp region, facing it."""
-        mujoco.mj_kinematics(self.model, d)
-        sid = self.scene.region_site_ids[self._region]
-        centre = d.site_xpos[sid].copy()
-        approach = d.site_xmat[sid].reshape(3, 3)[:, 2].copy()
-        jitter = self.np_random.normal(0.0, 0.01, 3)
-        z = approach  # palm normal points out of the palm, toward the region: -approach
-        x = np.cross(z, [0.0, 0.0, 1.0])
-        if np.linalg.norm(x) < 1e-3:
-            x = np.cross(z, [0.0, 1.0, 0.0])
-        x /= np.linalg.norm(x)
-        palm_z = -z
-        palm_x = x
-        palm_y = np.cross(palm_z, palm_x)
-        R = np.stack([palm_x, palm_y, palm_z], axis=1)
-        # Roll about the finger axis, 11-23 degrees either way: diversity, and it keeps the Euler
-        # wrist hinges away from gimbal lock when the palm faces a vertical surface (a door).
-        tilt = self.np_random.choice([-1.0, 1.0]) * self.np_random.uniform(0.2, 0.4)
-        c, s_ = math.cos(tilt), math.sin(tilt)
-        R = R @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s_], [0.0, s_, c]])
-        pos = centre + approach * APPROACH_STANDOFF + jitter
-        q = self.scene.wrist_qpos_for_palm(pos, R)
-        return np.clip(q, self._wrist_lo, self._wrist_hi)
 
     def step(self, action):
         a = self.apply_action(action)
@@ -445,16 +350,8 @@ class ManipulationEnv(gym.Env, EzPickle):
                 f"action contains NaN or infinite values at indices {bad}; they are never fed "
                 "to the physics"
             )
-        # In place, with array operands and positional outputs where numpy allows them (on
-        # these sizes, converting a scalar or parsing a keyword costs as much as the operation).
-        np.maximum(a, self._minus_ones, out=a)  # a.clip(-1, 1): the values are finite
-        np.minimum(a, self._ones, out=a)
         t = self._targets  # data.ctrl itself when the actuators are all and in order
-        np.multiply(a, self._gain, t)
-        np.add(t, self._base, t)
-        np.maximum(t, self._target_lo, out=t)
-        np.minimum(t, self._target_hi, out=t)
-        self._wrist_target[...] = self._targets_wrist
+        self.actions.write(a, t, self._targets_wrist)
         if not self._act_all:
             self._ctrl[self.scene.actuator_ids] = t
             self._data.ctrl[...] = self._ctrl
@@ -488,18 +385,17 @@ class ManipulationEnv(gym.Env, EzPickle):
     @property
     def wrist_target(self) -> np.ndarray:
         """(6,) the wrist actuators' current targets (slides m, Euler hinges rad); a copy."""
-        return self._wrist_target.copy()
+        return self.actions.wrist_target.copy()
 
     @property
     def wrist_step(self) -> np.ndarray:
         """(6,) the most the wrist targets move in one step at full action (m, rad)."""
-        return self._wrist_scale.copy()
+        return self.actions.wrist_step.copy()
 
     def wrist_lag(self, targets: np.ndarray) -> float:
         """How many steps' travel (at full action) the wrist target is from ``targets[:6]``
-        (clipped to the wrist's range, so an unreachable target does not count as lag)."""
-        t = np.clip(np.asarray(targets, dtype=np.float64)[:6], self._wrist_lo, self._wrist_hi)
-        return float(np.abs((t - self._wrist_target) / self._wrist_scale).max())
+        (:meth:`ActionMap.wrist_lag`)."""
+        return self.actions.wrist_lag(targets)
 
     def tracking_action(self, targets: np.ndarray) -> np.ndarray:
         """The action (in [-1, 1]) that moves the actuator targets toward ``targets`` (nu,).
@@ -513,10 +409,7 @@ class ManipulationEnv(gym.Env, EzPickle):
             raise InvalidArgumentError(
                 f"targets must have shape ({len(self.scene.actuator_ids)},), got {t.shape}"
             )
-        a = np.empty(len(t), dtype=np.float32)
-        a[:6] = np.clip((t[:6] - self._wrist_target) / self._wrist_scale, -1.0, 1.0)
-        a[6:] = np.clip((t[6:] - self._finger_mid) / self._finger_half, -1.0, 1.0)
-        return a
+        return self.actions.tracking_action(t)
 
     def evaluate(
         self, action: np.ndarray, diverged: bool = False
@@ -573,37 +466,15 @@ class ManipulationEnv(gym.Env, EzPickle):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
+        if self._view is None:
+            self._view = EnvView(self.model, self.width, self.height)
         if self.render_mode == "human":
-            return self._render_human()
-        from haoi_envs.render import SceneRenderer, look_at_camera
-
-        if self._renderer is None:
-            self._renderer = SceneRenderer(self.model, self.width, self.height)
-            b = self.obj.bounds(self.data.qpos[self.scene.obj_qpos_adr])
-            hand = self.data.site_xpos[self.scene.kp_site_ids]
-            lo = np.minimum(b[0], hand.min(0))
-            hi = np.maximum(b[1], hand.max(0))
-            self._camera = look_at_camera(np.stack([lo, hi]), zoom=1.3)
-        return self._renderer.render(self.data, self._camera)
-
-    def _render_human(self):
-        import os
-
-        if self._viewer is None:
-            if not os.environ.get("DISPLAY") and os.name != "nt":
-                raise InvalidChoiceError(
-                    "render_mode without a display", "human", ["rgb_array", None]
-                )
-            import mujoco.viewer
-
-            self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
-        self._viewer.sync()
-        return None
+            self._view.show(self.data)
+            return None
+        bounds = self.obj.bounds(self.data.qpos[self.scene.obj_qpos_adr])
+        return self._view.frame(self.data, bounds, self.data.site_xpos[self.scene.kp_site_ids])
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
+        if self._view is not None:
+            self._view.close()
+            self._view = None

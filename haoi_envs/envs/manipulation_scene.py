@@ -14,6 +14,8 @@ from haoi_envs.envs.embodiment import Embodiment, HandNames
 from haoi_envs.model_names import name_ids as _ids
 
 OBJECT_PREFIX = "obj/"
+APPROACH_STANDOFF = 0.06
+"""Distance of the palm from the grasp region at reset, metres."""
 
 
 class ManipulationScene:
@@ -101,6 +103,30 @@ class ManipulationScene:
         p_root = palm_pos - R_root @ p0
         euler = Rotation.from_matrix(R_root).as_euler("XYZ")
         return np.concatenate([p_root, euler])
+
+    def approach_wrist(self, d: mujoco.MjData, region: int, rng: np.random.Generator) -> np.ndarray:
+        """(6,) wrist joint values that place the palm :data:`APPROACH_STANDOFF` out from the
+        grasp region ``region`` (at ``d``'s joint state), facing it, with a little jitter and a
+        roll of 11-23 degrees either way about the finger axis (diversity, and it keeps the Euler
+        wrist hinges away from gimbal lock when the palm faces a vertical surface, a door).
+        Unclipped; draws from ``rng``."""
+        mujoco.mj_kinematics(self.model, d)
+        sid = self.region_site_ids[region]
+        centre = d.site_xpos[sid].copy()
+        approach = d.site_xmat[sid].reshape(3, 3)[:, 2].copy()
+        jitter = rng.normal(0.0, 0.01, 3)
+        z = approach  # palm normal points out of the palm, toward the region: -approach
+        x = np.cross(z, [0.0, 0.0, 1.0])
+        if np.linalg.norm(x) < 1e-3:
+            x = np.cross(z, [0.0, 1.0, 0.0])
+        x /= np.linalg.norm(x)
+        palm_z = -z
+        palm_y = np.cross(palm_z, x)
+        R = np.stack([x, palm_y, palm_z], axis=1)
+        tilt = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 0.4)
+        c, s = np.cos(tilt), np.sin(tilt)
+        R = R @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+        return self.wrist_qpos_for_palm(centre + approach * APPROACH_STANDOFF + jitter, R)
 
     def palm_rotation(self, d: mujoco.MjData) -> np.ndarray:
         """(3, 3) palm orientation in the object frame, z out of the palm."""
