@@ -3,6 +3,7 @@ followed, stored as Minari datasets (haoi_envs.demo_format)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -18,7 +19,7 @@ from haoi_envs.cli.main import main
 from haoi_envs.data.dataset import HaoiLangDataset
 from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
 from robots.demos import DemoBuildConfig, build_demos, track_sequence
-from robots.demos.builder import _Retargeters, part_path
+from robots.demos.builder import part_path
 from robots.demos.expert import resample
 
 
@@ -102,7 +103,9 @@ def test_a_demo_is_kept_only_when_the_object_followed(built):
     data, _ = built
     ds = HaoiLangDataset(data, split="train", categories=["laptop"])
     rec = ds.raw(0)
-    real = _Retargeters().get("laptop", int(rec["instance"]), str(rec["variant"]))
+    from robots.retarget.object_scene import ObjectRetargeters
+
+    real = ObjectRetargeters().get("laptop", int(rec["instance"]), str(rec["variant"]), "keypoints")
     cfg = DemoBuildConfig(data=str(data), out="unused", hold_steps=5)
     good = track_sequence(rec, 0, "train", cfg, retargeter=real)
     assert good["spec"].kept and good["reason"] == ""
@@ -160,3 +163,17 @@ def test_generated_sequences_are_a_demo_source(built, tmp_path, capsys):
         build_demos(DemoBuildConfig(data="", out=str(out), generated=str(gen)), progress=False)
     assert main(["demos", "build", "--out", str(out)]) == 2
     assert "exactly one source" in capsys.readouterr().err
+
+
+def test_the_builder_retargets_in_its_mode(built):
+    data, _ = built
+    rec = HaoiLangDataset(data, split="train", categories=["laptop"]).raw(0)
+    base = DemoBuildConfig(data=str(data), out="unused", hold_steps=5)
+    assert base.retarget_mode == "object"
+    obj = track_sequence(rec, 0, "train", base)
+    plain = track_sequence(rec, 0, "train", dataclasses.replace(base, retarget_mode="keypoints"))
+    assert json.loads(obj["result"].config_json)["mode"] == "object"
+    assert json.loads(plain["result"].config_json)["mode"] == "keypoints"
+    assert not np.allclose(obj["result"].qpos, plain["result"].qpos)
+    with pytest.raises(InvalidChoiceError, match="keypoints"):
+        DemoBuildConfig(data=str(data), out="unused", retarget_mode="objects")

@@ -108,26 +108,7 @@ def _load_part(path: Path) -> dict:
     return d
 
 
-class _Retargeters:
-    """One retargeter per object (the object's geoms in the IK model, for collision limits)."""
-
-    def __init__(self):
-        self._cache: dict = {}
-
-    def get(self, category: str, instance: int, variant: str):
-        from haoi_envs.objects import make_object
-        from robots.retarget import RetargetConfig, Retargeter
-        from robots.shadow.model import build_shadow_scene
-
-        key = (category, instance, variant)
-        if key not in self._cache:
-            obj = make_object(category, instance, variant=variant or None)
-            model, names = build_shadow_scene([obj.to_mjcf(prefix="obj/")])
-            self._cache[key] = Retargeter(RetargetConfig(scale=1.0), model=model, names=names)
-        return self._cache[key]
-
-
-_RETARGETERS: _Retargeters | None = None
+_RETARGETERS = None  # robots.retarget.object_scene.ObjectRetargeters, made on first use
 _NO_LIMIT = 1_000_000
 
 
@@ -146,9 +127,13 @@ def track_sequence(
         record: the sequence (``HaoiLangDataset.raw``).
         index: its index in ``HaoiLangDataset(data, split, categories=[category])``.
         split: its split.
-        config: build settings (``squeeze``, ``hold_steps``, ``obs_mode``).
-        retargeter: a :class:`~robots.retarget.Retargeter` with the object in its model
-            (``None``: one is built, and cached per object in this process).
+        config: build settings (``squeeze``, ``hold_steps``, ``obs_mode``, ``retarget_mode``).
+        retargeter: anything with :meth:`~robots.retarget.Retargeter.retarget_mano` that
+            retargets in the object's scene (a ``Retargeter`` with the object in its model, or
+            a ``robots.retarget.object_scene.BoundRetargeter``), used as given with
+            ``config.squeeze``; ``None``: one of ``config.retarget_mode`` is built (cached per
+            object in this process), bound to the record's object joint values, and the
+            squeeze is the mode's (:func:`~robots.demos.config.tracking_squeeze`).
         on_step: called with the env after the reset and after every step (to render it).
         env_kwargs: extra ``gymnasium.make`` arguments (``render_mode`` ...), not recorded.
 
@@ -162,9 +147,14 @@ def track_sequence(
     category, instance = str(record["category"]), int(record["instance"])
     variant = str(record["variant"])
     if retargeter is None:
+        from robots.retarget.object_scene import BoundRetargeter, ObjectRetargeters
+
         if _RETARGETERS is None:
-            _RETARGETERS = _Retargeters()
-        retargeter = _RETARGETERS.get(category, instance, variant)
+            _RETARGETERS = ObjectRetargeters()
+        mode = config.retarget_mode
+        rt = _RETARGETERS.get(category, instance, variant, mode)
+        retargeter = BoundRetargeter.for_record(rt, record)
+        config = ObjectRetargeters.demo_config(config, category, mode)
     f64 = {k: np.asarray(record[k], dtype=np.float64) for k in ("hand_rot", "hand_pose")}
     result = retargeter.retarget_mano(
         f64["hand_rot"], f64["hand_pose"], np.asarray(record["hand_trans"], np.float64),

@@ -10,6 +10,7 @@ from haoi_envs.config import field_default
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.data.schema import SPLITS
 from robots.demos.config import DemoBuildConfig
+from robots.retarget.config import MODES
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -50,6 +51,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="extra finger flexion on the targets, rad")  # fmt: skip
     b.add_argument("--hold-steps", type=int, default=d("hold_steps"),
                    help="steps the last frame is held")  # fmt: skip
+    b.add_argument("--retarget-mode", choices=MODES, default=d("retarget_mode"),
+                   help="retargeting mode: object (default; the object posed per frame, "
+                   "contact targets) or keypoints (keypoints alone)")  # fmt: skip
     add_quiet_argument(b)
     b.set_defaults(func=run_build)
 
@@ -66,7 +70,7 @@ def run_build(args: argparse.Namespace) -> int:
     config = DemoBuildConfig(
         data=args.data or "", out=args.out, categories=tuple(args.categories), split=args.split,
         limit=args.limit, workers=args.workers, squeeze=args.squeeze, hold_steps=args.hold_steps,
-        generated=args.generated,
+        generated=args.generated, retarget_mode=args.retarget_mode,
     )  # fmt: skip
     summary = build_demos(config, progress=not args.quiet)
     print("\n".join(summary.lines()))

@@ -50,6 +50,12 @@ class DemoBuildConfig(JsonConfig):
         obs_mode: the env's observation mode (``"state"`` or ``"state+points"``).
         generated: a directory of generated sequences to use instead of the dataset's
             (:mod:`robots.demos.generated`); their demos are labelled with ``split``.
+        retarget_mode: how the source sequences are retargeted (``robots.retarget.config.MODES``):
+            ``"object"`` (the default) with the object posed at each frame's joint values,
+            contact targets on the moved part and the hand carried to the env's start;
+            ``"keypoints"`` by keypoints alone (the baseline of ``benchmarks/bench_transfer.py``,
+            which keeps fewer sequences). The expert's squeeze follows the mode
+            (:func:`tracking_squeeze`).
     """
 
     data: str
@@ -62,8 +68,12 @@ class DemoBuildConfig(JsonConfig):
     hold_steps: int = 40
     obs_mode: str = "state"
     generated: str | None = None
+    retarget_mode: str = "object"
 
     def __post_init__(self) -> None:
+        from robots.retarget.config import MODES
+
+        check_choice("retarget_mode", self.retarget_mode, MODES)
         if not self.categories:
             raise InvalidArgumentError("categories is empty; give at least one category")
         for c in self.categories:
