@@ -112,3 +112,21 @@ def test_show_never_writes_over_the_dataset_or_an_existing_video(tmp_path):
     with pytest.raises(OutputPathError, match="already exists; pass --overwrite"):
         _run(["data", "show", str(tmp_path), "--out", str(video)])
     assert manifest.read_bytes() == before and video.read_bytes() == b"an earlier video"
+
+
+def test_task_sampling_reaches_the_generator_options(tmp_path, monkeypatch):
+    from haoi_envs.data import build
+
+    seen = []
+
+    def capture(config, **_):
+        seen.append(config)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(build, "build_dataset", capture)
+    for extra, options in (((), {}), (("--task-sampling", "table"), {"task_sampling": "table"})):
+        with pytest.raises(SystemExit):
+            _run(["data", "build", "--out", str(tmp_path / "d"), *extra])
+        assert seen[-1].options == options
+    with pytest.raises(SystemExit):
+        _run(["data", "build", "--out", "x", "--task-sampling", "random"])

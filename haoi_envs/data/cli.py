@@ -29,6 +29,7 @@ def available_cpus() -> int:
 def register(subparsers) -> None:
     """Adds ``data build``, ``data stats`` and ``data show``."""
     from haoi_envs.data.build import BuildConfig
+    from haoi_envs.data.synthesis import TASK_SAMPLING
 
     p = subparsers.add_parser("data", help="build, inspect and render the HAOI-Lang dataset")
     sub = p.add_subparsers(dest="data_command", metavar="ACTION", required=True)
@@ -81,6 +82,14 @@ def register(subparsers) -> None:
         default=None,
         metavar="MODULE:FUNCTION",
         help="sequence generator (default: physics synthesis)",
+    )
+    b.add_argument(
+        "--task-sampling",
+        choices=TASK_SAMPLING,
+        default=None,
+        help="how each instance's start and goal values are chosen (physics synthesis): uniform "
+        "(drawn over the range, the default) or table (the ten fixed fractions of generator "
+        "version 1)",
     )
     b.add_argument(
         "--overwrite",
@@ -165,6 +174,7 @@ def cmd_build(args: argparse.Namespace) -> int:
         frames=args.frames,
         generator=args.generator or DEFAULT_GENERATOR,
         variants=None if args.variants is None else tuple(args.variants),
+        options={} if args.task_sampling is None else {"task_sampling": args.task_sampling},
     )
     if args.estimate:
         from haoi_envs.data.estimate import estimate_build, format_estimate
