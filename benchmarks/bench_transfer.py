@@ -248,6 +248,8 @@ def run(
             t_cat = time.perf_counter()
             for i, rec in zip(idx, records, strict=True):
                 rt = retargeters.get(c, int(rec["instance"]), str(rec["variant"]), mode)
+                seq = {"category": c, "index": i, "instance": int(rec["instance"]),
+                       "variant": str(rec["variant"]), "mode": mode}  # fmt: skip
                 t0 = time.perf_counter()
                 log = StepLog() if causes else None
                 try:
@@ -256,21 +258,12 @@ def run(
                         on_step=log,
                     )  # fmt: skip
                 except HaoiError as e:  # refused by the retargeter or the env: not followed
-                    out.append(
-                        Outcome(
-                            category=c,
-                            index=i,
-                            instance=int(rec["instance"]),
-                            variant=str(rec["variant"]),
-                            mode=mode,
-                            followed=False,
-                            reason=f"error: {e}",
-                            joint_error=float("nan"),
-                            keypoint_mm=float("nan"),
-                            ms_per_frame=float("nan"),
-                            seconds=time.perf_counter() - t0,
-                        )
-                    )
+                    nan = float("nan")
+                    failed = Outcome(
+                        **seq, followed=False, reason=f"error: {e}", joint_error=nan,
+                        keypoint_mm=nan, ms_per_frame=nan, seconds=time.perf_counter() - t0,
+                    )  # fmt: skip
+                    out.append(failed)
                     continue
                 seconds = time.perf_counter() - t0
                 result = ep["result"]
@@ -284,11 +277,7 @@ def run(
                     )  # fmt: skip
                 out.append(
                     Outcome(
-                        category=c,
-                        index=i,
-                        instance=int(rec["instance"]),
-                        variant=str(rec["variant"]),
-                        mode=mode,
+                        **seq,
                         followed=bool(ep["spec"].kept),
                         reason=str(ep["reason"]),
                         joint_error=float(ep["spec"].extra["joint_error"]),

@@ -187,9 +187,10 @@ class Objective:
         flat = z.reshape(B * M, len(names), -1)
         lat = {n: flat[:, k] for k, n in enumerate(names)}
         rot6, trans, jv = tm.decode_latents(lat, obj, self.tok.objects, joint)
-        if jv is None:
+        if jv is None:  # a tokenizer without J: neither term has anything to compare
             zero = out.logits.sum() * 0.0
-            return {"temp": zero} if c.lambda_temp > 0 else {"joint": zero}
+            weights = {"temp": c.lambda_temp, "joint": c.lambda_joint}
+            return {k: zero for k, w in weights.items() if w > 0}
         rev = torch.as_tensor(self.corpus.revolute[seqs], device=rot6.device)
         terms = {}
         if c.lambda_temp > 0:
