@@ -227,3 +227,25 @@ def test_training_logs_tensorboard_and_resumes_without_unpickling(demos, tmp_pat
     assert (run / "loss_curves.png").stat().st_size > 1000
     state = torch.load(run / RESUME_FILE, weights_only=True)  # no pickled objects in it
     assert state["gradient_steps"] > 0 and state["obs"].ndim == 2
+
+
+def test_replay_films_the_policy_on_a_dataset_sequence(bc_run, tmp_path_factory, tmp_path, capsys):
+    data = tiny_demos(tmp_path_factory)[0]
+    run, _ = bc_run
+    result = tmp_path / "r.npz"
+    assert main(["retarget", str(data), "--index", "0", "--split", "train", str(result),
+                 "--mode", "object"]) == 0  # fmt: skip
+    video = tmp_path / "p.gif"
+    argv = ["replay", str(result), str(video), "--data", str(data), "--index", "0", "--split",
+            "train", "--size", "32"]  # fmt: skip
+    assert main([*argv, "--policy", str(run)]) == 0
+    out = capsys.readouterr().out
+    assert "bc policy" in out and "steps, joint error" in out and video.is_file()
+    for extra, message in (
+        ([*argv, "--policy", str(run), "--expert", "--overwrite"], "give one"),
+        (["replay", str(result), str(tmp_path / "q.gif"), "--policy", str(run)],
+         "--policy runs a dataset sequence"),
+        ([*argv, "--policy", str(tmp_path), "--overwrite"], "holds no trained policy"),
+    ):  # fmt: skip
+        assert main(extra) == 2
+        assert message in capsys.readouterr().err

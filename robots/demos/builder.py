@@ -112,6 +112,30 @@ _RETARGETERS = None  # robots.retarget.object_scene.ObjectRetargeters, made on f
 _NO_LIMIT = 1_000_000
 
 
+def episode_spec(
+    record: dict, index: int, split: str, config: DemoBuildConfig, hand_qpos: np.ndarray
+) -> fmt.EpisodeSpec:
+    """The ShadowHand episode of a source sequence: its object, joint, task, start and goal, the
+    hand at its first retargeted configuration ``hand_qpos`` (30,), terminating on success.
+    Its ``max_steps`` is unbounded: :func:`track_sequence` (and ``haoi replay --policy``) set
+    it from the reference's length plus ``config.hold_steps``."""
+    category, instance = str(record["category"]), int(record["instance"])
+    joint = int(record["joint"])
+    start = np.asarray(record["start"], np.float64)
+    goal = np.asarray(record["goal"], np.float64)
+    kwargs = {
+        "instance": instance, "variant": str(record["variant"]), "task": str(record["task"]),
+        "target": float(goal[joint]), "joint": joint, "obs_mode": config.obs_mode,
+        "terminate_on_success": True,
+    }  # fmt: skip
+    return fmt.EpisodeSpec(
+        env_id=make_env_id(category, "Shadow"), env_kwargs=kwargs, start=tuple(start.tolist()),
+        goal=tuple(goal.tolist()), hand_qpos=tuple(np.asarray(hand_qpos).tolist()),
+        instruction=str(record["instruction"]), source_index=int(index), split=split,
+        category=category, max_steps=_NO_LIMIT,
+    )  # fmt: skip
+
+
 def track_sequence(
     record: dict,
     index: int,
@@ -160,20 +184,7 @@ def track_sequence(
         f64["hand_rot"], f64["hand_pose"], np.asarray(record["hand_trans"], np.float64),
         np.asarray(record["hand_shape"], np.float64),
     )  # fmt: skip
-    joint = int(record["joint"])
-    start = np.asarray(record["start"], np.float64)
-    goal = np.asarray(record["goal"], np.float64)
-    kwargs = {
-        "instance": instance, "variant": variant, "task": str(record["task"]),
-        "target": float(goal[joint]), "joint": joint, "obs_mode": config.obs_mode,
-        "terminate_on_success": True,
-    }  # fmt: skip
-    spec = fmt.EpisodeSpec(
-        env_id=make_env_id(category, "Shadow"), env_kwargs=kwargs, start=tuple(start.tolist()),
-        goal=tuple(goal.tolist()), hand_qpos=tuple(result.qpos[0].tolist()),
-        instruction=str(record["instruction"]), source_index=int(index), split=split,
-        category=category, max_steps=_NO_LIMIT,
-    )  # fmt: skip
+    spec = episode_spec(record, index, split, config, result.qpos[0])
     env = fmt.make_env(
         spec, **(env_kwargs or {})
     )  # the step budget (known once the reference is) is counted here

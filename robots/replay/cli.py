@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 import numpy as np
 
@@ -54,6 +55,14 @@ def register(subparsers) -> None:
         "expert (as haoi demos build and benchmarks/bench_transfer.py), report the env's success "
         "and write the video of that physics",
     )
+    p.add_argument(
+        "--policy",
+        default=None,
+        metavar="RUN",
+        help="with --data: instead run the imitation policy of RUN (haoi imitate) on the "
+        "sequence's task from its first retargeted frame, report the env's success and write "
+        "the video of that episode",
+    )
     p.add_argument("--fps", type=float, default=30.0)
     p.add_argument("--size", type=int, default=480)
     p.add_argument(
@@ -104,14 +113,17 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.viewer:
         _view(result, obj, object_q)
         return 0
-    if args.expert:
-        if args.data is None:
-            from haoi_envs.errors import InvalidArgumentError
+    if args.expert or args.policy:
+        from haoi_envs.errors import InvalidArgumentError
 
+        flag = "--expert" if args.expert else "--policy"
+        if args.data is None:
             raise InvalidArgumentError(
-                "--expert tracks a dataset sequence: give --data DIR --index i"
+                f"{flag} runs a dataset sequence's task: give --data DIR --index i"
             )
-        print(_track(args, result))
+        if args.expert and args.policy:
+            raise InvalidArgumentError("--expert and --policy each film one episode: give one")
+        print(_track(args, result) if args.expert else _run_policy(args, result))
         return 0
     path = render_retargeted(
         result, args.out, obj=obj, object_q=object_q, source_qpos=source_qpos,
@@ -139,7 +151,6 @@ def _track(args: argparse.Namespace, result) -> str:
     import json
     import os
 
-    from haoi_envs.render import SceneRenderer, look_at_camera
     from haoi_envs.video import write_video
     from robots.demos.builder import track_sequence
     from robots.demos.config import DemoBuildConfig, tracking_squeeze
@@ -155,32 +166,93 @@ def _track(args: argparse.Namespace, result) -> str:
     config = dataclasses.replace(
         config, squeeze=tracking_squeeze(args.category, mode, config.squeeze)
     )
-    frames: list[np.ndarray] = []
-    scene: dict = {}
-
-    def film(env) -> None:
-        u = env.unwrapped
-        if "renderer" not in scene:
-            b = u.obj.bounds(u.scene.object_q(u.data))
-            pts = np.vstack([b, result.robot_keypoints.reshape(-1, 3)])
-            scene["renderer"] = SceneRenderer(u.model, args.size, args.size)
-            scene["camera"] = look_at_camera(np.stack([pts.min(0), pts.max(0)]), zoom=0.9)
-        frames.append(scene["renderer"].render(u.data, scene["camera"]))
-
+    film = _Film(args.size, result)
     try:
         ep = track_sequence(
             args.record, args.index or 0, config.split, config, retargeter=_Retargeted(),
             on_step=film,
         )  # fmt: skip
     finally:
-        if "renderer" in scene:
-            scene["renderer"].close()
-    path = write_video(args.out, frames, fps=25.0)
+        film.close()
+    path = write_video(args.out, film.frames, fps=25.0)
     kept = ep["spec"].kept
     return (
         f"tracking expert ({mode} mode, squeeze {config.squeeze:g} rad): {len(ep['actions'])} "
         f"steps, joint error {ep['spec'].extra['joint_error']:.3f}: "
         + ("FOLLOWED (the env reports success)" if kept else f"DID NOT FOLLOW ({ep['reason']})")
+        + f"\n{path}"
+    )
+
+
+class _Film:
+    """``on_step`` callback: renders the env at every step; the camera frames the object at the
+    first step and the retargeted hand's keypoints."""
+
+    def __init__(self, size: int, result):
+        self.size, self.result = size, result
+        self.frames: list[np.ndarray] = []
+        self._renderer: Any = None  # a haoi_envs.render.SceneRenderer, made on the first step
+        self._camera: Any = None
+
+    def __call__(self, env) -> None:
+        from haoi_envs.render import SceneRenderer, look_at_camera
+
+        u = env.unwrapped
+        if self._renderer is None:
+            b = u.obj.bounds(u.scene.object_q(u.data))
+            pts = np.vstack([b, self.result.robot_keypoints.reshape(-1, 3)])
+            self._renderer = SceneRenderer(u.model, self.size, self.size)
+            self._camera = look_at_camera(np.stack([pts.min(0), pts.max(0)]), zoom=0.9)
+        self.frames.append(self._renderer.render(u.data, self._camera))
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def _run_policy(args: argparse.Namespace, result) -> str:
+    """Runs the imitation policy of ``args.policy`` on the sequence's episode (its start, goal
+    and first retargeted hand configuration, the step budget the tracking expert would get),
+    films it to ``args.out`` and returns a summary line. The policy is reached through the
+    ``haoi.policy_runners`` entry point (``policies.imitation``)."""
+    import os
+    from importlib.metadata import entry_points
+
+    from haoi_envs import demo_format as fmt
+    from haoi_envs.errors import HaoiError
+    from haoi_envs.video import write_video
+    from robots.demos.builder import episode_spec
+    from robots.demos.config import DemoBuildConfig
+    from robots.demos.expert import reference_targets
+
+    runners = {e.name: e for e in entry_points(group="haoi.policy_runners")}
+    if "imitation" not in runners:
+        raise HaoiError(
+            "no policy runner is installed (entry point group haoi.policy_runners); reinstall "
+            "haoi with `pip install -e .`"
+        )
+    config = DemoBuildConfig(
+        data=args.data, out=os.devnull, categories=(args.category,), split=args.split or "test"
+    )
+    spec = episode_spec(args.record, args.index or 0, config.split, config, result.qpos[0])
+    env = fmt.make_env(spec)
+    try:
+        dt = float(args.record["timestep"])
+        ref = reference_targets(env.unwrapped, result.qpos, dt, config.squeeze)
+    finally:
+        env.close()
+    spec = spec.replace(max_steps=len(ref) + config.hold_steps)
+    film = _Film(args.size, result)
+    try:
+        r = runners["imitation"].load()(args.policy, spec, on_step=film)
+    finally:
+        film.close()
+    path = write_video(args.out, film.frames, fps=25.0)
+    return (
+        f"{r['algo']} policy {args.policy}: {r['steps']} steps, joint error "
+        f"{r['joint_error']:.3f}: "
+        + ("SUCCESS (the env reports success)" if r["success"] else "DID NOT REACH THE TARGET")
         + f"\n{path}"
     )
 
