@@ -9,7 +9,6 @@ import torch
 from policies.tokenizer.errors import TokenizerInputError
 from policies.tokenizer.frames import ObjectBank
 from policies.tokenizer.joint_frame import JointContext
-from policies.tokenizer.pieces import Piece
 
 if TYPE_CHECKING:
     from policies.tokenizer.model import TokenizerModel, TokenizerOutput
@@ -94,12 +93,7 @@ def decode_latents(
     missing = [n for n in c.token_names if n not in latents]
     if missing:
         raise TokenizerInputError("latents", f"missing {missing} of {list(c.token_names)}")
-    groups = {"g": ("g",), "l": ("l",), "r": c.token_names[2 : 2 + c.num_refine]}
-    if c.has_joint:
-        groups["j"] = ("j",)
-    zq: dict[str, Piece] = {
-        key: [(latents[n], None) for n in names] for key, names in groups.items() if names
-    }
+    zq = model._dense_pieces(latents)
     dev = model.eye6.device
     with torch.no_grad():  # cached per object outside training
         feat = model._object_piece(object_index.to(dev), objects)

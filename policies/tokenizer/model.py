@@ -355,20 +355,29 @@ class TokenizerModel(nn.Module):
             f.joint_vec, final.vertices, final.keypoints,
         )  # fmt: skip
 
-    def _pieces(self, cols: dict[str, torch.Tensor]) -> dict[str, Piece]:
-        """The quantised latents of token columns (token name -> (N,) ids) as codebook tables
-        with ids, grouped by branch (``g``, ``l``, ``r``, ``j``)."""
+    def _branches(self) -> dict[str, tuple[str, ...]]:
+        """The token columns each decoder input reads, by branch (``g``, ``l``, ``r``, ``j``;
+        a variant's absent branches are left out)."""
         c = self.config
         groups = {"g": ("g",), "l": ("l",), "r": c.token_names[2 : 2 + c.num_refine]}
         if c.has_joint:
             groups["j"] = ("j",)
+        return {key: names for key, names in groups.items() if names}
+
+    def _pieces(self, cols: dict[str, torch.Tensor]) -> dict[str, Piece]:
+        """The quantised latents of token columns (token name -> (N,) ids) as codebook tables
+        with ids, grouped by branch (:meth:`_branches`)."""
         zq: dict[str, Piece] = {}
-        for key, names in groups.items():
-            if names:
-                books = [self.codebook(n) for n in names]
-                zq[key] = [(q.embedding, q.check_indices(cols[n]))
-                           for n, q in zip(names, books, strict=True)]  # fmt: skip
+        for key, names in self._branches().items():
+            books = [self.codebook(n) for n in names]
+            zq[key] = [(q.embedding, q.check_indices(cols[n]))
+                       for n, q in zip(names, books, strict=True)]  # fmt: skip
         return zq
+
+    def _dense_pieces(self, latents: dict[str, torch.Tensor]) -> dict[str, Piece]:
+        """Dense latents (token name -> (N, d)) grouped by branch, as :meth:`_pieces` groups
+        ids."""
+        return {key: [(latents[n], None) for n in names] for key, names in self._branches().items()}
 
     def _quantized(self, names: tuple[str, ...], dense: torch.Tensor, idx: list) -> Piece:
         """The quantised latent as a :data:`Piece`: dense in training (straight-through

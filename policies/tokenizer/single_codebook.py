@@ -13,7 +13,8 @@ and J is decoded from <s> by a head of its own. The objective is the hierarchica
 (:func:`~policies.tokenizer.objective.tokenizer_objective`) without the refinement term: the
 decoded hand's rigid and posed meshes, penetration, J and commitment. Everything that reads a
 tokenizer (encoding with the search, decoding, the language model's soft tokens, the metrics)
-reads this one through the :class:`~policies.tokenizer.model.TokenizerModel` interface.
+reads this one through the :class:`~policies.tokenizer.model.TokenizerModel` interface (its
+branches are the one <s>).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from haoi_envs.geometry.rotations import matrix_to_rot6d
 from haoi_envs.hand import ManoLikeHand
 from policies.tokenizer.config import TokenizerConfig
 from policies.tokenizer.errors import TokenizerInputError
-from policies.tokenizer.frames import FrameBatch, ObjectBank
+from policies.tokenizer.frames import FrameBatch
 from policies.tokenizer.intermediates import CoarseHand, FinalHand, TokenPass
 from policies.tokenizer.joint_frame import JointContext
 from policies.tokenizer.mlp import mlp
@@ -89,9 +90,8 @@ class SingleCodebookModel(TokenizerModel):
         """Always ``False``: the hand is coded in the object frame."""
         return False
 
-    def _pieces(self, cols: dict[str, torch.Tensor]) -> dict[str, Piece]:
-        q = self.codebook(TOKEN)
-        return {TOKEN: [(q.embedding, q.check_indices(cols[TOKEN]))]}
+    def _branches(self) -> dict[str, tuple[str, ...]]:
+        return {TOKEN: (TOKEN,)}
 
     def _coarse(self, zq: dict[str, Piece], feat: Piece) -> CoarseHand:
         """D: the whole hand of <s> (rotation, translation from the anchor, pose)."""
@@ -135,24 +135,3 @@ class SingleCodebookModel(TokenizerModel):
             target = self.hand.keypoints(b.rot, b.pose, b.trans, shape)
             idx[TOKEN] = search_token(self, idx, TOKEN, z, search, feat, ctx, target, shape)
         return TokenPass(zq, idx[TOKEN][:, None], coarse, ctx, feat, commits)
-
-    def decode_latents(
-        self,
-        latents: dict[str, torch.Tensor],
-        object_index: torch.Tensor,
-        objects: ObjectBank,
-        joint: torch.Tensor,
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
-        """Differentiable decoding of dense latents ``{"s": (N, d)}`` (see
-        :func:`policies.tokenizer.decoding.decode_latents`)."""
-        if TOKEN not in latents:
-            raise TokenizerInputError("latents", f"missing ['{TOKEN}'] of ['{TOKEN}']")
-        dev = self.eye6.device
-        zq: dict[str, Piece] = {TOKEN: [(latents[TOKEN], None)]}
-        with torch.no_grad():  # cached per object outside training
-            feat = self._object_piece(object_index.to(dev), objects)
-        ctx = JointContext.of(
-            objects, object_index.to(dev), joint.to(dev), self.config.anchor_translation
-        )
-        f = self._final_params(zq, feat, self._coarse(zq, feat), ctx)
-        return f.rot6, f.trans, f.joint_vec
