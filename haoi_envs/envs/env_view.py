@@ -19,10 +19,11 @@ class EnvView:
         model: the scene's model.
         width: frame width, pixels.
         height: frame height, pixels.
+        zoom: the camera's zoom on the framed box (``look_at_camera``).
     """
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int):
-        self.model, self.width, self.height = model, width, height
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, zoom: float = 1.3):
+        self.model, self.width, self.height, self.zoom = model, width, height, zoom
         self._renderer: Any = None  # a haoi_envs.render.SceneRenderer, made on the first frame
         self._camera: Any = None
         self._viewer: Any = None
@@ -35,7 +36,7 @@ class EnvView:
         if self._renderer is None:
             self._renderer = SceneRenderer(self.model, self.width, self.height)
             lo, hi = np.minimum(bounds[0], hand.min(0)), np.maximum(bounds[1], hand.max(0))
-            self._camera = look_at_camera(np.stack([lo, hi]), zoom=1.3)
+            self._camera = look_at_camera(np.stack([lo, hi]), zoom=self.zoom)
         return self._renderer.render(data, self._camera)
 
     def show(self, data: mujoco.MjData) -> None:

@@ -191,24 +191,22 @@ class _Film:
     def __init__(self, size: int, result):
         self.size, self.result = size, result
         self.frames: list[np.ndarray] = []
-        self._renderer: Any = None  # a haoi_envs.render.SceneRenderer, made on the first step
-        self._camera: Any = None
+        self._view: Any = None  # a haoi_envs.envs.env_view.EnvView, made on the first step
 
     def __call__(self, env) -> None:
-        from haoi_envs.render import SceneRenderer, look_at_camera
+        from haoi_envs.envs.env_view import EnvView
 
         u = env.unwrapped
-        if self._renderer is None:
-            b = u.obj.bounds(u.scene.object_q(u.data))
-            pts = np.vstack([b, self.result.robot_keypoints.reshape(-1, 3)])
-            self._renderer = SceneRenderer(u.model, self.size, self.size)
-            self._camera = look_at_camera(np.stack([pts.min(0), pts.max(0)]), zoom=0.9)
-        self.frames.append(self._renderer.render(u.data, self._camera))
+        if self._view is None:  # the framing is fixed at the first step
+            self._view = EnvView(u.model, self.size, self.size, zoom=0.9)
+            self._bounds = u.obj.bounds(u.scene.object_q(u.data))
+        hand = self.result.robot_keypoints.reshape(-1, 3)
+        self.frames.append(self._view.frame(u.data, self._bounds, hand))
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        if self._view is not None:
+            self._view.close()
+            self._view = None
 
 
 def _run_policy(args: argparse.Namespace, result) -> str:

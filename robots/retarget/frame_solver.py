@@ -205,9 +205,6 @@ class FrameSolver:
         q[self._qadr[:6]] = 0.0
         return q
 
-    def _set_regularisation(self, q_prev: np.ndarray | None) -> None:
-        self.regularisation.set(q_prev)
-
     def _other_collision_geoms(self) -> list[str]:
         m = self.model
         hand = set(self.names.geom_names)
@@ -391,7 +388,7 @@ class FrameSolver:
         q_prev = self.configuration.data.qpos.copy()
         had_solution = self._has_solution
         if had_solution:
-            self._set_regularisation(q_prev)
+            self.regularisation.set(q_prev)
             if self._q_prev2 is not None and self.config.prediction > 0:
                 q_pred = q_prev + self.config.prediction * (q_prev - self._q_prev2)
                 q_pred[self._qadr] = np.clip(q_pred[self._qadr], self._q_lo, self._q_hi)
@@ -399,7 +396,7 @@ class FrameSolver:
             tol = None if self.object_terms is None else self.config.object_step_tol
             iters, ok = self._iterate(self.config.max_iters, tol)
         else:
-            self._set_regularisation(None)
+            self.regularisation.set(None)
             self.configuration.update(self.aligned_configuration(targets))
             if self.object_terms is None:
                 iters, ok = self._iterate(self.config.init_iters)
@@ -440,7 +437,7 @@ class FrameSolver:
         if not self._set_targets(targets):
             return None
         self._has_solution = False
-        self._set_regularisation(None)
+        self.regularisation.set(None)
         self.configuration.update(self.aligned_configuration(targets))
         self._iterate(iterations)
         pos = self.keypoint_task.positions(self.configuration)
