@@ -16,6 +16,7 @@ import mink
 import mujoco
 import numpy as np
 
+from haoi_envs.envs.manipulation_scene import OBJECT_PREFIX
 from robots.retarget.config import RetargetConfig
 from robots.retarget.hand_index import model_ids
 from robots.retarget.object_terms import (
@@ -28,9 +29,6 @@ from robots.shadow.names import ShadowNames
 
 if TYPE_CHECKING:
     from haoi_envs.objects import ArticulatedObject
-
-OBJECT_PREFIX = "obj/"
-"""Name prefix of the object attached to the hand's scene."""
 
 
 @dataclass(frozen=True)
