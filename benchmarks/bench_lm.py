@@ -37,9 +37,11 @@ import numpy as np
 import torch
 
 from haoi_envs.constants import CATEGORIES
+from haoi_envs.demo_stages import DemoRequest
 from policies.lm.batches import BatchMaker, batch_sequences
 from policies.lm.checkpoint import tokenizer_checksum
 from policies.lm.corpus import load_corpus
+from policies.lm.demo_stage import DEMO_SAMPLING, RERANK, first_passing
 from policies.lm.evaluation import (
     InstructionRetrieval,
     aligned,
@@ -236,6 +238,19 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
                 (SamplingConfig(), rerank),
             )
         )
+        # The main job's stage (haoi demo): proposals sampled and reranked as it does, the
+        # first that passes the physics check kept; a success when one passes.
+        pool = policy.propose(
+            item["instruction"],
+            env.obj,
+            n=DemoRequest.proposals,
+            seed=int(i),
+            joint=j,
+            q_start=np.asarray(item["start"]),
+            sampling=SamplingConfig(*DEMO_SAMPLING),
+            rerank=RERANK,
+        )
+        k, checks = first_passing(pool, env.obj, target, env)
         # The ceiling of any token model: the real sequence's own keyframe tokens, decoded.
         own = policy.to_sequence(
             test.sequence_tokens(int(i)),
@@ -254,11 +269,13 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
                 "generated": 0,
                 "greedy": 0,
                 "reranked": 0,
+                "verified": 0,
                 "right_way": 0,
                 "n": 0,
             },
         )
         row["reranked"] += int(rr.success)
+        row["verified"] += int(checks[k].success)
         row["greedy"] += int(gg.success)
         row["real"] += int(real.success)
         row["tokenised"] += int(t.success)
@@ -299,13 +316,15 @@ _NUM = re.compile(r"(\d+(?:\.\d+)?)\s*(degrees|centimetres)")
 def bench_words(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
     """Direction, amount and side of generated motions under varied instructions: greedy plans,
     and the best of ``rerank`` samples by instruction consistency (``propose(rerank=...)``)."""
+    greedy = SamplingConfig(temperature=0.0)
     return {
-        "greedy": _words(policy, test, seqs, SamplingConfig(temperature=0.0), 1),
+        "greedy": _words(policy, test, seqs, greedy, 1),
         f"best of {rerank}": _words(policy, test, seqs, SamplingConfig(), rerank),
+        "greedy, grasp side free (keep_side=False)": _words(policy, test, seqs, greedy, 1, False),
     }
 
 
-def _words(policy, test, seqs: np.ndarray, sampling, rerank: int) -> dict:
+def _words(policy, test, seqs: np.ndarray, sampling, rerank: int, keep_side: bool = True) -> dict:
     from haoi_envs.data.captions import LOCATION_PHRASES
     from haoi_envs.envs.manipulation_task import instruction as task_sentence
     from haoi_envs.objects import make_object
@@ -333,8 +352,9 @@ def _words(policy, test, seqs: np.ndarray, sampling, rerank: int) -> dict:
             q0[j] = start
             text = task_sentence(obj, kind, j, target, lo)
             seq = policy.propose(
-                text, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=sampling, rerank=rerank
-            )[0]
+                text, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=sampling,
+                rerank=rerank, keep_side=keep_side,
+            )[0]  # fmt: skip
             end = float(seq.arrays["object_q"][-1, j])
             stats["direction"][0] += int((end - start) * (target - start) > 0)
             stats["direction"][1] += 1
@@ -359,8 +379,9 @@ def _words(policy, test, seqs: np.ndarray, sampling, rerank: int) -> dict:
         stats["side_real"][1] += 1
         for side, t in ((named, text), (other, swapped)):
             seq = policy.propose(
-                t, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=sampling, rerank=rerank
-            )[0]
+                t, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=sampling,
+                rerank=rerank, keep_side=keep_side,
+            )[0]  # fmt: skip
             got = grasp_side(seq.arrays["keypoints"], obj, spec.part, q0)
             stats["side"][0] += int(got == side)
             stats["side"][1] += 1
@@ -501,23 +522,26 @@ def main(argv=None) -> int:
         print("\n## Physics: joint reaches the instructed target, object moved only by contact")
         print(
             "| category | real | real, through the tokens | generated | 95% interval | "
-            f"moved the right way | generated / real | greedy | best of {args.rerank} |"
+            f"moved the right way | generated / real | greedy | best of {args.rerank} | "
+            f"haoi demo's stage (first of {DemoRequest.proposals} that passes) |"
         )
-        print("|---|---|---|---|---|---|---|---|---|")
-        tr = tt = tg = tn = tb = 0
+        print("|---|---|---|---|---|---|---|---|---|---|")
+        tr = tt = tg = tn = tb = tv = 0
         for c, r in phy.items():
             lo, hi = wilson_interval(r["generated"], r["n"])
             ratio = r["generated"] / r["real"] if r["real"] else float("nan")
             print(
                 f"| {c} | {r['real']}/{r['n']} | {r['tokenised']}/{r['n']} | "
                 f"{r['generated']}/{r['n']} | {lo:.2f}-{hi:.2f} | {r['right_way']}/{r['n']} | "
-                f"{ratio:.2f} | {r['greedy']}/{r['n']} | {r['reranked']}/{r['n']} |"
+                f"{ratio:.2f} | {r['greedy']}/{r['n']} | {r['reranked']}/{r['n']} | "
+                f"{r['verified']}/{r['n']} |"
             )
             tr, tt, tg, tn = tr + r["real"], tt + r["tokenised"], tg + r["generated"], tn + r["n"]
-            tb += r["reranked"]
+            tb, tv = tb + r["reranked"], tv + r["verified"]
         print(
             f"| all | {tr}/{tn} | {tt}/{tn} | {tg}/{tn} | | | {tg / max(tr, 1):.2f} "
-            f"(target >= 0.90) | | {tb}/{tn} ({tb / max(tr, 1):.2f} of real) |"
+            f"(target >= 0.90) | | {tb}/{tn} ({tb / max(tr, 1):.2f} of real) | "
+            f"{tv}/{tn} ({tv / max(tr, 1):.2f} of real) |"
         )
     if "env" not in args.skip:
         report["env"] = ev = bench_env(policy, test, args.episodes)

@@ -15,6 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 HAND_CONTYPE, HAND_CONAFFINITY = 1, 0
+OBJECT_PREFIX = "obj/"
+"""Name prefix of an articulated object's bodies, joints and sites in every composed scene
+(environments, rendering, retargeting)."""
 OBJECT_CONTYPE, OBJECT_CONAFFINITY = 0, 1
 COLLISION_GEOM_GROUP = 3
 """Visual group of collision geoms that a visual mesh (a skin) stands in for: not rendered by

@@ -16,6 +16,7 @@ import numpy as np
 
 from haoi_envs.errors import HaoiError
 from haoi_envs.gl_backend import ensure_gl_backend
+from haoi_envs.mjcf import OBJECT_PREFIX
 
 
 def look_at_camera(
@@ -122,9 +123,9 @@ def render_object(obj, q=None, size: int = 480, zoom: float = 1.5) -> np.ndarray
     from haoi_envs.model_names import joint_qpos_adr
 
     q = np.zeros(obj.num_joints) if q is None else np.asarray(q, dtype=np.float64)
-    model = mujoco.MjModel.from_xml_string(compose_scene([obj.to_mjcf(prefix="obj/")]))
+    model = mujoco.MjModel.from_xml_string(compose_scene([obj.to_mjcf(prefix=OBJECT_PREFIX)]))
     data = mujoco.MjData(model)
-    data.qpos[joint_qpos_adr(model, [f"obj/{j.name}" for j in obj.joints])] = q
+    data.qpos[joint_qpos_adr(model, [OBJECT_PREFIX + j.name for j in obj.joints])] = q
     mujoco.mj_forward(model, data)
     r = SceneRenderer(model, size, size)
     try:

@@ -271,6 +271,34 @@ def test_forward_masks_logits_to_the_grammar_and_learns():
     assert loss.total.item() < 0.3 * first
 
 
+def test_grasp_weight_scales_the_first_generated_keyframe_only():
+    cfg = replace(tiny_lm_config(), grasp_weight=5.0)
+    v = Vocabulary(cfg.token_names, cfg.codebook_size)
+    tokens = torch.randint(0, cfg.codebook_size, (5, 4), generator=torch.Generator().manual_seed(1))
+    gen = teacher_forced(build_prompt("generation", tokens, v), tokens, v, cfg)
+    P, C = gen.output_start, v.columns
+    assert torch.equal(gen.weights[:P], torch.zeros(P))  # no loss inside the prompt
+    assert torch.equal(gen.weights[P : P + C], torch.full((C,), 5.0))  # the grasp keyframe
+    assert torch.equal(gen.weights[P + C :], torch.ones(len(gen.weights) - P - C))
+    pred = teacher_forced(build_prompt("prediction", tokens, v, known=1), tokens, v, cfg)
+    assert torch.equal(pred.weights, (pred.targets != IGNORE).float())  # its hand is known
+    # The model's total is the weighted sum over the same count; the logged NLL stays plain.
+    torch.manual_seed(0)
+    m = ManipulationLM(cfg)
+    cond, ids, frames, targets, rows, _ = _example_batch(cfg)
+    w = torch.stack([gen.weights] * len(ids))
+    out, plain = m(cond, ids, frames, targets, rows)
+    _, weighted = m(cond, ids, frames, targets, rows, weights=w)
+    ce = torch.nn.functional.cross_entropy(out.logits, out.targets, reduction="none")
+    n = len(ce)
+    assert weighted.terms["nll"].item() == pytest.approx(plain.total.item(), rel=1e-6)
+    expect = (ce * w[targets != IGNORE]).sum() / n
+    assert weighted.total.item() == pytest.approx(expect.item(), rel=1e-6)
+    assert weighted.total.item() > plain.total.item()
+    with pytest.raises(LMInputError, match="grasp_weight"):
+        replace(cfg, grasp_weight=-1.0)
+
+
 def test_padding_does_not_change_real_positions():
     cfg = tiny_lm_config()
     torch.manual_seed(0)

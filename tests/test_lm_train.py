@@ -425,3 +425,55 @@ def test_env_surface_the_policy_relies_on():
     with pytest.raises(InvalidArgumentError, match="numbers in"):
         env.step(["a"] * env.action_space.shape[0])
     env.close()
+
+
+def test_the_grasp_is_drawn_on_the_side_the_words_name(lm_data, lm_run):
+    from policies.lm.generate import generate
+    from policies.lm.instruction import parse_instruction
+    from policies.lm.side_constraint import hand_location, side_mask
+
+    policy = TokenPolicy.load(lm_run[0])
+    ds = HaoiLangDataset(lm_data, "test")
+    obj = ds.object(0)
+    j = int(ds.raw(0)["joint"])
+    q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
+    vocab, tok = policy.model.vocab, policy.tokenizer
+    probe = policy._start_tokens(obj, j, q0)[0]
+    assert side_mask(tok, vocab, obj, j, q0, None, probe) is None
+    # Where every <g> entry would hold the part, decoded with the probe's other columns.
+    rows = probe.reshape(1, -1).repeat(vocab.codebook_size, 1)
+    rows[:, 0] = torch.arange(vocab.codebook_size)
+    kp = tok.decode(rows, obj, joint=j).keypoints.numpy()
+    where = np.asarray(hand_location(kp.mean(1), obj, obj.joints[j].part, q0))
+    part = obj.joints[j].part
+    reached = 0
+    for side in ("left", "right", "centre"):
+        mask = side_mask(tok, vocab, obj, j, q0, side, probe)
+        if not (where == side).any():
+            assert mask is None  # a side no entry reaches leaves the grasp free
+            continue
+        assert mask is not None and mask.shape == (vocab.size,)
+        g_ids = torch.nonzero(mask).squeeze(1) - vocab.offset(0)
+        assert np.array_equal(g_ids.numpy(), np.flatnonzero(where == side))
+        reached += 1
+        text = f"Grab the {part} {LOCATION[side]} and open it by 20 degrees."
+        assert parse_instruction(text).side == side
+        for seq in policy.propose(text, obj, n=4, seed=0, joint=j, q_start=q0):
+            assert where[int(seq.arrays["tokens"][0, 0])] == side
+    assert reached >= 2  # the untrained tokenizer's entries spread over more than one side
+    # A mask that allows none of the grammar's ids leaves the row free.
+    from policies.lm.conditioning import conditioning, object_inputs
+    from policies.lm.prompts import build_prompt
+
+    cond = conditioning(
+        [object_inputs(obj, j, q0, policy.config.object_points)], ["Open it."], policy.encoder,
+        policy.config,
+    )  # fmt: skip
+    prompt = build_prompt("generation", probe[None], vocab)
+    none = torch.zeros(vocab.size, dtype=torch.bool)
+    a = generate(policy.model, cond, [prompt], seed=5)[0]
+    b = generate(policy.model, cond, [prompt], seed=5, grasp_mask=none)[0]
+    assert torch.equal(a, b)
+
+
+LOCATION = {"left": "on the left", "right": "on the right", "centre": "in the middle"}

@@ -11,9 +11,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from haoi_envs.envs.embodiment import Embodiment, HandNames
+from haoi_envs.mjcf import OBJECT_PREFIX
 from haoi_envs.model_names import name_ids as _ids
 
-OBJECT_PREFIX = "obj/"
 APPROACH_STANDOFF = 0.06
 """Distance of the palm from the grasp region at reset, metres."""
 

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
-from haoi_envs.mjcf import MjcfFragment
+from haoi_envs.mjcf import OBJECT_PREFIX, MjcfFragment
 from haoi_envs.objects.grasp_region import GRASP_REGION_MARGIN, GraspRegion
 from haoi_envs.objects.joint_spec import JointSpec
 from haoi_envs.objects.kinematic_tree import KinematicTree
@@ -412,7 +412,7 @@ class ArticulatedObject:
         return b[1] - b[0]
 
     # ------------------------------------------------------------------ export
-    def to_mjcf(self, prefix: str = "obj/") -> MjcfFragment:
+    def to_mjcf(self, prefix: str = OBJECT_PREFIX) -> MjcfFragment:
         """The object as an MJCF fragment (see :mod:`haoi_envs.objects.mjcf_export`)."""
         from haoi_envs.objects.mjcf_export import object_mjcf
 

@@ -20,7 +20,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from haoi_envs.errors import InvalidArgumentError
-from haoi_envs.mjcf import CONTACT_DEFAULTS, OBJECT_CONAFFINITY, OBJECT_CONTYPE, MjcfFragment
+from haoi_envs.mjcf import (
+    CONTACT_DEFAULTS,
+    OBJECT_CONAFFINITY,
+    OBJECT_CONTYPE,
+    OBJECT_PREFIX,
+    MjcfFragment,
+)
 from haoi_envs.objects.joint_spec import SOLIMP_FRICTION, SOLREF_FRICTION
 
 if TYPE_CHECKING:
@@ -45,7 +51,7 @@ def fmt(values) -> str:
     return " ".join(f"{float(v):.12g}" for v in np.ravel(values))
 
 
-def object_mjcf(obj: ArticulatedObject, prefix: str = "obj/") -> MjcfFragment:
+def object_mjcf(obj: ArticulatedObject, prefix: str = OBJECT_PREFIX) -> MjcfFragment:
     """Builds the MJCF fragment of ``obj`` (see the module docstring).
 
     Args:

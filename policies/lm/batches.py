@@ -28,6 +28,8 @@ class Batch:
         rows: (B, L) grammar rows.
         sequences: (B,) corpus index of each example.
         output_frames: (B, M) keyframe index of each output frame (-1 past the output).
+        weights: (B, L) float32 weight of each target's NLL (:attr:`Example.weights`; 0 where
+            there is no target).
     """
 
     cond: Conditioning
@@ -37,6 +39,7 @@ class Batch:
     rows: torch.Tensor
     sequences: torch.Tensor
     output_frames: torch.Tensor
+    weights: torch.Tensor
 
     @property
     def num_targets(self) -> int:
@@ -52,7 +55,7 @@ class Batch:
         return Batch(self.cond.take(rows), *(getattr(self, k)[rows] for k in _ID_FIELDS))
 
 
-_ID_FIELDS = ("ids", "frames", "targets", "rows", "sequences", "output_frames")
+_ID_FIELDS = ("ids", "frames", "targets", "rows", "sequences", "output_frames", "weights")
 
 
 class BatchMaker:
@@ -141,6 +144,7 @@ class BatchMaker:
         frames = torch.full((B, L), NO_FRAME, dtype=torch.long)
         targets = torch.full((B, L), IGNORE, dtype=torch.long)
         rows = torch.zeros((B, L), dtype=torch.long)
+        weights = torch.zeros((B, L), dtype=torch.float32)
         out_frames = torch.full((B, M), -1, dtype=torch.long)
         for k, (e, o) in enumerate(zip(examples, outs, strict=True)):
             n = len(e.ids)
@@ -150,6 +154,7 @@ class BatchMaker:
                 e.targets,
                 e.rows,
             )
+            weights[k, :n] = e.weights
             out_frames[k, : len(o)] = torch.as_tensor(o)
         return Batch(
             self.cond(np.asarray(seqs), texts),
@@ -159,6 +164,7 @@ class BatchMaker:
             rows,
             torch.as_tensor(np.asarray(seqs)),
             out_frames,
+            weights,
         )
 
 

@@ -15,6 +15,20 @@ def _defaults(cls) -> dict:
     return {f.name: f.default for f in fields(cls) if f.default is not MISSING}
 
 
+_MODEL_FLAGS: tuple[tuple[str, type[int] | type[float], str], ...] = (
+    ("d_model", int, "embedding width"),
+    ("num_layers", int, "transformer blocks"),
+    ("num_heads", int, "attention heads"),
+    ("frame_stride", int, "source frames per keyframe"),
+    ("lambda_temp", float, "weight of L_temp (0: off)"),
+    ("lambda_joint", float, "weight of L_J, the decoded joint value's error (0: off)"),
+    ("grasp_weight", float, "weight of the NLL of generation's first keyframe, the grasp"),
+    ("corrupt_prob", float, "input id corruption in training"),
+    ("temp_every", int, "steps between L_temp evaluations"),
+)
+"""The :class:`~policies.lm.config.LMConfig` fields ``haoi train lm`` sets by flag."""
+
+
 def add_train_lm_arguments(t: argparse.ArgumentParser) -> None:
     """The flags of ``haoi train lm`` (defaults read from the config dataclasses)."""
     from policies.lm.config import LMConfig
@@ -65,16 +79,7 @@ def add_train_lm_arguments(t: argparse.ArgumentParser) -> None:
             default=d[name],
             help=f"{help_} (default {d[name]})",
         )
-    for name, kind, help_ in (
-        ("d_model", int, "embedding width"),
-        ("num_layers", int, "transformer blocks"),
-        ("num_heads", int, "attention heads"),
-        ("frame_stride", int, "source frames per keyframe"),
-        ("lambda_temp", float, "weight of L_temp (0: off)"),
-        ("lambda_joint", float, "weight of L_J, the decoded joint value's error (0: off)"),
-        ("corrupt_prob", float, "input id corruption in training"),
-        ("temp_every", int, "steps between L_temp evaluations"),
-    ):
+    for name, kind, help_ in _MODEL_FLAGS:
         t.add_argument(
             f"--{name.replace('_', '-')}",
             type=kind,
@@ -112,20 +117,7 @@ def train_lm_from_args(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         resume=not args.no_resume,
     )
-    over = {
-        k: getattr(args, k)
-        for k in (
-            "d_model",
-            "num_layers",
-            "num_heads",
-            "frame_stride",
-            "lambda_temp",
-            "lambda_joint",
-            "corrupt_prob",
-            "temp_every",
-        )
-        if getattr(args, k) is not None
-    }
+    over = {k: getattr(args, k) for k, _, _ in _MODEL_FLAGS if getattr(args, k) is not None}
     config = None
     if over or args.backbone != "small" or args.no_nll:
         config = replace(
@@ -186,6 +178,11 @@ def register_generate(subparsers) -> None:
         help="sample R x n and keep the n most consistent with the instruction's stated amount "
         "and side (default 1: as sampled)",
     )
+    g.add_argument(
+        "--free-side",
+        action="store_true",
+        help="let the grasp fall on any side (default: on the side the instruction names)",
+    )
     g.add_argument("--out", required=True, metavar="DIR", help="output directory")
     g.add_argument("--overwrite", action="store_true", help="replace existing sample files")
     g.add_argument("--video", action="store_true", help="render each sample with the object")
@@ -244,6 +241,7 @@ def run_generate(args: argparse.Namespace) -> int:
         joint=args.joint,
         sampling=sampling,
         rerank=args.rerank,
+        keep_side=not args.free_side,
     )
     os.makedirs(args.out, exist_ok=True)
     rows = []

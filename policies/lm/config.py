@@ -82,6 +82,13 @@ class LMConfig(_JsonConfig):
         lambda_joint: weight of L_J, the moved joint's value decoded from the soft tokens of
             each output keyframe against the real keyframe's, in units of the amount tolerance
             (:func:`~policies.lm.temporal_loss.joint_value_loss`; 0 switches it off).
+        grasp_weight: weight of L_NLL on the first output keyframe of generation prompts,
+            relative to every other target id. That keyframe is the grasp: where on the part,
+            on which side and with the palm which way the hand holds, decided from the
+            instruction and the object alone (every later keyframe mostly continues its
+            predecessors, so at weight 1 the grasp is about 3 of ~57 target ids and the model
+            learns to ignore the side the words name; ``benchmarks/bench_lm.py``'s "named
+            side" row).
         temp_every: compute L_temp (and L_J) every this many steps (they decode through the
             tokenizer; every step costs about a quarter more training time on the CPU).
         timestep: seconds between the frames of a decoded (upsampled) sequence: the training
@@ -116,6 +123,7 @@ class LMConfig(_JsonConfig):
     use_nll: bool = True
     lambda_temp: float = 1.0
     lambda_joint: float = 0.0
+    grasp_weight: float = 1.0
     temp_every: int = 4
     timestep: float = 0.02
     hf_model_dir: str = ""
@@ -156,6 +164,7 @@ class LMConfig(_JsonConfig):
             _check_float(name, getattr(self, name), 0.0, 1.0)
         _check_float("lambda_temp", self.lambda_temp, 0.0)
         _check_float("lambda_joint", self.lambda_joint, 0.0)
+        _check_float("grasp_weight", self.grasp_weight, 0.0)
         _check_float("timestep", self.timestep, 0.0, open_lo=True)
         _check_float("prediction_fraction", self.prediction_fraction, 0.0, 1.0, open_lo=True)
         if len(self.task_weights) != len(TASKS) or sum(self.task_weights) <= 0:

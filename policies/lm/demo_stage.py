@@ -99,6 +99,32 @@ def resolve(request: DemoRequest):
     return obj, joint, start, goal, task, facts
 
 
+def first_passing(seqs, obj, target: float, env) -> tuple[int, list]:
+    """Replays proposals with physics in order until one reaches ``target``.
+
+    Args:
+        seqs: the proposals (:class:`~policies.lm.policy.GeneratedSequence`), best first.
+        obj: their object.
+        target: the moved joint's instructed value, rad or m.
+        env: an unwrapped MANO-like environment of the object (reset by each check).
+
+    Returns:
+        The index of the first that passes (the one that ended closest to the target when
+        none does), and the checks made (:class:`~policies.lm.physics_check.PhysicsCheck`).
+    """
+    from policies.lm.physics_check import physics_check
+
+    checks = []
+    for k, s in enumerate(seqs):
+        c = physics_check(
+            s.as_dict(), obj.category, obj.instance, obj.variant or None, target, env=env
+        )
+        checks.append(c)
+        if c.success:
+            return k, checks
+    return int(np.argmin([c.error for c in checks])), checks
+
+
 def propose(request: DemoRequest) -> StageResult:
     """Runs the stage; writes ``generated.npz``."""
     import gymnasium as gym
@@ -106,7 +132,6 @@ def propose(request: DemoRequest) -> StageResult:
     from haoi_envs.envs.registration import env_id
     from policies.defaults import default_token_policy
     from policies.lm.generate import SamplingConfig
-    from policies.lm.physics_check import physics_check
     from policies.lm.policy import GeneratedSequence
 
     obj, joint, start, goal, task, _ = resolve(request)
@@ -125,24 +150,10 @@ def propose(request: DemoRequest) -> StageResult:
         env_id(obj.category, "MANO"), instance=obj.instance, variant=obj.variant or None
     ).unwrapped
     env.reset(seed=0)
-    checks, kept = [], None
     try:
-        for k, s in enumerate(seqs):
-            c = physics_check(
-                s.as_dict(),
-                obj.category,
-                obj.instance,
-                obj.variant or None,
-                float(goal[joint]),
-                env=env,
-            )
-            checks.append(c)
-            if c.success:
-                kept = k
-                break
+        best, checks = first_passing(seqs, obj, float(goal[joint]), env)
     finally:
         env.close()
-    best = kept if kept is not None else int(np.argmin([c.error for c in checks]))
     seq, check = seqs[best], checks[best]
     meta = {**seq.meta, "task": task, "start": start, "goal": goal}
     GeneratedSequence(seq.tokens, seq.arrays, meta).save(request.path(GENERATED_FILE))

@@ -51,6 +51,7 @@ def generate(
     prompts: Sequence[Prompt],
     sampling: SamplingConfig | None = None,
     seed: int | None = None,
+    grasp_mask: torch.Tensor | None = None,
 ) -> list[torch.Tensor]:
     """Samples one output per prompt.
 
@@ -61,6 +62,9 @@ def generate(
             bounds (e.g. n samples of one prompt, or the generation prompts of many objects).
         sampling: the sampling settings (default :data:`DEFAULT_SAMPLING`).
         seed: seed of the draws (``None``: the global generator).
+        grasp_mask: (V,) or (B, V) bool: the ids allowed at the output's first id, the grasp's
+            <g>, on top of the grammar (:func:`policies.lm.side_constraint.side_mask`); a row
+            that allows none of the grammar's ids is left free.
 
     Returns:
         B tensors (M_b, columns) int64 of codebook indices, one row per output keyframe.
@@ -103,6 +107,9 @@ def generate(
         length = torch.zeros(B, dtype=torch.long, device=dev)
         for pos in range(hi * n + 1):
             allowed = model.grammar[vocab.allowed(pos, lo, hi)].expand(B, -1)
+            if pos == 0 and grasp_mask is not None:
+                both = allowed & grasp_mask.to(dev).reshape(-1, allowed.shape[1])
+                allowed = torch.where(both.any(1, keepdim=True), both, allowed)
             nxt = sample_next(
                 logits, allowed, sampling.temperature, sampling.top_k, sampling.top_p, gen
             )

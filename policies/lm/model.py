@@ -273,6 +273,7 @@ class ManipulationLM(nn.Module):
         targets: torch.Tensor,
         rows: torch.Tensor,
         token_count: int | None = None,
+        weights: torch.Tensor | None = None,
     ) -> tuple[LMOutput, LMLoss]:
         """Teacher-forced logits and L_NLL of a batch.
 
@@ -284,10 +285,13 @@ class ManipulationLM(nn.Module):
             rows: (B, L) grammar row of each target.
             token_count: divide the summed NLL by this (default: the batch's targets); with
                 data parallelism every rank passes the global batch's count.
+            weights: (B, L) weight of each target's NLL in ``total`` (default: 1 each;
+                :attr:`~policies.lm.batches.Batch.weights`).
 
         Returns:
-            :class:`LMOutput` at the target positions, and :class:`LMLoss` (``nll``: mean
-            negative log-likelihood per target id, nats).
+            :class:`LMOutput` at the target positions, and :class:`LMLoss`: ``total``, the
+            weighted NLL summed and divided by ``token_count``; ``terms["nll"]``, the plain
+            mean negative log-likelihood per target id, nats.
         """
         pre, valid = self.prefix(cond)
         Lp = pre.shape[1]
@@ -300,8 +304,10 @@ class ManipulationLM(nn.Module):
         logits = logits.masked_fill(~self.grammar[rows[b, t]], float("-inf"))
         tg = targets[b, t]
         n = token_count if token_count is not None else max(1, len(tg))
-        nll = F.cross_entropy(logits, tg, reduction="sum") / n
-        return LMOutput(logits, tg, rows[b, t], b), LMLoss(nll, {"nll": nll})
+        ce = F.cross_entropy(logits, tg, reduction="none")
+        nll = ce.sum() / n
+        total = nll if weights is None else (ce * weights[b, t]).sum() / n
+        return LMOutput(logits, tg, rows[b, t], b), LMLoss(total, {"nll": nll})
 
     # ------------------------------------------------------------------ decoding
     def step_logits(

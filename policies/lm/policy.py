@@ -195,6 +195,7 @@ class TokenPolicy:
         sampling: SamplingConfig = DEFAULT_SAMPLING,
         shape: np.ndarray | None = None,
         rerank: int = 1,
+        keep_side: bool = True,
     ) -> list[GeneratedSequence]:
         """Proposes n trajectories for an instruction and an object.
 
@@ -216,6 +217,9 @@ class TokenPolicy:
                 the instruction's stated amount and side (:mod:`policies.lm.rerank`), best
                 first; 1 (the default): the samples as drawn. Useless with greedy decoding
                 (every sample is the same).
+            keep_side: generation: draw the grasp only among the <g> entries whose hand holds
+                the part on the side the instruction names (:mod:`policies.lm.side_constraint`;
+                no effect when it names none).
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
@@ -258,8 +262,16 @@ class TokenPolicy:
             known, gap = eval_split(task, K, cfg)
             prompt = build_prompt(task, ctx, vocab, known=known, gap=gap)
             known_tokens = ctx
+        mask = None
+        if task == "generation" and keep_side:
+            from policies.lm.instruction import parse_instruction
+            from policies.lm.side_constraint import side_mask
+
+            probe = self._start_tokens(obj, j, q0)[0]
+            side = parse_instruction(instruction).side
+            mask = side_mask(self.tokenizer, vocab, obj, j, q0, side, probe)
         cond = conditioning([oi] * n, [instruction] * n, self.encoder, cfg)
-        outs = generate(self.model, cond, [prompt] * n, sampling, seed)
+        outs = generate(self.model, cond, [prompt] * n, sampling, seed, grasp_mask=mask)
         result = []
         for out in outs:
             if known_tokens is not None:

@@ -170,6 +170,8 @@ class Example:
         targets: (L,) int64 the next id, :data:`~policies.lm.vocab.IGNORE` inside the prompt.
         rows: (L,) int64 grammar row (:meth:`Vocabulary.column_mask`) of each target.
         output_start: index in ``ids`` of the opening ``<HO>``.
+        weights: (L,) float32 weight of each target's NLL (1; ``config.grasp_weight`` on the
+            first output keyframe of a generation prompt; 0 inside the prompt).
     """
 
     ids: torch.Tensor
@@ -177,6 +179,7 @@ class Example:
     targets: torch.Tensor
     rows: torch.Tensor
     output_start: int
+    weights: torch.Tensor
 
 
 def teacher_forced(
@@ -218,4 +221,7 @@ def teacher_forced(
     rows = torch.zeros(len(targets), dtype=torch.long)
     for p in range(len(targets) - P):
         rows[P + p] = vocab.allowed(p, lo, hi)
-    return Example(ids, torch.tensor(frames[:-1]), targets, rows, P)
+    weights = (targets != IGNORE).float()
+    if prompt.task == "generation":  # the grasp: the first keyframe, after the opening <HO>
+        weights[P : P + vocab.columns] *= config.grasp_weight
+    return Example(ids, torch.tensor(frames[:-1]), targets, rows, P, weights)

@@ -152,8 +152,8 @@ def _dist() -> tuple[int, int]:
 
 
 class Objective:
-    """L_NLL + lambda_temp L_temp + lambda_joint L_J of a batch (each term switchable by the
-    configuration).
+    """L_NLL (its grasp keyframe weighted by ``grasp_weight``) + lambda_temp L_temp +
+    lambda_joint L_J of a batch (each term switchable by the configuration).
 
     Args:
         config: the language model's configuration.
@@ -209,11 +209,18 @@ class Objective:
     ) -> tuple[torch.Tensor, dict[str, float]]:
         """(loss to back-propagate, logged terms)."""
         c = self.config
+        id_weights = batch.weights if c.grasp_weight != 1.0 else None
         out, loss = model(
-            batch.cond, batch.ids, batch.frames, batch.targets, batch.rows, token_count=token_count
+            batch.cond,
+            batch.ids,
+            batch.frames,
+            batch.targets,
+            batch.rows,
+            token_count=token_count,
+            weights=id_weights,
         )
         terms = {"nll_per_id": float(loss.terms["nll"].detach()) * scale}
-        total = loss.terms["nll"] * scale if c.use_nll else loss.terms["nll"] * 0.0
+        total = loss.total * scale if c.use_nll else loss.total * 0.0
         if (c.lambda_temp > 0 or c.lambda_joint > 0) and step % c.temp_every == 0:
             weights = {"temp": c.lambda_temp, "joint": c.lambda_joint}
             for name, value in self.soft_terms(model, out, batch).items():

@@ -9,6 +9,7 @@ import numpy as np
 
 from haoi_envs.cli.outputs import add_overwrite_argument, check_output
 from haoi_envs.constants import CATEGORIES
+from haoi_envs.mjcf import OBJECT_PREFIX
 
 
 def register(subparsers) -> None:
@@ -299,10 +300,10 @@ def _view(result, obj, object_q) -> None:
         raise HaoiError("--viewer needs a display; without one, write a video instead")
     import mujoco.viewer
 
-    model, _ = build_shadow_scene([obj.to_mjcf(prefix="obj/")] if obj is not None else [])
+    model, _ = build_shadow_scene([obj.to_mjcf(prefix=OBJECT_PREFIX)] if obj is not None else [])
     data = mujoco.MjData(model)
     adr = joint_qpos_adr(model, result.joint_names)
-    obj_adr = joint_qpos_adr(model, [f"obj/{j.name}" for j in obj.joints]) if obj else None
+    obj_adr = joint_qpos_adr(model, [OBJECT_PREFIX + j.name for j in obj.joints]) if obj else None
     with mujoco.viewer.launch_passive(model, data) as v:
         for t in range(result.num_frames):
             data.qpos[adr] = result.qpos[t]

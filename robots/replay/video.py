@@ -12,7 +12,7 @@ from tqdm import tqdm
 from haoi_envs.constants import FINGER_KEYPOINTS
 from haoi_envs.errors import InvalidArgumentError
 from haoi_envs.gl_backend import ensure_gl_backend
-from haoi_envs.mjcf import MjcfFragment, compose_scene
+from haoi_envs.mjcf import OBJECT_PREFIX, MjcfFragment, compose_scene
 from haoi_envs.model_names import joint_qpos_adr
 from haoi_envs.render import SceneRenderer, look_at_camera
 from haoi_envs.video import write_video
@@ -78,12 +78,14 @@ def render_retargeted(
         The video path.
     """
     ensure_gl_backend()
-    frags: list[MjcfFragment] = [obj.to_mjcf(prefix="obj/")] if obj is not None else []
+    frags: list[MjcfFragment] = [obj.to_mjcf(prefix=OBJECT_PREFIX)] if obj is not None else []
     model, _ = build_shadow_scene(frags)
     data = mujoco.MjData(model)
     hand_adr = joint_qpos_adr(model, result.joint_names)
     obj_adr = (
-        joint_qpos_adr(model, [f"obj/{j.name}" for j in obj.joints]) if obj is not None else None
+        joint_qpos_adr(model, [OBJECT_PREFIX + j.name for j in obj.joints])
+        if obj is not None
+        else None
     )
     T = int(result.qpos.shape[0])
     if object_q is not None and (obj is None or np.shape(object_q)[0] != T):
@@ -107,7 +109,7 @@ def render_retargeted(
         sdata = mujoco.MjData(smodel)
         s_adr = joint_qpos_adr(smodel, [*hand.wrist_joint_names, *hand.finger_joint_names])
         s_obj = (
-            joint_qpos_adr(smodel, [f"obj/{j.name}" for j in obj.joints])
+            joint_qpos_adr(smodel, [OBJECT_PREFIX + j.name for j in obj.joints])
             if obj is not None
             else None
         )

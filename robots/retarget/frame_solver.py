@@ -112,8 +112,8 @@ class FrameSolver:
                 object); None builds the standalone hand.
             names: the hand's names in ``model`` (derived from ``prefix`` if None).
             prefix: the hand's name prefix, used when ``names`` is None.
-            obj: the object in ``model`` (attached with prefix ``"obj/"``), needed by the
-                ``"object"`` mode (:mod:`robots.retarget.object_terms`).
+            obj: the object in ``model`` (attached with :data:`~haoi_envs.mjcf.OBJECT_PREFIX`),
+                needed by the ``"object"`` mode (:mod:`robots.retarget.object_terms`).
         """
         self.config = config or RetargetConfig()
         self.obj = obj

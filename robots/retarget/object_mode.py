@@ -16,7 +16,7 @@ import mink
 import mujoco
 import numpy as np
 
-from haoi_envs.envs.manipulation_scene import OBJECT_PREFIX
+from haoi_envs.mjcf import OBJECT_PREFIX
 from robots.retarget.config import RetargetConfig
 from robots.retarget.hand_index import model_ids
 from robots.retarget.object_terms import (

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from haoi_envs.mjcf import OBJECT_PREFIX
 from robots.retarget.config import RetargetConfig
 from robots.retarget.result import RetargetResult
 from robots.retarget.retargeter import Retargeter
@@ -37,13 +38,14 @@ def object_retargeter(
         config: settings; ``RetargetConfig(scale=1.0)`` if None.
 
     Returns:
-        The retargeter (object prefix ``"obj/"``, as the ShadowHand envs).
+        The retargeter (object prefix :data:`~haoi_envs.mjcf.OBJECT_PREFIX`, as the ShadowHand
+        envs).
     """
     from haoi_envs.objects import make_object
     from robots.shadow.model import build_shadow_scene
 
     obj = make_object(category, instance, variant=variant or None)
-    model, names = build_shadow_scene([obj.to_mjcf(prefix="obj/")])
+    model, names = build_shadow_scene([obj.to_mjcf(prefix=OBJECT_PREFIX)])
     return Retargeter(config or RetargetConfig(scale=1.0), model=model, names=names, obj=obj)
 
 

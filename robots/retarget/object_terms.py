@@ -45,6 +45,7 @@ import mink
 import mujoco
 import numpy as np
 
+from haoi_envs.mjcf import OBJECT_PREFIX
 from robots.retarget.errors import RetargetInputError
 
 if TYPE_CHECKING:
@@ -98,7 +99,8 @@ class ObjectTerms:
     """The object-side data of the ``"object"`` mode for one object in one IK model.
 
     Args:
-        model: the IK model (ShadowHand and the object, attached with prefix ``"obj/"``).
+        model: the IK model (ShadowHand and the object, attached with
+            :data:`~haoi_envs.mjcf.OBJECT_PREFIX`).
         names: the hand's names in ``model``.
         obj: the articulated object.
         contact_distance: a human segment within this of the part touches it, m.
@@ -118,7 +120,10 @@ class ObjectTerms:
         self.contact_distance = contact_distance
         self.contact_gap = contact_gap
         self.part_body = np.array(
-            [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"obj/{p.name}") for p in obj.parts]
+            [
+                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, OBJECT_PREFIX + p.name)
+                for p in obj.parts
+            ]
         )
         if (self.part_body < 0).any():
             raise RetargetInputError(
@@ -157,7 +162,8 @@ class ObjectTerms:
         self._poses0 = obj.part_poses(np.zeros(obj.num_joints))  # (P, 4, 4)
         self._scratch = mujoco.MjData(model)
         joints = [
-            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"obj/{j.name}") for j in obj.joints
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, OBJECT_PREFIX + j.name)
+            for j in obj.joints
         ]
         self._obj_qadr = model.jnt_qposadr[joints]
         limited = model.jnt_limited[joints].astype(bool)

@@ -1,0 +1,97 @@
+"""The side an instruction names, kept when the grasp is decoded.
+
+The grasp keyframe's <g> token alone places the wrist: on the build of this project's benchmark
+the left and right grasps of a laptop, a box or scissors use disjoint <g> entries. Trained on
+next-id likelihood the model learns little of the side the words name (the grasp's <g> is one
+of about 57 target ids, and which of the ~90 entries of one side is the larger part of its
+uncertainty), so sampled grasps fall on either side whatever the words say
+(``benchmarks/bench_lm.py``, "named side held").
+
+The decoder therefore reads the side the way it reads the grammar: :func:`side_mask` decodes
+every <g> entry once for the object (with the start state's <j> and a probe hand's <l> and
+<r>), finds where across the moved part the hand would hold (:func:`hand_location`, the
+measure of :func:`policies.lm.evaluation.grasp_side`), and allows only the entries on the
+named side at the output's first id (``generate(grasp_mask=...)``). An instruction that names
+no side, or a side no entry reaches, leaves the grasp free.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from policies.lm.vocab import Vocabulary
+
+SIDES: tuple[str, ...] = ("left", "right", "centre")
+"""The locations an instruction can name (the captions' convention)."""
+CLOUD_POINTS = 2048
+"""Points of the object's cloud the location is measured on."""
+
+
+def hand_location(centroids: np.ndarray, obj, part: str, q: np.ndarray) -> list[str]:
+    """Where across ``part`` each hand holds it: the location of the part's surface point
+    nearest each hand centroid.
+
+    Args:
+        centroids: (N, 3) hand centroids (mean of the 21 keypoints), object frame, m.
+        obj: the articulated object.
+        part: the held part's name.
+        q: (J,) the object's joint values.
+
+    Returns:
+        N of ``"left"``, ``"right"``, ``"centre"``
+        (:func:`haoi_envs.data.captions.location_of`).
+    """
+    from haoi_envs.data.captions import location_of
+
+    k = obj.part_index(part)
+    bounds = obj.meshes(q)[k].bounds
+    pc = obj.sample_point_cloud(CLOUD_POINTS, q=q, seed=0)
+    pts = pc.points[pc.part_id == k]  # (P, 3)
+    c = np.asarray(centroids, dtype=np.float64).reshape(-1, 3)
+    d = np.linalg.norm(c[:, None, :] - pts[None], axis=-1)  # (N, P)
+    return [location_of(pts[p], bounds) for p in d.argmin(1)]
+
+
+def side_mask(
+    tokenizer,
+    vocab: Vocabulary,
+    obj,
+    joint: int,
+    q0: np.ndarray,
+    side: str | None,
+    probe: torch.Tensor,
+) -> torch.Tensor | None:
+    """The <g> ids of the grasp keyframe whose hand holds the part on ``side``.
+
+    Args:
+        tokenizer: the frozen :class:`~policies.tokenizer.Tokenizer`.
+        vocab: the language model's vocabulary.
+        obj: the articulated object.
+        joint: the moved joint.
+        q0: (J,) the object's joint values at the start.
+        side: the side the instruction names (``None``: no constraint).
+        probe: (columns,) the tokens of a frame at the start state; its <j> places the part
+            and its other columns complete each decoded <g>.
+
+    Returns:
+        (V,) bool over the vocabulary, ``True`` at the allowed <g> ids; ``None`` when ``side``
+        is ``None``, the tokenizer has no <g>, or no <g> entry reaches the side.
+    """
+    if side is None or "g" not in vocab.token_names:
+        return None
+    if side not in SIDES:
+        raise ValueError(f"side must be one of {SIDES}, got {side!r}")
+    col = vocab.token_names.index("g")
+    n = vocab.codebook_size
+    rows = probe.reshape(1, -1).repeat(n, 1).clone()
+    rows[:, col] = torch.arange(n)
+    with torch.no_grad():
+        kp = tokenizer.decode(rows, obj, joint=joint).keypoints.numpy()  # (n, 21, 3)
+    where = hand_location(kp.mean(1), obj, obj.joints[joint].part, q0)
+    ok = np.asarray([w == side for w in where])
+    if not ok.any():
+        return None
+    mask = torch.zeros(vocab.size, dtype=torch.bool)
+    mask[vocab.offset(col) + torch.from_numpy(np.flatnonzero(ok))] = True
+    return mask
