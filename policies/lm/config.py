@@ -86,9 +86,9 @@ class LMConfig(_JsonConfig):
             relative to every other target id. That keyframe is the grasp: where on the part,
             on which side and with the palm which way the hand holds, decided from the
             instruction and the object alone (every later keyframe mostly continues its
-            predecessors, so at weight 1 the grasp is about 3 of ~57 target ids and the model
-            learns to ignore the side the words name; ``benchmarks/bench_lm.py``'s "named
-            side" row).
+            predecessors, so at weight 1 the grasp is a few of a sequence's target ids).
+            Decoding keeps the named side whatever the weight
+            (:mod:`policies.lm.side_constraint`).
         temp_every: compute L_temp (and L_J) every this many steps (they decode through the
             tokenizer; every step costs about a quarter more training time on the CPU).
         timestep: seconds between the frames of a decoded (upsampled) sequence: the training

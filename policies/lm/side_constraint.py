@@ -1,11 +1,11 @@
 """The side an instruction names, kept when the grasp is decoded.
 
-The grasp keyframe's <g> token alone places the wrist: on the build of this project's benchmark
-the left and right grasps of a laptop, a box or scissors use disjoint <g> entries. Trained on
-next-id likelihood the model learns little of the side the words name (the grasp's <g> is one
-of about 57 target ids, and which of the ~90 entries of one side is the larger part of its
-uncertainty), so sampled grasps fall on either side whatever the words say
-(``benchmarks/bench_lm.py``, "named side held").
+The grasp keyframe's <g> token places the wrist relative to the moved part, so for most parts
+the left and right grasps use different <g> entries. Trained on next-id likelihood the model
+learns little of the side the words name: the grasp's <g> is one target id of a whole
+sequence, and which entry of one side is the larger part of its uncertainty. Sampled grasps
+then fall on either side whatever the words say (``benchmarks/bench_lm.py``, "named side held",
+prints how often).
 
 The decoder therefore reads the side the way it reads the grammar: :func:`side_mask` decodes
 every <g> entry once for the object (with the start state's <j> and a probe hand's <l> and
