@@ -428,6 +428,7 @@ def test_env_surface_the_policy_relies_on():
 
 
 def test_the_grasp_is_drawn_on_the_side_the_words_name(lm_data, lm_run):
+    from haoi_envs.errors import HaoiError
     from policies.lm.generate import generate
     from policies.lm.instruction import parse_instruction
     from policies.lm.side_constraint import hand_location, side_mask
@@ -440,6 +441,8 @@ def test_the_grasp_is_drawn_on_the_side_the_words_name(lm_data, lm_run):
     vocab, tok = policy.model.vocab, policy.tokenizer
     probe = policy._start_tokens(obj, j, q0)[0]
     assert side_mask(tok, vocab, obj, j, q0, None, probe) is None
+    with pytest.raises(HaoiError, match="centre"):  # the valid choices are named
+        side_mask(tok, vocab, obj, j, q0, "center-left", probe)
     # Where every <g> entry would hold the part, decoded with the probe's other columns.
     rows = probe.reshape(1, -1).repeat(vocab.codebook_size, 1)
     rows[:, 0] = torch.arange(vocab.codebook_size)

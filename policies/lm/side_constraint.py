@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from haoi_envs.errors import check_choice
 from policies.lm.vocab import Vocabulary
 
 SIDES: tuple[str, ...] = ("left", "right", "centre")
@@ -80,8 +81,7 @@ def side_mask(
     """
     if side is None or "g" not in vocab.token_names:
         return None
-    if side not in SIDES:
-        raise ValueError(f"side must be one of {SIDES}, got {side!r}")
+    check_choice("side", side, SIDES)
     col = vocab.token_names.index("g")
     n = vocab.codebook_size
     rows = probe.reshape(1, -1).repeat(n, 1).clone()
