@@ -262,16 +262,35 @@ class TokenPolicy:
             known, gap = eval_split(task, K, cfg)
             prompt = build_prompt(task, ctx, vocab, known=known, gap=gap)
             known_tokens = ctx
-        mask = None
+        side, mask = None, None
         if task == "generation" and keep_side:
             from policies.lm.instruction import parse_instruction
             from policies.lm.side_constraint import side_mask
 
-            probe = self._start_tokens(obj, j, q0)[0]
             side = parse_instruction(instruction).side
+            probe = self._start_tokens(obj, j, q0)[0]
             mask = side_mask(self.tokenizer, vocab, obj, j, q0, side, probe)
         cond = conditioning([oi] * n, [instruction] * n, self.encoder, cfg)
         outs = generate(self.model, cond, [prompt] * n, sampling, seed, grasp_mask=mask)
+        if side is not None:  # the second pass: outputs whose own first frame is elsewhere
+            from policies.lm.side_constraint import first_frame_sides, off_side_masks
+
+            again = off_side_masks(self.tokenizer, vocab, obj, j, q0, side, outs)
+            if again:
+                redo = sorted(again)
+                masks = torch.stack([again[k] for k in redo])
+                new = generate(
+                    self.model,
+                    cond.take(torch.as_tensor(redo)),
+                    [prompt] * len(redo),
+                    sampling,
+                    seed,
+                    grasp_mask=masks,
+                )
+                sides = first_frame_sides(self.tokenizer, obj, j, q0, new)
+                for k, o, w in zip(redo, new, sides, strict=True):
+                    if w == side:
+                        outs[k] = o
         result = []
         for out in outs:
             if known_tokens is not None:
