@@ -148,16 +148,14 @@ def grasp_side(keypoints: np.ndarray, obj, part: str, q: np.ndarray) -> str:
         ``"left"``, ``"right"`` or ``"centre"`` (the captions' convention).
     """
     from haoi_envs.data.captions import location_of
+    from policies.lm.side_constraint import part_surface
 
-    k = obj.part_index(part)
-    mesh = obj.meshes(q)[k]
-    pc = obj.sample_point_cloud(2048, q=q, seed=0)
-    pts = pc.points[pc.part_id == k]
+    pts, bounds = part_surface(obj, part, q)
     kp = np.asarray(keypoints, dtype=np.float64)
     half = kp[: max(1, len(kp) // 2)].mean(1)  # (T/2, 3) hand centroids
     d = np.linalg.norm(half[:, None, :] - pts[None], axis=-1)  # (T/2, P)
     t, p = np.unravel_index(int(d.argmin()), d.shape)
-    return location_of(pts[p], mesh.bounds)
+    return location_of(pts[p], bounds)
 
 
 def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:

@@ -265,7 +265,7 @@ class TokenPolicy:
         side, mask = None, None
         if task == "generation" and keep_side:
             from policies.lm.instruction import parse_instruction
-            from policies.lm.side_constraint import side_mask
+            from policies.lm.side_constraint import first_frame_sides, off_side_masks, side_mask
 
             side = parse_instruction(instruction).side
             probe = self._start_tokens(obj, j, q0)[0]
@@ -273,8 +273,6 @@ class TokenPolicy:
         cond = conditioning([oi] * n, [instruction] * n, self.encoder, cfg)
         outs = generate(self.model, cond, [prompt] * n, sampling, seed, grasp_mask=mask)
         if side is not None:  # the second pass: outputs whose own first frame is elsewhere
-            from policies.lm.side_constraint import first_frame_sides, off_side_masks
-
             again = off_side_masks(self.tokenizer, vocab, obj, j, q0, side, outs)
             if again:
                 redo = sorted(again)

@@ -31,6 +31,14 @@ CLOUD_POINTS = 2048
 """Points of the object's cloud the location is measured on."""
 
 
+def part_surface(obj, part: str, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(P, 3) surface points of ``part`` (of the object's :data:`CLOUD_POINTS`-point cloud) and
+    its (2, 3) axis-aligned bounds at joint values ``q``, object frame, m."""
+    k = obj.part_index(part)
+    pc = obj.sample_point_cloud(CLOUD_POINTS, q=q, seed=0)
+    return pc.points[pc.part_id == k], obj.meshes(q)[k].bounds
+
+
 def hand_location(centroids: np.ndarray, obj, part: str, q: np.ndarray) -> list[str]:
     """Where across ``part`` each hand holds it: the location of the part's surface point
     nearest each hand centroid.
@@ -47,10 +55,7 @@ def hand_location(centroids: np.ndarray, obj, part: str, q: np.ndarray) -> list[
     """
     from haoi_envs.data.captions import location_of
 
-    k = obj.part_index(part)
-    bounds = obj.meshes(q)[k].bounds
-    pc = obj.sample_point_cloud(CLOUD_POINTS, q=q, seed=0)
-    pts = pc.points[pc.part_id == k]  # (P, 3)
+    pts, bounds = part_surface(obj, part, q)  # (P, 3), (2, 3)
     c = np.asarray(centroids, dtype=np.float64).reshape(-1, 3)
     d = np.linalg.norm(c[:, None, :] - pts[None], axis=-1)  # (N, P)
     return [location_of(pts[p], bounds) for p in d.argmin(1)]
