@@ -49,6 +49,10 @@ from haoi_envs.data.schema import (
     SequenceRecord,
     joint_vector,
 )
+from haoi_envs.data.synthesis_contacts import ContactReadout
+from haoi_envs.data.synthesis_motion import CORRECT_EVERY as CORRECT_EVERY
+from haoi_envs.data.synthesis_motion import CORRECT_GAIN as CORRECT_GAIN
+from haoi_envs.data.synthesis_motion import Recording, manipulate, smoothstep
 from haoi_envs.envs.manipulation_scene import ManipulationScene
 from haoi_envs.envs.manipulation_task import SUCCESS_TOLERANCE
 from haoi_envs.errors import InvalidArgumentError, check_choice
@@ -85,10 +89,6 @@ CLOSE_FULLY = 0.4
 """Share of drawn closings that end fully closed (the rest stop 5% up the range or more)."""
 MAX_OPEN_GOAL = 0.95
 """Highest goal of a drawn opening, fraction of the range."""
-CORRECT_EVERY = 10
-"""Steps between lag corrections of the reference during the hold."""
-CORRECT_GAIN = 0.5
-"""Fraction of the remaining joint error added to the reference lead at each correction."""
 ROOM_STRATEGIES = {"hook": HOOK_MIN_START, "pinch": 0.25}
 """Strategies whose fingers go round or beside the part need room: their tasks keep the joint at
 least this fraction of its range open (the start of an opening, the end of a closing)."""
@@ -205,39 +205,12 @@ class Grasp:
     penetration: float
 
 
-@dataclass(frozen=True)
-class Recording:
-    """The manipulation phase's frames (manipulate, then hold).
-
-    Attributes:
-        hand_qpos: (T, 27) simulator hand joints (mounted frame).
-        keypoints: (T, 21, 3) m.
-        object_q: (T, J).
-        contacts: (T,) hand-object contacts.
-        moved_contacts: (T,) contacts with the moved part.
-        penetration: (T,) m.
-        duration: manipulation time, s.
-        frame_dt: time between frames, s.
-    """
-
-    hand_qpos: np.ndarray
-    keypoints: np.ndarray
-    object_q: np.ndarray
-    contacts: np.ndarray
-    moved_contacts: np.ndarray
-    penetration: np.ndarray
-    duration: float
-    frame_dt: float
-
-
-def smoothstep(x: np.ndarray) -> np.ndarray:
-    """``3x^2 - 2x^3`` on [0, 1] (zero velocity at both ends)."""
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
-
-
 class SequenceSimulator:
     """One object, one joint, one compiled scene with the mounted hand; runs many attempts.
+
+    An attempt (:meth:`run`) places the hand (phase 1), approaches, closes and settles (2-4),
+    manipulates and holds (5-6, :func:`~haoi_envs.data.synthesis_motion.manipulate`), then checks
+    the recording; :attr:`contact_readout` reads the contacts along the way.
 
     Args:
         obj: the articulated object.
@@ -268,61 +241,7 @@ class SequenceSimulator:
             raise InvalidArgumentError("expected the hand's 27 actuators to be the model's only")
         self.lo, self.hi = (float(v) for v in obj.joint_ranges[self.joint])
         self.tol = SUCCESS_TOLERANCE[self.joint_type]
-        # Contact tables: hand geom flags and object geoms of the moved part.
-        self._hand_geom = s.hand_geom
-        self._moved_geom = s.geom_part == self.moved_part
-        self._obj_geom = s.geom_part >= 0
-
-    # ------------------------------------------------------------------ kinematics
-    def _path(self, plan: GraspPlan, deltas: np.ndarray) -> np.ndarray:
-        """Mounted wrist targets (N, 6) for the grasp wrist pose carried by joint changes.
-
-        Revolute: the wrist position turns about the joint axis (the mount's x) through the
-        joint origin and the first wrist hinge turns by the same angle; prismatic: the wrist
-        slides along the axis. ``deltas``: (N,) joint changes since the start, rad or m.
-        """
-        base = wrist_local(self.mount, plan.wrist_pos + plan.press, plan.wrist_rot)
-        out = np.repeat(base[None], len(deltas), axis=0)
-        if self.joint_type == "revolute":
-            o = self.mount.T @ self.origin
-            r = base[:3] - o
-            c, s = np.cos(deltas), np.sin(deltas)
-            out[:, 0] = o[0] + r[0]
-            out[:, 1] = o[1] + c * r[1] - s * r[2]
-            out[:, 2] = o[2] + s * r[1] + c * r[2]
-            out[:, 3] = base[3] + deltas
-        else:
-            out[:, 0] = base[0] + deltas
-        return out
-
-    def _contacts(self) -> tuple[int, int, float]:
-        """(hand-object contacts, contacts with the moved part, deepest penetration m)."""
-        d = self.data
-        nc = d.ncon
-        if nc == 0:
-            return 0, 0, 0.0
-        g = d.contact.geom[:nc]
-        dist = d.contact.dist[:nc]
-        h1, h2 = self._hand_geom[g[:, 0]], self._hand_geom[g[:, 1]]
-        o1, o2 = self._obj_geom[g[:, 0]], self._obj_geom[g[:, 1]]
-        ho = (h1 & o2) | (h2 & o1)
-        if not ho.any():
-            return 0, 0, 0.0
-        mv = (h1 & self._moved_geom[g[:, 1]]) | (h2 & self._moved_geom[g[:, 0]])
-        pen = float(max(0.0, -dist[ho].min()))
-        return int(ho.sum()), int(mv.sum()), pen
-
-    def _penetration_any(self) -> float:
-        """Deepest penetration of the hand into the object or the floor, m."""
-        d = self.data
-        nc = d.ncon
-        if nc == 0:
-            return 0.0
-        g = d.contact.geom[:nc]
-        h = self._hand_geom[g[:, 0]] | self._hand_geom[g[:, 1]]
-        if not h.any():
-            return 0.0
-        return float(max(0.0, -d.contact.dist[:nc][h].min()))
+        self.contact_readout = ContactReadout(s, self.moved_part)
 
     # ------------------------------------------------------------------ one attempt
     def run(self, plan: GraspPlan, q_start: np.ndarray, q_goal: np.ndarray,
@@ -350,7 +269,7 @@ class SequenceSimulator:
             return grasp
         if observer is not None:
             observer("grasped", m, d)
-        rec = self._manipulate(plan, placed.grasp_q, q_goal)
+        rec = manipulate(self, plan, placed.grasp_q, q_goal, self._ctrl)
         if observer is not None:
             observer("end", m, d)
         if self._warnings() != warn0 or not np.isfinite(d.qpos).all():
@@ -404,80 +323,11 @@ class SequenceSimulator:
         if self._warnings() != warn0 or not np.isfinite(d.qpos).all():
             return Attempt(False, REJECT_DIVERGED, "diverged while grasping")
         mujoco.mj_forward(m, d)
-        _, g_moved, g_pen = self._contacts()
+        _, g_moved, g_pen = self.contact_readout.measure(d)
         if g_moved == 0:
             return Attempt(False, REJECT_GRASP_FAILED, "no contact with the part after closing",
                            grasp_contacts=0, grasp_penetration=g_pen)  # fmt: skip
         return Grasp(g_moved, g_pen)
-
-    def _manipulate(self, plan: GraspPlan, grasp_q: np.ndarray, q_goal: np.ndarray) -> Recording:
-        """Phases 5-6: move the part along the joint to the goal, then hold (leading the
-        reference by the part's remaining lag); frames are recorded over both."""
-        cfg = self.config
-        m, d = self.model, self.data
-        dt = m.opt.timestep
-        j = self.joint
-        ctrl = self._ctrl
-        q0 = float(d.qpos[self.scene.obj_qpos_adr[j]])
-        span = float(q_goal[j] - q0)
-        plan_q = grasp_q
-        dur = self._duration(plan, span)
-        n_move = max(2, round(dur / dt))
-        n_hold = max(1, round(cfg.hold_s / dt))
-        deltas = span * smoothstep(np.arange(1, n_move + 1) / n_move)
-        path = self._path(plan, deltas)
-        # Start the path from where the wrist target was (the clearance back-off included).
-        path += plan_q - wrist_local(self.mount, plan.wrist_pos + plan.press, plan.wrist_rot)
-        total = n_move + n_hold
-        T = cfg.frames
-        frame_steps = np.round(np.linspace(0, total, T)).astype(int)
-        qpos_rec = np.empty((T, 27))
-        kp_rec = np.empty((T, 21, 3))
-        oq_rec = np.empty((T, self.obj.num_joints))
-        con = np.empty(T, dtype=np.int64)
-        mcon = np.empty(T, dtype=np.int64)
-        pen = np.empty(T)
-        hand_adr = self.scene.hand_qpos_adr
-        kp_ids = self.scene.kp_site_ids
-        oadr = self.scene.obj_qpos_adr
-        fi = 0
-        step = 0
-
-        def record(i: int) -> None:
-            qpos_rec[i] = d.qpos[hand_adr]
-            kp_rec[i] = d.site_xpos[kp_ids]
-            oq_rec[i] = d.qpos[oadr]
-            con[i], mcon[i], pen[i] = self._contacts()
-
-        while fi < T and frame_steps[fi] == 0:
-            record(fi)
-            fi += 1
-        last = path[-1].copy()
-        shift = plan_q - wrist_local(self.mount, plan.wrist_pos + plan.press, plan.wrist_rot)
-        corr = 0.0
-        max_corr = cfg.max_correction * (1.0 if self.joint_type == "revolute" else 0.15)
-        jadr = self.scene.obj_qpos_adr[j]
-        while step < total:
-            if step < n_move:
-                ctrl[:6] = path[step]
-            else:
-                if (step - n_move) % CORRECT_EVERY == 0:
-                    # The part lags the hand a little: lead the reference by the remaining error,
-                    # only ever further along the motion (pulling back would let go of pushes).
-                    now = float(d.qpos[jadr])
-                    sgn = 1.0 if span >= 0 else -1.0
-                    err = float(q_goal[j]) - now
-                    corr = sgn * float(np.clip(sgn * (corr + CORRECT_GAIN * err), 0.0, max_corr))
-                    last = self._path(plan, np.array([span + corr]))[0] + shift
-                ctrl[:6] = last
-            d.ctrl[:] = ctrl
-            mujoco.mj_step(m, d)
-            step += 1
-            while fi < T and frame_steps[fi] == step:
-                mujoco.mj_forward(m, d)
-                record(fi)
-                fi += 1
-        return Recording(qpos_rec, kp_rec, oq_rec, con, mcon, pen, dur, total * dt / (T - 1))
 
     def _check(self, rec: Recording, grasp: Grasp, q_goal: np.ndarray) -> Attempt:
         """The recorded attempt, accepted or rejected by the checks (goal reached, contact kept,
@@ -511,15 +361,6 @@ class SequenceSimulator:
             frame_dt=rec.frame_dt,
         )
 
-    def _duration(self, plan: GraspPlan, span: float) -> float:
-        cfg = self.config
-        if self.joint_type == "revolute":
-            r = float(np.linalg.norm(np.cross(self.axis, plan.point - self.origin)))
-            length = abs(span) * max(r, 0.05)
-        else:
-            length = abs(span)
-        return float(np.clip(length / cfg.speed, cfg.min_motion_s, cfg.max_motion_s))
-
     def _clear(self, plan: GraspPlan, fingers: np.ndarray, standoff: float,
                base: np.ndarray | None = None, step: float = 0.002, max_back: float = 0.03
                ) -> np.ndarray | None:  # fmt: skip
@@ -536,7 +377,7 @@ class SequenceSimulator:
             d.qpos[self.wrist_adr] = q
             mujoco.mj_kinematics(m, d)
             mujoco.mj_collision(m, d)
-            if self._penetration_any() < 0.0005:
+            if self.contact_readout.hand_penetration(d) < 0.0005:
                 return q
         return None
 

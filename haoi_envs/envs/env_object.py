@@ -105,3 +105,32 @@ def imported_object(obj, category, variant, graspable) -> ArticulatedObject:
             f"{type(obj).__name__}"
         )
     return load_object(obj, graspable)
+
+
+def check_graspable(obj: ArticulatedObject) -> None:
+    """Checks that an object has a grasp region for the hand to start at.
+
+    Raises:
+        InvalidArgumentError: the object has no grasp region.
+    """
+    if not obj.grasp_regions:
+        raise InvalidArgumentError(
+            f"object {obj.name!r} has no grasp region, so the hand has nowhere to start; "
+            "import it with graspable= names or None (one region per moving part)"
+        )
+
+
+def start_regions(obj: ArticulatedObject, joint: int) -> tuple[list[int], int]:
+    """Where the hand may start on an object for a task that moves one joint.
+
+    Args:
+        obj: the object (with a grasp region, :func:`check_graspable`).
+        joint: index of the moved joint (checked).
+
+    Returns:
+        ``(regions, moved_part)``: the indices of the grasp regions on the part the joint moves
+        (all the object's regions when none is on it), and that part's index.
+    """
+    moved = obj.joints[joint].part
+    regions = [k for k, r in enumerate(obj.grasp_regions) if r.part == moved]
+    return regions or list(range(len(obj.grasp_regions))), [p.name for p in obj.parts].index(moved)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
@@ -15,30 +14,29 @@ from gymnasium.utils import EzPickle
 
 from haoi_envs.envs.action_map import ActionMap
 from haoi_envs.envs.embodiment import Embodiment
-from haoi_envs.envs.env_object import EnvObject
+from haoi_envs.envs.env_checks import RENDER_MODES as RENDER_MODES
+from haoi_envs.envs.env_checks import check_action, check_reset_hand_qpos, check_settings
+from haoi_envs.envs.env_object import EnvObject, check_graspable, start_regions
+from haoi_envs.envs.env_observation import OBS_MODES as OBS_MODES
+from haoi_envs.envs.env_observation import ObjectPoints, observation_space
 from haoi_envs.envs.env_view import EnvView
+from haoi_envs.envs.episode_info import reset_info, step_info
+from haoi_envs.envs.hand_tracking import HandTrackingMixin
 from haoi_envs.envs.manipulation_scene import ManipulationScene
 from haoi_envs.envs.manipulation_task import ManipulationTask, RewardWeights
+from haoi_envs.envs.physics_stepper import WARNINGS_DIVERGED as WARNINGS_DIVERGED
+from haoi_envs.envs.physics_stepper import PhysicsStepper
 from haoi_envs.envs.scene_reader import SceneReader
-from haoi_envs.errors import InvalidArgumentError, check_choice
 
 if TYPE_CHECKING:
     from haoi_envs.objects import ArticulatedObject
 
-OBS_MODES = ("state", "state+points")
-RENDER_MODES = ("rgb_array", "human")
-WARNINGS_DIVERGED = (
-    mujoco.mjtWarning.mjWARN_BADQACC,
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-)
-_W0, _W1, _W2 = (int(w) for w in WARNINGS_DIVERGED)
 RESET_HAND_QPOS = "hand_qpos"
 """``reset(options={"hand_qpos": q})`` starts the hand at joint positions q (nh,) instead of a
 few centimetres out from a grasp region (a planner's first frame, a demonstration's start)."""
 
 
-class ManipulationEnv(gym.Env, EzPickle):
+class ManipulationEnv(gym.Env, EzPickle, HandTrackingMixin):
     """Open or close an articulated object with a hand (base class; see the hand's subclass).
 
     The object's canonical frame is the world frame (its base is fixed at the origin, on the
@@ -89,6 +87,10 @@ class ManipulationEnv(gym.Env, EzPickle):
     ``success``, ``instruction`` (a sentence that states the task), ``joint_error`` (rad or m),
     ``num_contacts``, ``diverged`` (a MuJoCo warning or non-finite state ended the episode, which is
     then truncated and the last finite observation returned), and the reward parts.
+
+    ## Tracking a hand configuration
+    :meth:`actuator_targets`, :meth:`tracking_action`, :attr:`wrist_target`, :attr:`wrist_step`
+    and :meth:`wrist_lag` (:class:`~haoi_envs.envs.hand_tracking.HandTrackingMixin`).
 
     Args:
         category: object category (``haoi_envs.constants.CATEGORIES``); ``None`` with ``object``.
@@ -152,14 +154,7 @@ class ManipulationEnv(gym.Env, EzPickle):
             self._object.instance,
             self._object.variant,
         )
-        check_choice("task", task, ("open", "close"))
-        check_choice("obs_mode", obs_mode, OBS_MODES)
-        if render_mode is not None:
-            check_choice("render_mode", render_mode, RENDER_MODES)
-        if not isinstance(frame_skip, int | np.integer) or frame_skip < 1:
-            raise InvalidArgumentError(f"frame_skip must be a positive integer, got {frame_skip!r}")
-        if obs_mode == "state+points" and num_points < 1:
-            raise InvalidArgumentError(f"num_points must be positive, got {num_points}")
+        check_settings(task, obs_mode, render_mode, frame_skip, num_points)
         self.reward_weights = RewardWeights.coerce(reward_weights)
         self.embodiment = embodiment
         self.category, self.instance, self.variant = category, instance, variant
@@ -172,67 +167,40 @@ class ManipulationEnv(gym.Env, EzPickle):
         nu = len(self.scene.actuator_ids)
         self.action_space = spaces.Box(-1.0, 1.0, (nu,), np.float32)
         self._action_shape = self.action_space.shape
-        state = spaces.Box(-np.inf, np.inf, (self._reader.size,), np.float64)
-        if obs_mode == "state":
-            self.observation_space = state
-        else:
-            self.observation_space = spaces.Dict(
-                {
-                    "state": state,
-                    "points": spaces.Box(-np.inf, np.inf, (self.num_points, 3), np.float32),
-                    "point_labels": spaces.Box(0.0, 1.0, (self.num_points, 2), np.float32),
-                }
-            )
+        self.observation_space = observation_space(obs_mode, self._reader.size, self.num_points)
 
     # ------------------------------------------------------------------ construction
     def _load(self, obj) -> None:
         old = getattr(self, "scene", None)
         if old is not None and old.obj is obj:
             return
-        if not obj.grasp_regions:
-            raise InvalidArgumentError(
-                f"object {obj.name!r} has no grasp region, so the hand has nowhere to start; "
-                "import it with graspable= names or None (one region per moving part)"
-            )
+        check_graspable(obj)
         self.obj = obj
         self.scene = ManipulationScene(obj, self.embodiment)
         self.model = self.scene.model
         self.task = ManipulationTask.make(
             obj, self.task_kind, self.target, self.joint, self.reward_weights
         )
-        moved = obj.joints[self.joint].part
-        regions = [k for k, r in enumerate(obj.grasp_regions) if r.part == moved]
-        self._regions = regions or list(range(len(obj.grasp_regions)))
+        self._regions, self._moved_part = start_regions(obj, self.joint)
         self._region = self._regions[0]
-        self._moved_part = [p.name for p in obj.parts].index(moved)
         self._reader = SceneReader(self.scene, self.task, self._moved_part)
         self._reader.set_region(self._region)
-        self._good_qpos = np.zeros(self.model.nq)
-        self._good_qvel = np.zeros(self.model.nv)
+        self._stepper = PhysicsStepper(self.model)
         self._ctrl = np.zeros(self.model.nu)
         self.actions = ActionMap(self.scene.ctrl_range)
         ids = self.scene.actuator_ids
         self._act_wrist, self._act_finger = ids[:6], ids[6:]
         self._act_all = len(ids) == self.model.nu and bool((ids == np.arange(len(ids))).all())
-        self._warn0 = 0
         self._scratch: mujoco.MjData | None = None  # actuator_targets' data, of this model
         self.data = mujoco.MjData(self.model)
+        self._points: ObjectPoints | None = None
         if self.obs_mode == "state+points":
-            self._init_points()
+            self._points = ObjectPoints(
+                obj, self.num_points, self._moved_part, self.scene.part_body_ids
+            )
         if self._view is not None:
             self._view.close()
             self._view = None
-
-    def _init_points(self) -> None:
-        pc = self.obj.sample_point_cloud(self.num_points, q=None, seed=0)
-        poses0 = self.obj.part_poses(np.zeros(self.obj.num_joints))  # (P, 4, 4)
-        pid = pc.part_id
-        inv = np.linalg.inv(poses0)[pid]  # (N, 4, 4)
-        self._pc_local = np.einsum("nij,nj->ni", inv[:, :3, :3], pc.points) + inv[:, :3, 3]
-        self._pc_part = pid
-        self._pc_labels = np.stack(
-            [(pid == self._moved_part).astype(np.float32), pc.graspable.astype(np.float32)], 1
-        )
 
     @property
     def data(self) -> mujoco.MjData:
@@ -246,7 +214,7 @@ class ManipulationEnv(gym.Env, EzPickle):
         self._qpos, self._qvel = data.qpos, data.qvel
         self._targets = data.ctrl if self._act_all else np.zeros(len(self.scene.actuator_ids))
         self._targets_wrist = self._targets[:6]
-        self._warning_number = data.warning.number
+        self._stepper.bind(data)
         self._reader.bind(data)
 
     # ------------------------------------------------------------------ gym API
@@ -264,53 +232,15 @@ class ManipulationEnv(gym.Env, EzPickle):
         )
         hand = (options or {}).get(RESET_HAND_QPOS)
         if hand is not None:
-            d.qpos[s.hand_qpos_adr] = self._check_hand_qpos(hand)
+            d.qpos[s.hand_qpos_adr] = check_reset_hand_qpos(hand, s.num_hand_joints)
         mujoco.mj_forward(m, d)
-        self.actions.wrist_target[:] = self.actions.clip_wrist(d.qpos[s.wrist_qpos_adr])
-        self._ctrl[:] = 0.0
-        self._ctrl[self._act_wrist] = self.actions.wrist_target
-        # Finger targets start where the fingers are (actuator length = joint or tendon value).
-        lengths = d.actuator_length[self._act_finger] / m.actuator_gear[self._act_finger, 0]
-        self._ctrl[self._act_finger] = np.clip(lengths, *s.ctrl_range[6:].T)
-        d.ctrl[:] = self._ctrl
-        self._warn0 = self._diverged_warnings()
-        info = {"success": False, "instruction": self.task.instruction, "joint_error": 0.0,
-                "num_contacts": 0, "diverged": False}  # fmt: skip
-        return self.observation(), info
-
-    def _check_hand_qpos(self, hand_qpos) -> np.ndarray:
-        nh = self.scene.num_hand_joints
-        try:
-            q = np.asarray(hand_qpos, dtype=np.float64)
-        except (TypeError, ValueError):
-            q = np.zeros(0)
-        if q.shape != (nh,) or not np.isfinite(q).all():
-            raise InvalidArgumentError(
-                f"hand_qpos must be ({nh},) finite joint positions (m, rad), got "
-                f"{np.shape(hand_qpos)}"
-            )
-        return q
+        self._hold_hand()
+        self._stepper.mark()
+        return self.observation(), reset_info(self.task)
 
     def step(self, action):
         a = self.apply_action(action)
-        m, d = self.model, self._data
-        qpos, qvel = self._qpos, self._qvel
-        self._good_qpos[...] = qpos
-        self._good_qvel[...] = qvel
-        # mj_step2, (frame_skip - 1) mj_step, mj_step1: the same physics as frame_skip mj_step
-        # calls, with positions, contacts and sites in sync with qpos for the observation.
-        mujoco.mj_step2(m, d)
-        if self.frame_skip > 1:
-            mujoco.mj_step(m, d, nstep=self.frame_skip - 1)
-        mujoco.mj_step1(m, d)
-        diverged = self._diverged_warnings() != self._warn0 or not math.isfinite(
-            np.add.reduce(qpos)
-        )
-        if diverged:
-            qpos[:], qvel[:] = self._good_qpos, self._good_qvel
-            d.qacc_warmstart[:] = 0.0
-            mujoco.mj_forward(m, d)
-            self._warn0 = self._diverged_warnings()
+        diverged = self._stepper.step(self.frame_skip)  # restored to before it if it diverged
         obs = self.observation()
         reward, success, info = self.evaluate(a, diverged)
         terminated = success and self.terminate_on_success
@@ -333,83 +263,13 @@ class ManipulationEnv(gym.Env, EzPickle):
         Raises:
             InvalidArgumentError: wrong shape, or NaN/infinite entries (never fed to physics).
         """
-        try:
-            a = np.array(action, dtype=np.float64)
-        except (TypeError, ValueError) as e:
-            raise InvalidArgumentError(
-                f"action must be {self.action_space.shape} numbers in [-1, 1], got "
-                f"{type(action).__name__} ({e})"
-            ) from None
-        if a.shape != self._action_shape:
-            raise InvalidArgumentError(
-                f"action has shape {a.shape}, expected {self.action_space.shape}"
-            )
-        if not math.isfinite(np.add.reduce(a)):  # a.sum(), without its Python wrapper
-            bad = np.flatnonzero(~np.isfinite(a)).tolist()
-            raise InvalidArgumentError(
-                f"action contains NaN or infinite values at indices {bad}; they are never fed "
-                "to the physics"
-            )
+        a = check_action(action, self._action_shape)
         t = self._targets  # data.ctrl itself when the actuators are all and in order
         self.actions.write(a, t, self._targets_wrist)
         if not self._act_all:
             self._ctrl[self.scene.actuator_ids] = t
             self._data.ctrl[...] = self._ctrl
         return a
-
-    def actuator_targets(self, hand_qpos: np.ndarray) -> np.ndarray:
-        """Actuator targets (nu,) that hold the hand at joint positions ``hand_qpos`` (nh,).
-
-        Each position actuator's target is its transmission's length at that configuration (a
-        joint's value, or a tendon's length), so a tracking controller can follow any planned
-        hand configuration (a planned, generated or retargeted frame).
-
-        Raises:
-            InvalidArgumentError: ``hand_qpos`` is not (nh,) finite values.
-        """
-        q = np.asarray(hand_qpos, dtype=np.float64)
-        nh = self.scene.num_hand_joints
-        if q.shape != (nh,) or not np.isfinite(q).all():
-            raise InvalidArgumentError(f"hand_qpos must be ({nh},) finite values, got {q.shape}")
-        m = self.model
-        scratch = self._scratch
-        if scratch is None:
-            scratch = self._scratch = mujoco.MjData(m)
-        scratch.qpos[:] = self.data.qpos
-        scratch.qpos[self.scene.hand_qpos_adr] = q
-        mujoco.mj_fwdPosition(m, scratch)
-        ids = self.scene.actuator_ids
-        lo, hi = self.scene.ctrl_range.T
-        return np.clip(scratch.actuator_length[ids] / m.actuator_gear[ids, 0], lo, hi)
-
-    @property
-    def wrist_target(self) -> np.ndarray:
-        """(6,) the wrist actuators' current targets (slides m, Euler hinges rad); a copy."""
-        return self.actions.wrist_target.copy()
-
-    @property
-    def wrist_step(self) -> np.ndarray:
-        """(6,) the most the wrist targets move in one step at full action (m, rad)."""
-        return self.actions.wrist_step.copy()
-
-    def wrist_lag(self, targets: np.ndarray) -> float:
-        """How many steps' travel (at full action) the wrist target is from ``targets[:6]``
-        (:meth:`ActionMap.wrist_lag`)."""
-        return self.actions.wrist_lag(targets)
-
-    def tracking_action(self, targets: np.ndarray) -> np.ndarray:
-        """The action (in [-1, 1]) that moves the actuator targets toward ``targets`` (nu,).
-
-        The wrist moves toward its target by at most one step's limit (0.01 m, 0.05 rad); the
-        finger targets are set directly. The inverse of the action mapping in the class
-        docstring: ``step(tracking_action(actuator_targets(q)))`` tracks a hand configuration.
-        """
-        t = np.asarray(targets, dtype=np.float64)
-        if t.shape != (len(self.scene.actuator_ids),):
-            raise InvalidArgumentError(
-                f"targets must have shape ({len(self.scene.actuator_ids)},), got {t.shape}"
-            )
-        return self.actions.tracking_action(t)
 
     def evaluate(
         self, action: np.ndarray, diverged: bool = False
@@ -428,38 +288,27 @@ class ManipulationEnv(gym.Env, EzPickle):
         """
         meas = self._reader.measure()
         ev = self.task.get_reward(meas, action)
-        info = {
-            "success": ev.success,
-            "instruction": self.task.instruction,
-            "joint_error": ev.joint_error,
-            "num_contacts": meas.num_contacts,
-            "diverged": diverged,
-        }
-        info.update(ev.parts)
-        return ev.reward, ev.success, info
-
-    def _diverged_warnings(self) -> int:
-        """How many times the warnings of a diverging simulation were raised (in ``data``)."""
-        w = self._warning_number
-        return int(w[_W0]) + int(w[_W1]) + int(w[_W2])
+        return ev.reward, ev.success, step_info(self.task, meas, ev, diverged)
 
     def observation(self) -> np.ndarray | dict[str, np.ndarray]:
         """The observation of the current state (the class docstring's), new arrays.
 
         ``step`` and ``reset`` return it; the dm_env view reads it after its own steps.
         """
-        o = self._reader.observe()
-        if self.obs_mode == "state":
+        o, pts = self._reader.observe(), self._points
+        if pts is None:
             return o
-        return {"state": o, "points": self.point_cloud(), "point_labels": self._pc_labels.copy()}
+        return {"state": o, "points": self.point_cloud(), "point_labels": pts.labels.copy()}
 
     def point_cloud(self) -> np.ndarray:
-        """(N, 3) float32 object surface points at the current joint state, object frame, m."""
-        d, s = self.data, self.scene
-        bid = s.part_body_ids[self._pc_part]
-        R = d.xmat[bid].reshape(-1, 3, 3)
-        pts = np.einsum("nij,nj->ni", R, self._pc_local) + d.xpos[bid]
-        return pts.astype(np.float32)
+        """(N, 3) float32 object surface points at the current joint state, object frame, m.
+
+        Raises:
+            AttributeError: the environment was made with ``obs_mode="state"`` (no points).
+        """
+        if self._points is None:
+            raise AttributeError("point_cloud() needs obs_mode='state+points'")
+        return self._points.points(self.data)
 
     # ------------------------------------------------------------------ rendering
     def render(self):

@@ -17,7 +17,6 @@ evaluators and base point clouds are built on first use and cached on the instan
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
@@ -25,13 +24,17 @@ from numpy.typing import ArrayLike
 
 from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
 from haoi_envs.mjcf import OBJECT_PREFIX, MjcfFragment
-from haoi_envs.objects.grasp_region import GRASP_REGION_MARGIN, GraspRegion
+from haoi_envs.objects.grasp_region import GraspRegion
 from haoi_envs.objects.joint_spec import JointSpec
 from haoi_envs.objects.kinematic_tree import KinematicTree
 from haoi_envs.objects.mass_properties import PartMassProperties, mesh_mass_properties
+from haoi_envs.objects.object_summary import describe_object
 from haoi_envs.objects.part import Part
 from haoi_envs.objects.point_cloud import PointCloud
 from haoi_envs.objects.primitive_mesh import part_mesh, primitive_bounds
+from haoi_envs.objects.signed_distance import SignedDistanceMixin
+from haoi_envs.objects.surface_sampling import POINT_CLOUD_CACHE_SIZE as POINT_CLOUD_CACHE_SIZE
+from haoi_envs.objects.surface_sampling import BaseClouds, sample_surface
 
 if TYPE_CHECKING:
     import torch
@@ -39,11 +42,24 @@ if TYPE_CHECKING:
 
     from haoi_envs.objects.part_sdf import PartSdf
 
-POINT_CLOUD_CACHE_SIZE = 8
-"""Base point clouds kept per object (keyed by ``(n, seed)``)."""
+
+def _index(what: str, key: str | int, names: list[str]) -> int:
+    """The index of ``key``, a name in ``names`` or an index into them (``what``: ``"part"`` or
+    ``"joint"``, for the error).
+
+    Raises:
+        InvalidChoiceError: no such name or index.
+    """
+    if isinstance(key, int | np.integer) and not isinstance(key, bool):
+        if 0 <= int(key) < len(names):
+            return int(key)
+        raise InvalidChoiceError(f"{what} index", key, list(range(len(names))))
+    if key not in names:
+        raise InvalidChoiceError(what, key, names)
+    return names.index(key)
 
 
-class ArticulatedObject:
+class ArticulatedObject(SignedDistanceMixin):
     """An articulated object: parts in a kinematic tree, joints, and graspable regions.
 
     Args:
@@ -91,7 +107,7 @@ class ArticulatedObject:
         self._part_meshes: tuple[trimesh.Trimesh, ...] | None = None
         self._mass: tuple[PartMassProperties, ...] | None = None
         self._sdf: PartSdf | None = None
-        self._clouds: OrderedDict[tuple[int, int], PointCloud] = OrderedDict()
+        self._clouds = BaseClouds()
 
     # ------------------------------------------------------------------ identity and specs
     @property
@@ -161,14 +177,7 @@ class ArticulatedObject:
         Raises:
             InvalidChoiceError: no such part.
         """
-        if isinstance(part, int | np.integer) and not isinstance(part, bool):
-            if 0 <= int(part) < self.num_parts:
-                return int(part)
-            raise InvalidChoiceError("part index", part, list(range(self.num_parts)))
-        names = self.part_names
-        if part not in names:
-            raise InvalidChoiceError("part", part, names)
-        return names.index(part)
+        return _index("part", part, self.part_names)
 
     def joint_index(self, joint: str | int) -> int:
         """Index of a joint given by name or index.
@@ -176,14 +185,7 @@ class ArticulatedObject:
         Raises:
             InvalidChoiceError: no such joint.
         """
-        if isinstance(joint, int | np.integer) and not isinstance(joint, bool):
-            if 0 <= int(joint) < self.num_joints:
-                return int(joint)
-            raise InvalidChoiceError("joint index", joint, list(range(self.num_joints)))
-        names = [j.name for j in self._joints]
-        if joint not in names:
-            raise InvalidChoiceError("joint", joint, names)
-        return names.index(joint)
+        return _index("joint", joint, [j.name for j in self._joints])
 
     def check_q(self, q: ArrayLike | None) -> np.ndarray:
         """``q`` as a float array ``(J,)`` (zeros when ``None``).
@@ -255,95 +257,10 @@ class ArticulatedObject:
         return cast("trimesh.Trimesh", trimesh.util.concatenate(list(self.meshes(q))))
 
     # ------------------------------------------------------------------ signed distance
-    @property
-    def _part_sdf(self) -> PartSdf:
-        if self._sdf is None:
-            from haoi_envs.objects.part_sdf import PartSdf
-
-            self._sdf = PartSdf(self._parts)
-        return self._sdf
-
-    def part_signed_distances(self, points: ArrayLike, q: ArrayLike | None = None) -> np.ndarray:
-        """Signed distance of points to each part (negative inside).
-
-        Args:
-            points: ``(N, 3)`` object-frame points, metres.
-            q: ``(J,)`` joint state.
-
-        Returns:
-            ``(P, N)`` metres.
-        """
-        return self._part_sdf.distances(np.asarray(points), self.part_poses(self.check_q(q)))
-
-    def signed_distance(self, points: ArrayLike, q: ArrayLike | None = None) -> np.ndarray:
-        """Signed distance to the object: NEGATIVE inside, positive outside, metres.
-
-        The minimum over parts. Box/cylinder/capsule/sphere primitives are exact analytic
-        SDFs (their union: exact outside, a lower bound of the depth inside); mesh primitives use
-        a KD-tree-accelerated exact point-triangle distance. Note: ``trimesh`` uses the opposite
-        sign.
-
-        Args:
-            points: ``(N, 3)`` object-frame points, metres.
-            q: ``(J,)`` joint state (``None``: closed).
-
-        Returns:
-            ``(N,)`` metres.
-        """
-        return self.part_signed_distances(points, q).min(axis=0)
-
-    def nearest_part(self, points: ArrayLike, q: ArrayLike | None = None) -> np.ndarray:
-        """``(N,)`` int: index of the part with the smallest signed distance to each point."""
-        return self.part_signed_distances(points, q).argmin(axis=0)
-
-    def signed_distance_torch(self, points: torch.Tensor, part_poses: torch.Tensor) -> torch.Tensor:
-        """Differentiable signed distance (negative inside), for losses.
-
-        Analytic primitives are exact; mesh primitives use a trilinearly interpolated SDF grid
-        (built once per part, ``mesh_sdf.GRID_RESOLUTION`` cells along the longest side).
-
-        Args:
-            points: ``(..., N, 3)`` object-frame points, metres.
-            part_poses: ``(..., P, 4, 4)`` part poses (e.g. ``part_poses_torch(q)``); batch
-                dimensions broadcast with those of ``points``.
-
-        Returns:
-            ``(..., N)`` metres, differentiable in ``points`` and ``part_poses``.
-        """
-        return self._part_sdf.distances_torch(points, part_poses).amin(-2)
+    # (SignedDistanceMixin: part_signed_distances, signed_distance, nearest_part and
+    # signed_distance_torch)
 
     # ------------------------------------------------------------------ point clouds
-    def _base_cloud(self, n: int, seed: int) -> PointCloud:
-        key = (n, seed)
-        if key in self._clouds:
-            self._clouds.move_to_end(key)
-            return self._clouds[key]
-        meshes = self.part_meshes()
-        tris = np.concatenate([np.asarray(m.triangles) for m in meshes])
-        normals = np.concatenate([np.asarray(m.face_normals) for m in meshes])
-        fpart = np.concatenate([np.full(len(m.faces), i) for i, m in enumerate(meshes)])
-        area = np.concatenate([np.asarray(m.area_faces) for m in meshes])
-        rng = np.random.default_rng(seed)
-        face = rng.choice(len(tris), size=n, p=area / area.sum())
-        u, v = rng.random((2, n))
-        flip = u + v > 1
-        u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-        t = tris[face]
-        pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
-        pid = fpart[face]
-        grasp = np.zeros(n, dtype=bool)
-        names = self.part_names
-        for r in self._regions:
-            sel = pid == names.index(r.part)
-            grasp[sel] |= r.contains(pts[sel], GRASP_REGION_MARGIN)
-        cloud = PointCloud(pts, normals[face], pid, grasp)
-        for a in (cloud.points, cloud.normals, cloud.part_id, cloud.graspable):
-            a.flags.writeable = False
-        self._clouds[key] = cloud
-        if len(self._clouds) > POINT_CLOUD_CACHE_SIZE:
-            self._clouds.popitem(last=False)
-        return cloud
-
     def sample_point_cloud(
         self, n: int = 2048, q: ArrayLike | None = None, seed: int = 0
     ) -> PointCloud:
@@ -362,7 +279,12 @@ class ArticulatedObject:
         """
         if int(n) < 1:
             raise InvalidArgumentError(f"n must be a positive integer, got {n}")
-        base = self._base_cloud(int(n), int(seed))
+        n, seed = int(n), int(seed)
+        base = self._clouds.get(
+            n,
+            seed,
+            lambda: sample_surface(self.part_meshes(), self.part_names, self._regions, n, seed),
+        )
         poses = self.part_poses(self.check_q(q))[base.part_id]  # (N, 4, 4)
         rot = poses[:, :3, :3]
         pts = np.einsum("nij,nj->ni", rot, base.points) + poses[:, :3, 3]
@@ -420,53 +342,9 @@ class ArticulatedObject:
 
     def describe(self) -> dict[str, Any]:
         """A JSON-friendly summary: identity, size, joints (world axis/origin at q = 0), masses,
-        graspable regions (object-frame centre and approach at q = 0)."""
-        mp = self.mass_properties()
-        poses = self.part_poses()
-        names = self.part_names
-        regions = []
-        for r in self._regions:
-            t = poses[names.index(r.part)]
-            regions.append(
-                {
-                    "name": r.name,
-                    "part": r.part,
-                    "label": r.label,
-                    "center": (t[:3, :3] @ r.center + t[:3, 3]).round(4).tolist(),
-                    "half_extents": r.half_extents.round(4).tolist(),
-                    "approach": (t[:3, :3] @ r.approach).round(4).tolist(),
-                }
-            )
-        return {
-            "name": self._name,
-            "category": self._category,
-            "instance": self._instance,
-            "variant": self._variant,
-            "joint_type": self.joint_type,
-            "size_m": self.size_m.round(4).tolist(),
-            "bounds_m": self.bounds().round(4).tolist(),
-            "mass_kg": round(self.total_mass, 4),
-            "masses": {p.name: round(m.mass, 4) for p, m in zip(self._parts, mp, strict=True)},
-            "parts": [
-                {"name": p.name, "noun": p.noun, "parent": p.parent, "mass_kg": round(m.mass, 4)}
-                for p, m in zip(self._parts, mp, strict=True)
-            ],
-            "joints": [
-                {
-                    "name": j.name,
-                    "type": j.type,
-                    "part": j.part,
-                    "axis": self.joint_axis_world(k).round(4).tolist(),
-                    "origin": self.joint_origin_world(k).round(4).tolist(),
-                    "range": [round(v, 4) for v in j.range],
-                    "damping": j.damping,
-                    "frictionloss": j.frictionloss,
-                    "armature": j.armature,
-                }
-                for k, j in enumerate(self._joints)
-            ],
-            "grasp_regions": regions,
-        }
+        graspable regions (object-frame centre and approach at q = 0); see
+        :func:`~haoi_envs.objects.object_summary.describe_object`."""
+        return describe_object(self)
 
     def __repr__(self) -> str:
         return (
