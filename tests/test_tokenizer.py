@@ -10,7 +10,6 @@ import pytest
 import torch
 from test_tokenizer_fixtures import build_fake_dataset, tiny_config
 
-import policies.tokenizer.model as model_module
 from haoi_envs.data import HaoiLangDataset
 from haoi_envs.errors import HaoiError, InvalidChoiceError
 from haoi_envs.geometry.rotations import (
@@ -537,7 +536,9 @@ def test_encoder_search_never_decodes_worse_than_the_nearest_entries(
     for i, name in enumerate(names):
         if name not in moved:
             assert torch.equal(searched[:, i], near[:, i]), name
-    monkeypatch.setattr(model_module, "SEARCH_CHUNK", 7)  # 1 frame of 6 candidates a chunk
+    import policies.tokenizer.search as search_module
+
+    monkeypatch.setattr(search_module, "SEARCH_CHUNK", 7)  # 1 frame of 6 candidates a chunk
     assert torch.equal(model.encode(b, search=6), searched)
     for bad in (0, 33, 2.0):
         with pytest.raises(TokenizerInputError, match=r"search.*\[1, 32\]"):

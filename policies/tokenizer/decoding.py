@@ -1,4 +1,14 @@
-"""Decoding tokens (and a language model's soft latents) back into hands and J."""
+"""Decoding tokens (and a language model's soft latents) back into hands and J.
+
+The decoders follow the paper's factorisation (see :mod:`policies.tokenizer.model`):
+
+    (R', T') = D_g(g, j, o);  P = D_l(g, l, j, o);  (dR, dP, dT) = D_r(g, l, r, j, o);  J = D_j(j)
+    final = M(J) (dR . R', P + dP, T' + dT)
+
+:func:`refine` composes D_r with the coarse hand, :func:`final_hand` takes the result (and the
+coarse hand) into the object frame; :func:`decode_tokens` and :func:`decode_latents` run them
+from tokens or dense latents.
+"""
 
 from __future__ import annotations
 
@@ -6,12 +16,75 @@ from typing import TYPE_CHECKING
 
 import torch
 
+from haoi_envs.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
 from policies.tokenizer.errors import TokenizerInputError
 from policies.tokenizer.frames import ObjectBank
+from policies.tokenizer.intermediates import CoarseHand, FinalHand, RefinedHand
 from policies.tokenizer.joint_frame import JointContext
+from policies.tokenizer.pieces import POSE6D, ROT6D, TRANS_SCALE_M, Piece, apply_mlp
 
 if TYPE_CHECKING:
     from policies.tokenizer.model import TokenizerModel, TokenizerOutput
+
+
+def refine(
+    model: TokenizerModel, zq: dict[str, Piece], feat: Piece, coarse: CoarseHand
+) -> RefinedHand:
+    """D_r composed with the coarse hand (the coarse hand itself without refinement tokens).
+
+    Args:
+        model: the tokenizer network.
+        zq: the quantised latents per branch (:meth:`TokenizerModel._pieces`).
+        feat: the object features.
+        coarse: D_g and D_l's hand (:meth:`TokenizerModel._coarse`).
+
+    Returns:
+        The refined hand in the tokenised frame.
+    """
+    if not model.config.num_refine:
+        return RefinedHand(coarse.rot6, coarse.pose6, coarse.tr)
+    jz = [zq["j"]] if model.config.has_joint else []
+    r = apply_mlp(model.dec_r, [zq["g"], zq["l"], zq["r"], *jz, feat])
+    d_rot = rot6d_to_matrix(r[:, :ROT6D] + model.eye6)
+    rot6 = matrix_to_rot6d(d_rot @ rot6d_to_matrix(coarse.rot6))
+    return RefinedHand(rot6, coarse.pose6 + r[:, ROT6D : ROT6D + POSE6D], coarse.tr + r[:, -3:])
+
+
+def final_hand(
+    model: TokenizerModel,
+    zq: dict[str, Piece],
+    feat: Piece,
+    coarse: CoarseHand,
+    ctx: JointContext,
+    jv: torch.Tensor | None = None,
+) -> FinalHand:
+    """Refines and decodes J: the coarse and final hands in the object frame, and J.
+
+    With ``articulated_frame`` both hands are moved by M(J) of the decoded J (detached: the
+    frame the encoder used).
+
+    Args:
+        model: the tokenizer network.
+        zq: the quantised latents per branch.
+        feat: the object features.
+        coarse: D_g and D_l's hand.
+        ctx: the frames' moved joints (the anchor of the translations).
+        jv: (N, 3) J already decoded from ``zq["j"]``, rad or m (``None``: decode it here).
+
+    Returns:
+        The hands (translations in m) and J.
+    """
+    rot6, pose6, tr = model._refine(zq, feat, coarse)
+    c_rot6, c_trans = coarse.rot6, coarse.tr * TRANS_SCALE_M + ctx.anchor
+    trans = tr * TRANS_SCALE_M + ctx.anchor
+    if jv is None and model.config.has_joint:
+        jv = model._decode_joint(zq["j"], ctx)
+    if model.articulated:
+        assert jv is not None, "articulated implies has_joint"
+        motion = ctx.motion(jv.detach())  # the frame the encoder used (see token_pass)
+        c_rot6, c_trans = motion.from_rest(c_rot6, c_trans)
+        rot6, trans = motion.from_rest(rot6, trans)
+    return FinalHand(c_rot6, c_trans, rot6, pose6, trans, jv)
 
 
 @torch.no_grad()

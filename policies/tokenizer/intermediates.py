@@ -12,7 +12,7 @@ from policies.tokenizer.pieces import Piece
 
 
 class Encoded(TypedDict):
-    """The hand encoders' output for N frames (:meth:`TokenizerModel._encode_hand`).
+    """The hand encoders' output for N frames (:func:`~policies.tokenizer.encoding.encode_hand`).
 
     Attributes:
         g: (N, d) latent of E_g.
@@ -47,6 +47,20 @@ class CoarseHand(NamedTuple):
         return CoarseHand(self.rot6[rows], self.tr[rows], self.pose6[rows])
 
 
+class RefinedHand(NamedTuple):
+    """The coarse hand with D_r's refinement, in the tokenised frame.
+
+    Attributes:
+        rot6: (N, 6) rotation dR . R.
+        pose6: (N, 90) pose P + dP.
+        tr: (N, 3) translation T + dT from the anchor, units of ``TRANS_SCALE_M``.
+    """
+
+    rot6: torch.Tensor
+    pose6: torch.Tensor
+    tr: torch.Tensor
+
+
 class FinalHand(NamedTuple):
     """The decoded hand in the object frame (metres) and J.
 
@@ -69,7 +83,7 @@ class FinalHand(NamedTuple):
 
 @dataclass(frozen=True)
 class TokenPass:
-    """One encoding pass (:meth:`TokenizerModel._tokens`).
+    """One encoding pass (:func:`~policies.tokenizer.encoding.token_pass`).
 
     Attributes:
         zq: the quantised latents per branch (``g``, ``l``, ``r``, ``j``) as pieces.

@@ -28,6 +28,13 @@ the k entries nearest z_g and keeps the one whose keypoints are nearest the fram
 the same for the first refinement token given that <g>. Since the nearest entry is among the
 candidates, no frame is reconstructed worse than with the nearest entries.
 
+The steps live beside this module: the encoding pass and the encoders' inputs in
+:mod:`policies.tokenizer.encoding`, the search in :mod:`policies.tokenizer.search`, the residual
+quantisation in :mod:`policies.tokenizer.quantizer`, the refinement and the final hand in
+:mod:`policies.tokenizer.decoding`, their intermediate results in
+:mod:`policies.tokenizer.intermediates`. :class:`TokenizerModel` holds the networks and the
+steps a variant overrides (:class:`~policies.tokenizer.single_codebook.SingleCodebookModel`).
+
 Rotations are decoded in the 6D form (the hand's P is 15 x 6 = 90 numbers, as in the paper);
 ``dR`` starts at the identity and ``dP``, ``dT`` at zero (the refinement head is zero-initialised).
 """
@@ -43,9 +50,11 @@ from torch import nn
 from haoi_envs.geometry.rotations import matrix_to_axis_angle, matrix_to_rot6d, rot6d_to_matrix
 from haoi_envs.hand import ManoLikeHand
 from policies.tokenizer.config import TokenizerConfig
+from policies.tokenizer.decoding import decode_latents, decode_tokens, final_hand, refine
+from policies.tokenizer.encoding import encode_hand, refine_input, token_pass
 from policies.tokenizer.errors import TokenizerInputError
 from policies.tokenizer.frames import FrameBatch, ObjectBank
-from policies.tokenizer.intermediates import CoarseHand, Encoded, FinalHand, TokenPass
+from policies.tokenizer.intermediates import CoarseHand, Encoded, FinalHand, RefinedHand, TokenPass
 from policies.tokenizer.joint_frame import JointContext, JointMotion, joint_motion
 from policies.tokenizer.mlp import mlp
 from policies.tokenizer.object_features import ObjectFeatureCache
@@ -57,13 +66,12 @@ from policies.tokenizer.pieces import (
     ROT6D,
     TRANS_SCALE_M,
     Piece,
-    aa_to_6d,
     apply_mlp,
     placed_keypoints,
 )
 from policies.tokenizer.point_encoder import PointEncoder
-from policies.tokenizer.quantizer import VectorQuantizer
-from policies.tokenizer.search import SEARCH_CHUNK, refine_tokens, search_token
+from policies.tokenizer.quantizer import ResidualQuantized, VectorQuantizer, quantize_residual
+from policies.tokenizer.search import SEARCH_CHUNK
 
 _Context = JointContext  # the names the tests and older code import from here
 _placed = placed_keypoints
@@ -223,33 +231,8 @@ class TokenizerModel(nn.Module):
     def _encode_hand(
         self, b: FrameBatch, feat: Piece, motion: JointMotion | None, anchor: torch.Tensor
     ) -> Encoded:
-        """Latents of g and l, and the hand in the tokenised frame (N, 99) (6D R, 6D P, T / s).
-
-        Args:
-            motion: the joint motion into whose rest frame the hand is taken (``None``: the
-                object frame).
-            anchor: (N, 3) origin of the tokenised translation in that frame, m.
-        """
-        rot6, pose6 = aa_to_6d(b.rot), aa_to_6d(b.pose.view(-1, 15, 3)).reshape(-1, POSE6D)
-        trans = b.trans
-        if motion is not None:
-            rot6, trans = motion.to_rest(rot6, trans)
-        tr = (trans - anchor) / TRANS_SCALE_M
-        g_in, l_in = [rot6, tr], [pose6]
-        kp = None
-        if self.config.keypoint_input:
-            n = len(tr)
-            local = self._local_keypoints(pose6)
-            rest = self._local_keypoints(self.eye_pose6[None]).expand(n, -1, -1)
-            g_in.append(placed_keypoints(rest, rot6, tr))  # the rigid hand M(R, 0, T)
-            l_in.append(local.reshape(n, NUM_KEYPOINT_VALUES) / TRANS_SCALE_M)
-            kp = placed_keypoints(local, rot6, tr)  # M(R, P, T), for E_r
-        return {
-            "g": apply_mlp(self.enc_g, [[(torch.cat(g_in, -1), None)], feat]),
-            "l": apply_mlp(self.enc_l, [[(torch.cat(l_in, -1), None)], feat]),
-            "hand": torch.cat([rot6, pose6, tr], -1),
-            "kp": kp,
-        }
+        """E_g and E_l (:func:`~policies.tokenizer.encoding.encode_hand`)."""
+        return encode_hand(self, b, feat, motion, anchor)
 
     def _local_keypoints(self, pose6: torch.Tensor) -> torch.Tensor:
         """(N, 21, 3) keypoints of the mean-shape hand of pose (N, 90) in its own frame, m."""
@@ -259,24 +242,13 @@ class TokenizerModel(nn.Module):
 
     def _quantize(
         self, z: torch.Tensor, names: tuple[str, ...], losses: dict[str, torch.Tensor]
-    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
-        """Quantises one latent with the codebooks ``names`` in turn (residual stages).
-
-        Returns the summed quantised latent and each stage's (N,) indices; adds the commitment
-        losses to ``losses`` (per codebook).
-        """
-        res, idx = z, []
-        total: torch.Tensor | None = None
-        for k, name in enumerate(names):
-            q = self.codebook(name)(res)
-            idx.append(q.indices)
-            book = "shared" if self.config.shared_codebook else name
-            losses[book] = losses.get(book, 0.0) + q.loss
-            total = q.quantized if total is None else total + q.quantized
-            if k + 1 < len(names):
-                res = res - q.quantized.detach()
-        assert total is not None, "quantised with no codebook"
-        return total, idx
+    ) -> ResidualQuantized:
+        """Quantises (N, d) latents with the codebooks ``names`` in turn (residual stages),
+        adding the commitment losses to ``losses`` by codebook
+        (:func:`~policies.tokenizer.quantizer.quantize_residual`)."""
+        shared = self.config.shared_codebook
+        stages = [("shared" if shared else n, self.codebook(n)) for n in names]
+        return quantize_residual(stages, z, losses)
 
     def _coarse(self, zq: dict[str, Piece], feat: Piece) -> CoarseHand:
         """D_g and D_l: the coarse hand of the quantised latents."""
@@ -288,29 +260,12 @@ class TokenizerModel(nn.Module):
     def _refine_input(
         self, hand: torch.Tensor, kp: torch.Tensor | None, coarse: CoarseHand | None
     ) -> torch.Tensor:
-        """E_r's input: the hand (N, 99), then with ``residual_encoder`` the coarse hand (N, 99,
-        detached), then with ``keypoint_input`` the hand's keypoints ``kp`` (N, 63; see
-        :meth:`_encode_hand`)."""
-        parts = [hand]
-        if self.config.residual_encoder:
-            assert coarse is not None, "residual_encoder: _tokens decodes the coarse hand"
-            parts.append(torch.cat([coarse.rot6, coarse.pose6, coarse.tr], -1).detach())
-        if self.config.keypoint_input:
-            assert kp is not None, "keypoint_input: _encode_hand gives the keypoints"
-            parts.append(kp)
-        return torch.cat(parts, -1)
+        """E_r's input (:func:`~policies.tokenizer.encoding.refine_input`)."""
+        return refine_input(self.config, hand, kp, coarse)
 
-    def _refine(
-        self, zq: dict[str, Piece], feat: Piece, coarse: CoarseHand
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """D_r composed with the coarse hand: final rotation (N, 6), pose (N, 90), tr (N, 3)."""
-        if not self.config.num_refine:
-            return coarse.rot6, coarse.pose6, coarse.tr
-        jz = [zq["j"]] if self.config.has_joint else []
-        r = apply_mlp(self.dec_r, [zq["g"], zq["l"], zq["r"], *jz, feat])
-        d_rot = rot6d_to_matrix(r[:, :ROT6D] + self.eye6)
-        rot6 = matrix_to_rot6d(d_rot @ rot6d_to_matrix(coarse.rot6))
-        return rot6, coarse.pose6 + r[:, ROT6D : ROT6D + POSE6D], coarse.tr + r[:, -3:]
+    def _refine(self, zq: dict[str, Piece], feat: Piece, coarse: CoarseHand) -> RefinedHand:
+        """D_r composed with the coarse hand (:func:`~policies.tokenizer.decoding.refine`)."""
+        return refine(self, zq, feat, coarse)
 
     def _final_params(
         self,
@@ -320,22 +275,9 @@ class TokenizerModel(nn.Module):
         ctx: JointContext,
         jv: torch.Tensor | None = None,
     ) -> FinalHand:
-        """Refines and decodes J: the hand in the object frame, and J.
-
-        Args:
-            jv: (N, 3) J already decoded from ``zq["j"]`` (``None``: decode it here).
-        """
-        rot6, pose6, tr = self._refine(zq, feat, coarse)
-        c_rot6, c_trans = coarse.rot6, coarse.tr * TRANS_SCALE_M + ctx.anchor
-        trans = tr * TRANS_SCALE_M + ctx.anchor
-        if jv is None and self.config.has_joint:
-            jv = self._decode_joint(zq["j"], ctx)
-        if self.articulated:
-            assert jv is not None, "articulated implies has_joint"
-            motion = ctx.motion(jv.detach())  # the frame the encoder used (see _tokens)
-            c_rot6, c_trans = motion.from_rest(c_rot6, c_trans)
-            rot6, trans = motion.from_rest(rot6, trans)
-        return FinalHand(c_rot6, c_trans, rot6, pose6, trans, jv)
+        """The hands in the object frame, and J (:func:`~policies.tokenizer.decoding.final_hand`;
+        ``jv``: (N, 3) J already decoded, or ``None``)."""
+        return final_hand(self, zq, feat, coarse, ctx, jv)
 
     def _finish(
         self,
@@ -387,57 +329,9 @@ class TokenizerModel(nn.Module):
         return [(self.codebook(n).embedding, i) for n, i in zip(names, idx, strict=True)]
 
     def _tokens(self, b: FrameBatch, decode: bool = True, search: int = 1) -> TokenPass:
-        """Encode and quantise: quantised latents, indices, coarse hand, context, commitments.
-
-        Args:
-            decode: also run D_g and D_l (the coarse hand); without it (encoding only) they run
-                only if the refinement encoder needs them.
-            search: candidates per searched token (see :meth:`encode`); above 1 only
-                ``indices`` reflects the search (the other outputs are of the nearest entries).
-        """
-        feat = self._object_piece(b.object_index, b.objects)
-        assert b.joint is not None, "FrameBatch.__post_init__ fills it"
-        ctx = JointContext.of(b.objects, b.object_index, b.joint, self.config.anchor_translation)
-        commits: dict[str, torch.Tensor] = {}
-        zq: dict[str, Piece] = {}
-        idx: dict[str, torch.Tensor] = {}
-
-        def quantize(name: str, z: torch.Tensor, names: tuple[str, ...]) -> None:
-            dense, ids = self._quantize(z, names, commits)
-            zq[name] = self._quantized(names, dense, ids)
-            idx.update(zip(names, ids, strict=True))
-
-        motion = None
-        if self.config.has_joint:
-            quantize("j", apply_mlp(self.enc_j, [[(self._joint_input(b.joint_vec, ctx),
-                                                    None)]]), ("j",))  # fmt: skip
-            if self.articulated:
-                # The rest frame of the *decoded* J, which decoding reapplies exactly, so the
-                # quantisation error of <j> does not move the hand.
-                motion = ctx.motion(self._decode_joint(zq["j"], ctx).detach())
-        enc = self._encode_hand(b, feat, motion, ctx.anchor)
-        quantize("g", enc["g"], ("g",))
-        quantize("l", enc["l"], ("l",))
-        need = decode or (self.config.num_refine and self.config.residual_encoder)
-        coarse = self._coarse(zq, feat) if need else None
-        if self.config.num_refine:
-            names = self.config.token_names[2 : 2 + self.config.num_refine]
-            r_in = self._refine_input(enc["hand"], enc["kp"], coarse)
-            z_r = apply_mlp(self.enc_r, [[(r_in, None)], feat])
-            quantize("r", z_r, names)
-        if search > 1:
-            shape = self._shape(b)
-            target = self.hand.keypoints(b.rot, b.pose, b.trans, shape)
-            idx["g"] = search_token(self, idx, "g", enc["g"], search, feat, ctx, target, shape, enc)
-            if self.config.num_refine:
-                r1 = self.config.token_names[2]
-                if self.config.residual_encoder:  # E_r again, for the chosen <g>'s coarse hand
-                    chosen = self._coarse(self._pieces(idx), feat)
-                    z_r, ids = refine_tokens(self, enc["hand"], enc["kp"], chosen, feat)
-                    idx.update(ids)
-                idx[r1] = search_token(self, idx, r1, z_r, search, feat, ctx, target, shape)
-        indices = torch.stack([idx[n] for n in self.config.token_names], -1)
-        return TokenPass(zq, indices, coarse, ctx, feat, commits)
+        """Encode and quantise (:func:`~policies.tokenizer.encoding.token_pass`; ``decode``:
+        also the coarse hand, ``search``: candidates per searched token)."""
+        return token_pass(self, b, decode, search)
 
     def _run(
         self, b: FrameBatch, shape: torch.Tensor | None
@@ -505,8 +399,6 @@ class TokenizerModel(nn.Module):
     ) -> TokenizerOutput:
         """Reconstructs N frames from their tokens (arguments, shapes and errors:
         :func:`policies.tokenizer.decoding.decode_tokens`)."""
-        from policies.tokenizer.decoding import decode_tokens
-
         return decode_tokens(self, tokens, object_index, objects, shape, joint)
 
     def decode_latents(
@@ -518,8 +410,6 @@ class TokenizerModel(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """Differentiable decoding of dense quantised latents
         (:func:`policies.tokenizer.decoding.decode_latents`)."""
-        from policies.tokenizer.decoding import decode_latents
-
         return decode_latents(self, latents, object_index, objects, joint)
 
 

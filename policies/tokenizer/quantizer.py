@@ -1,8 +1,11 @@
-"""One VQ-VAE codebook: nearest-entry quantisation, commitment loss, EMA updates, dead codes."""
+"""One VQ-VAE codebook: nearest-entry quantisation, commitment loss, EMA updates, dead codes;
+and residual quantisation through several codebooks in turn (:func:`quantize_residual`)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -213,3 +216,44 @@ class VectorQuantizer(nn.Module):
 
     def extra_repr(self) -> str:
         return f"K={self.num_codes}, d={self.dim}, ema={self.ema}, beta={self.beta}"
+
+
+class ResidualQuantized(NamedTuple):
+    """A latent quantised by codebooks in turn (:func:`quantize_residual`).
+
+    Attributes:
+        quantized: (N, d) the sum of the stages' entries, with straight-through gradients.
+        indices: each stage's (N,) int64 entry indices, in stage order.
+    """
+
+    quantized: torch.Tensor
+    indices: list[torch.Tensor]
+
+
+def quantize_residual(
+    stages: Sequence[tuple[str, VectorQuantizer]],
+    z: torch.Tensor,
+    losses: dict[str, torch.Tensor],
+) -> ResidualQuantized:
+    """Quantises (N, d) latents with the codebooks ``stages`` in turn, each stage quantising
+    what the previous ones left (the residual, detached).
+
+    Args:
+        stages: (loss key, codebook) per stage; stages sharing a codebook share a key.
+        z: (N, d) latents.
+        losses: commitment losses by key, added to in place (a key's stages add up).
+
+    Returns:
+        The summed quantised latent and each stage's indices.
+    """
+    res, idx = z, []
+    total: torch.Tensor | None = None
+    for k, (key, book) in enumerate(stages):
+        q = book(res)
+        idx.append(q.indices)
+        losses[key] = losses.get(key, 0.0) + q.loss
+        total = q.quantized if total is None else total + q.quantized
+        if k + 1 < len(stages):
+            res = res - q.quantized.detach()
+    assert total is not None, "quantised with no codebook"
+    return ResidualQuantized(total, idx)

@@ -19,10 +19,53 @@ from policies.tokenizer.joint_frame import JointContext
 from policies.tokenizer.pieces import Piece, apply_mlp
 
 if TYPE_CHECKING:
+    from policies.tokenizer.frames import FrameBatch
     from policies.tokenizer.model import TokenizerModel
 
 SEARCH_CHUNK = 16384
 """Candidate rows decoded at once by the encoder's search (bounds its memory)."""
+
+
+def search_indices(
+    model: TokenizerModel,
+    b: FrameBatch,
+    idx: dict[str, torch.Tensor],
+    enc: Encoded,
+    z_r: torch.Tensor | None,
+    k: int,
+    feat: Piece,
+    ctx: JointContext,
+) -> dict[str, torch.Tensor]:
+    """The encoder's search of one batch: <g>, then the first refinement token given it.
+
+    Args:
+        model: the tokenizer network.
+        b: the N frames (their keypoints are the search's target).
+        idx: token name -> (N,) nearest-entry ids of the frames.
+        enc: the encoded hand (:func:`~policies.tokenizer.encoding.encode_hand`).
+        z_r: (N, d) E_r's latent (``None`` without refinement tokens).
+        k: candidates per searched token.
+        feat: the object features.
+        ctx: the frames' moved joints.
+
+    Returns:
+        ``idx`` with the searched ids (with ``residual_encoder`` every refinement token follows
+        the chosen <g>'s coarse hand).
+    """
+    c = model.config
+    idx = dict(idx)
+    shape = model._shape(b)
+    target = model.hand.keypoints(b.rot, b.pose, b.trans, shape)
+    idx["g"] = search_token(model, idx, "g", enc["g"], k, feat, ctx, target, shape, enc)
+    if c.num_refine:
+        assert z_r is not None, "num_refine: the pass encodes z_r"
+        r1 = c.token_names[2]
+        if c.residual_encoder:  # E_r again, for the chosen <g>'s coarse hand
+            chosen = model._coarse(model._pieces(idx), feat)
+            z_r, ids = refine_tokens(model, enc["hand"], enc["kp"], chosen, feat)
+            idx.update(ids)
+        idx[r1] = search_token(model, idx, r1, z_r, k, feat, ctx, target, shape)
+    return idx
 
 
 def search_token(

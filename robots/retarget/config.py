@@ -96,7 +96,8 @@ class RetargetConfig:
         carry_to_start: ``"object"`` mode: when the replay starts the object elsewhere than
             the source's first frame, carry the hand targets with the moved part to it.
         object_init_lm_damping: ``"object"`` mode: keypoint-task damping of the first frame's
-            collision-free convergence (see ``Retargeter._cold_start_object``).
+            collision-free convergence
+            (:meth:`robots.retarget.solve_loop.SolveLoop.cold_start_object`).
         object_init_step_tol: ``"object"`` mode: its adaptive-stop threshold (m).
         object_step_tol: ``"object"`` mode: ``step_tol`` of the warm-started frames (m; its
             steps cost more, and the contact targets hold the fingers where they matter).

@@ -2,7 +2,7 @@
 
 Per frame, a few differential-IK steps (``mink.solve_ik``, QP solver daqp) move the ShadowHand
 configuration (6-DoF wrist base included) so that its 21 keypoint sites follow the scaled human
-keypoints. The QP stacks:
+keypoints. The QP (its terms built by :class:`~robots.retarget.ik_problem.IKProblem`) stacks:
 
 - :class:`~robots.retarget.keypoint_task.KeypointTask`: the 21 site positions (position only),
   with a cost per keypoint group, Levenberg-Marquardt damping (``lm_damping``) and Huber weights
@@ -23,7 +23,9 @@ keypoints. The QP stacks:
 Each frame starts from the previous frame's solution (warm start) and stops after ``max_iters``
 steps or as soon as a step moved no keypoint site by more than ``step_tol`` (adaptive stop). The
 first valid frame starts from an analytic wrist alignment (base pose from the keypoint wrist
-frame, flat fingers) and gets up to ``init_iters`` steps.
+frame, flat fingers) and gets up to ``init_iters`` steps. The steps are
+:class:`~robots.retarget.solve_loop.SolveLoop`'s; :class:`FrameSolver` sets each frame's targets
+and regularisation, picks the start and holds the previous solution on a failed frame.
 
 Modes (``RetargetConfig.mode``): ``"keypoints"`` (the default) is the above; ``"object"`` adds,
 when the solver's model holds an object (``obj``), the terms of
@@ -43,16 +45,12 @@ import mink
 import mujoco
 import numpy as np
 
-from haoi_envs.constants import KEYPOINT_GROUPS
 from robots.retarget.config import RetargetConfig
 from robots.retarget.errors import RetargetInputError
-from robots.retarget.frame_task_set import FrameTaskSet
 from robots.retarget.hand_index import HandIndex
-from robots.retarget.keypoint_task import KeypointTask
-from robots.retarget.object_mode import ObjectJoints, ObjectMode
-from robots.retarget.object_terms import ContactTask, ObjectTerms, PenetrationTask
-from robots.retarget.regularisation import Regularisation
-from robots.retarget.tendon_limit import TendonLimit
+from robots.retarget.ik_problem import IKProblem
+from robots.retarget.object_mode import ObjectJoints
+from robots.retarget.solve_loop import PENETRATION_TOLERANCE, PUSH_OUT_STEPS, SolveLoop
 from robots.retarget.wrist_frame import euler_xyz, wrist_frame
 from robots.shadow.model import DEFAULT_PREFIX, build_shadow_model, shadow_names
 from robots.shadow.names import ShadowNames
@@ -60,11 +58,7 @@ from robots.shadow.names import ShadowNames
 if TYPE_CHECKING:
     from haoi_envs.objects import ArticulatedObject
 
-PENETRATION_TOLERANCE = 5e-4
-"""``"object"`` mode: the first frame is pushed out of the scene until no hand geom is deeper
-than this (m), within ``init_iters`` steps."""
-PUSH_OUT_STEPS = 5
-"""Steps between the penetration checks of that push-out."""
+__all__ = ["PENETRATION_TOLERANCE", "PUSH_OUT_STEPS", "FrameSolution", "FrameSolver"]
 
 
 @dataclass(frozen=True)
@@ -94,6 +88,16 @@ class FrameSolver:
 
     The sequence retargeter :class:`~robots.retarget.retargeter.Retargeter` builds on it (the
     scale, the object mode's per-sequence terms, whole sequences).
+
+    Attributes:
+        problem: the QP's terms (:class:`~robots.retarget.ik_problem.IKProblem`); the solver's
+            ``keypoint_task``, ``frame_task_set``, ``orientation_task``, ``regularisation``,
+            ``posture_task``, ``tendon_limit``, ``limits``, ``constraints``, ``object_terms``,
+            ``contact_task`` and ``penetration_task`` are its objects.
+        loop: the IK steps (:class:`~robots.retarget.solve_loop.SolveLoop`) on ``configuration``.
+        configuration: the model's configuration the steps move (hand and posed object).
+        rest_keypoints: (21, 3) the flat hand's keypoint sites from its wrapper body, metres.
+        scale: the human-to-robot scale in use (``config.scale``, or set by the retargeter).
     """
 
     def __init__(
@@ -132,56 +136,17 @@ class FrameSolver:
         self._q_neutral = m.qpos0.copy()
         self._q_neutral[self._qadr] = idx.neutral
 
-        weights = np.zeros(21)
-        for group, w in cfg.group_weights.items():
-            weights[list(KEYPOINT_GROUPS[group])] = w
-        self.keypoint_task = KeypointTask(
-            m, self._site_ids, weights, lm_damping=cfg.lm_damping, robust_delta=cfg.robust_delta
-        )
-        self.frame_task_set: FrameTaskSet | None = None
-        self._keypoint_tasks: list[mink.Task] = [self.keypoint_task]
-        if cfg.keypoint_task == "frame_tasks":
-            self.frame_task_set = FrameTaskSet(m, self._site_ids, weights, cfg.lm_damping)
-            self._keypoint_tasks = list(self.frame_task_set.tasks)
-        self.orientation_task = mink.FrameTask(
-            n.palm_site, "site", position_cost=0.0, orientation_cost=cfg.orientation_weight
-        )
-        hand_dofs = np.zeros(m.nv, dtype=bool)
-        hand_dofs[self._dofadr] = True
-        self.regularisation = Regularisation(
-            m, self._qadr, self._dofadr, self._q_neutral, cfg.posture_weight,
-            cfg.smoothing_weight, cfg.smoothing_weight_translation,
-        )  # fmt: skip
-        self.posture_task = self.regularisation.task
-
-        self.tendon_limit = TendonLimit(m, list(idx.tendon_ids), gain=cfg.limit_gain)
-        self.limits: list[mink.Limit] = [
-            mink.ConfigurationLimit(m, gain=cfg.limit_gain),
-            self.tendon_limit,
-        ]
-        other_geoms = self._other_collision_geoms()
-        hand_geoms = list(n.collision_geom_names)
-        if cfg.collision_avoidance and other_geoms:
-            self.limits.append(
-                mink.CollisionAvoidanceLimit(
-                    m,
-                    geom_pairs=[(hand_geoms, other_geoms)],
-                    minimum_distance_from_collisions=cfg.collision_min_distance,
-                    collision_detection_distance=cfg.collision_detection_distance,
-                )
-            )
+        # The QP's terms (the problem's own objects, under the solver's names).
+        self.problem = p = IKProblem.build(m, n, idx, self._q_neutral, cfg, obj)
+        self.keypoint_task, self.frame_task_set = p.keypoint_task, p.frame_task_set
+        self._keypoint_tasks, self.orientation_task = p.keypoint_tasks, p.orientation_task
+        self.regularisation, self.posture_task = p.regularisation, p.regularisation.task
+        self.tendon_limit, self.limits, self.constraints = p.tendon_limit, p.limits, p.constraints
+        self.object_terms, self.contact_task = p.object_terms, p.contact_task
+        self.penetration_task = p.penetration_task
         joints = ObjectJoints.of(m, obj)
         self._obj_qadr, self._obj_lo, self._obj_hi = joints.qadr, joints.lo, joints.hi
-        self.object_terms: ObjectTerms | None = None
-        self.contact_task: ContactTask | None = None
-        self.penetration_task: PenetrationTask | None = None
-        if obj is not None and cfg.mode == "object":
-            mode = ObjectMode.build(m, n, obj, cfg, self.limits)
-            self.object_terms = mode.terms
-            self.contact_task = mode.contact_task
-            self.penetration_task = mode.penetration_task
-        frozen = np.flatnonzero(~hand_dofs).tolist()
-        self.constraints: list[mink.Task] = [mink.DofFreezingTask(m, frozen)] if frozen else []
+        self.loop = SolveLoop(p, self.configuration, cfg, self._site_ids)
 
         # The Shadow at rest: keypoints and the palm orientation in the wrapper (= world) frame.
         self.configuration.update(self._q_neutral_at_origin())
@@ -204,16 +169,6 @@ class FrameSolver:
         q = self._q_neutral.copy()
         q[self._qadr[:6]] = 0.0
         return q
-
-    def _other_collision_geoms(self) -> list[str]:
-        m = self.model
-        hand = set(self.names.geom_names)
-        out = []
-        for g in range(m.ngeom):
-            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)
-            if name and name not in hand and (m.geom_contype[g] or m.geom_conaffinity[g]):
-                out.append(name)
-        return out
 
     def set_object_q(self, q: np.ndarray) -> None:
         """Poses the model's object joints (rad or m, clipped to their ranges: the joint limits
@@ -263,93 +218,18 @@ class FrameSolver:
         q[self._qadr[:3]] = targets[0] - wrapper @ self.rest_keypoints[0]
         return q
 
-    def _iterate(
-        self, iters: int, step_tol: float | None = None, free: bool = False
-    ) -> tuple[int, bool]:
-        """Runs up to ``iters`` IK steps from the current configuration.
+    @property
+    def _penetrating(self) -> bool:
+        """Whether the next steps include the push-out task (:attr:`SolveLoop.penetrating`)."""
+        return self.loop.penetrating
 
-        Args:
-            iters: most steps.
-            step_tol: adaptive-stop threshold (m); ``config.step_tol`` if None.
-            free: without the collision limit and the contact task (joint and tendon limits
-                only).
-
-        Returns:
-            (steps taken, whether every step was solved).
-        """
-        cfg = self.config
-        tol = cfg.step_tol if step_tol is None else step_tol
-        limits = self.limits[:2] if free else self.limits
-        tasks = [*self._keypoint_tasks, self.orientation_task, self.posture_task]
-        if not free and self.contact_task is not None and self.contact_task.active.any():
-            tasks.append(self.contact_task)
-        if not free and self.penetration_task is not None and self._penetrating:
-            tasks.append(self.penetration_task)
-        if self.frame_task_set is not None:
-            target = self.keypoint_task.target
-            assert target is not None, "_set_targets runs before _iterate"
-            self.frame_task_set.set_target(target, self.configuration)
-        sites = self.configuration.data.site_xpos
-        before = sites[self._site_ids]
-        for it in range(iters):
-            try:
-                v = mink.solve_ik(
-                    self.configuration, tasks, 1.0, cfg.solver, damping=cfg.damping,
-                    limits=limits, constraints=self.constraints,
-                )  # fmt: skip
-            except mink.NoSolutionFound:
-                return it, False
-            if not np.isfinite(v).all():
-                return it, False
-            self.configuration.integrate_inplace(v, 1.0)
-            after = sites[self._site_ids]
-            # Adaptive stop: the step moved no keypoint site by more than step_tol.
-            if np.abs(after - before).max() < tol:
-                return it + 1, True
-            before = after
-        return iters, True
-
-    def _cold_start_object(self) -> tuple[int, bool]:
-        """The ``"object"`` mode's first frame: converge free, then with the object.
-
-        From the wrist alignment the fingers must curl round the part, which the collision
-        limit forbids (the plain mode's cold start stops there, up to 40 mm off, and the next
-        frames take 20-60 frames to catch up): the hand is first converged to the keypoints
-        without the collision limit (``lm_damping`` ``object_init_lm_damping``, adaptive stop
-        at ``object_init_step_tol``), then refined with the collision limit and the contact
-        targets (up to ``init_iters`` steps).
-
-        Returns:
-            (steps taken, whether every step was solved).
-        """
-        cfg = self.config
-        task = self.keypoint_task
-        lm = task.lm_damping
-        task.lm_damping = cfg.object_init_lm_damping
-        try:
-            free, ok = self._iterate(cfg.init_iters, cfg.object_init_step_tol, free=True)
-        finally:
-            task.lm_damping = lm
-        if not ok:
-            return free, False
-        refined, ok = self._iterate(cfg.init_iters, cfg.object_init_step_tol)
-        # Push out what the free convergence left inside the part (the adaptive stop sees
-        # keypoints only), a few steps at a time, up to init_iters more.
-        pushed = 0
-        while ok and pushed < cfg.init_iters and self._check_penetration():
-            more, ok = self._iterate(PUSH_OUT_STEPS, 0.0)
-            pushed += more
-        return free + refined + pushed, ok
+    @_penetrating.setter
+    def _penetrating(self, value: bool) -> None:
+        self.loop.penetrating = value
 
     def _check_penetration(self) -> bool:
-        """Whether a hand geom is deeper than ``PENETRATION_TOLERANCE`` in the scene (or in
-        another hand geom); sets whether the next steps include the push-out task."""
-        pen = self.penetration_task
-        if pen is None:
-            return False
-        dist, _ = pen.overlaps(self.configuration)
-        self._penetrating = bool(len(dist) and dist.min() < -PENETRATION_TOLERANCE)
-        return self._penetrating
+        """:meth:`SolveLoop.check_penetration`: whether a hand geom is too deep in the scene."""
+        return self.loop.check_penetration()
 
     def _set_targets(self, targets: np.ndarray, frame: np.ndarray | None = None) -> bool:
         """Sets the keypoint and palm targets; False if the wrist frame is degenerate.
@@ -394,14 +274,14 @@ class FrameSolver:
                 q_pred[self._qadr] = np.clip(q_pred[self._qadr], self._q_lo, self._q_hi)
                 self.configuration.update(q_pred)
             tol = None if self.object_terms is None else self.config.object_step_tol
-            iters, ok = self._iterate(self.config.max_iters, tol)
+            iters, ok = self.loop.iterate(self.config.max_iters, tol)
         else:
             self.regularisation.set(None)
             self.configuration.update(self.aligned_configuration(targets))
             if self.object_terms is None:
-                iters, ok = self._iterate(self.config.init_iters)
+                iters, ok = self.loop.iterate(self.config.init_iters)
             else:
-                iters, ok = self._cold_start_object()
+                iters, ok = self.loop.cold_start_object()
         q = self.configuration.data.qpos
         if not ok or not np.isfinite(q).all():
             self.configuration.update(q_prev)
@@ -439,6 +319,6 @@ class FrameSolver:
         self._has_solution = False
         self.regularisation.set(None)
         self.configuration.update(self.aligned_configuration(targets))
-        self._iterate(iterations)
+        self.loop.iterate(iterations)
         pos = self.keypoint_task.positions(self.configuration)
         return float(np.linalg.norm(pos - targets, axis=1).mean())
