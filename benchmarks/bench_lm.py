@@ -15,11 +15,13 @@ Prints (and writes as JSON with ``--json FILE``):
 3. physics: the share of generated sequences (generation task, from each test sequence's
    instruction and start state) whose joint reaches the instructed target when replayed with
    the object moved only through contact, against the real test sequences' share (target: at
-   least 90% of it), per category;
+   least 90% of it), per category; with the stated amount kept at decoding
+   (:mod:`policies.lm.amount_constraint`) and left free;
 4. the token policy's episodes in the registered MANO-like environments (test instances);
 5. does the motion do what the words say: on test objects, instructions whose direction, amount
    and side are varied while the rest stays: the joint moves the instructed way, ends within
-   5 degrees / 1 cm of the instructed amount, the hand holds the named side;
+   5 degrees / 1 cm of the instructed amount, the hand holds the named side (with the side and
+   amount rules of decoding, and with each left free);
 6. paper scale: the time of one epoch of the default backbone on this build, and one step of the
    Hugging Face path with a tiny Llama.
 """
@@ -215,7 +217,7 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
         j = int(item["joint"])
         target = float(item["goal"][j])
         real = physics_check(item, *key, target=target, env=env)
-        g, gg, rr = (
+        g, gg, rr, gf, ggf = (
             physics_check(
                 policy.propose(
                     item["instruction"],
@@ -227,15 +229,18 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
                     q_start=np.asarray(item["start"]),
                     sampling=s,
                     rerank=r,
+                    keep_amount=a,
                 )[0].as_dict(),
                 *key,
                 target=target,
                 env=env,
             )
-            for s, r in (
-                (SamplingConfig(), 1),
-                (SamplingConfig(temperature=0.0), 1),
-                (SamplingConfig(), rerank),
+            for s, r, a in (
+                (SamplingConfig(), 1, True),
+                (SamplingConfig(temperature=0.0), 1, True),
+                (SamplingConfig(), rerank, True),
+                (SamplingConfig(), 1, False),
+                (SamplingConfig(temperature=0.0), 1, False),
             )
         )
         # The main job's stage (haoi demo): proposals sampled and reranked as it does, the
@@ -270,6 +275,8 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
                 "greedy": 0,
                 "reranked": 0,
                 "verified": 0,
+                "generated_amount_free": 0,
+                "greedy_amount_free": 0,
                 "right_way": 0,
                 "n": 0,
             },
@@ -280,6 +287,8 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
         row["real"] += int(real.success)
         row["tokenised"] += int(t.success)
         row["generated"] += int(g.success)
+        row["generated_amount_free"] += int(gf.success)
+        row["greedy_amount_free"] += int(ggf.success)
         row["right_way"] += int(g.moved_right_way)
         row["n"] += 1
     for env in envs.values():
@@ -320,11 +329,24 @@ def bench_words(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
     return {
         "greedy": _words(policy, test, seqs, greedy, 1),
         f"best of {rerank}": _words(policy, test, seqs, SamplingConfig(), rerank),
-        "greedy, grasp side free (keep_side=False)": _words(policy, test, seqs, greedy, 1, False),
+        "greedy, grasp side free (keep_side=False)": _words(
+            policy, test, seqs, greedy, 1, keep_side=False
+        ),
+        "greedy, joint amount free (keep_amount=False)": _words(
+            policy, test, seqs, greedy, 1, keep_amount=False
+        ),
     }
 
 
-def _words(policy, test, seqs: np.ndarray, sampling, rerank: int, keep_side: bool = True) -> dict:
+def _words(
+    policy,
+    test,
+    seqs: np.ndarray,
+    sampling,
+    rerank: int,
+    keep_side: bool = True,
+    keep_amount: bool = True,
+) -> dict:
     from haoi_envs.data.captions import LOCATION_PHRASES
     from haoi_envs.envs.manipulation_task import instruction as task_sentence
     from haoi_envs.objects import make_object
@@ -353,7 +375,7 @@ def _words(policy, test, seqs: np.ndarray, sampling, rerank: int, keep_side: boo
             text = task_sentence(obj, kind, j, target, lo)
             seq = policy.propose(
                 text, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=sampling,
-                rerank=rerank, keep_side=keep_side,
+                rerank=rerank, keep_side=keep_side, keep_amount=keep_amount,
             )[0]  # fmt: skip
             end = float(seq.arrays["object_q"][-1, j])
             stats["direction"][0] += int((end - start) * (target - start) > 0)
@@ -380,7 +402,7 @@ def _words(policy, test, seqs: np.ndarray, sampling, rerank: int, keep_side: boo
         for side, t in ((named, text), (other, swapped)):
             seq = policy.propose(
                 t, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=sampling,
-                rerank=rerank, keep_side=keep_side,
+                rerank=rerank, keep_side=keep_side, keep_amount=keep_amount,
             )[0]  # fmt: skip
             got = grasp_side(seq.arrays["keypoints"], obj, spec.part, q0)
             stats["side"][0] += int(got == side)
@@ -523,10 +545,11 @@ def main(argv=None) -> int:
         print(
             "| category | real | real, through the tokens | generated | 95% interval | "
             f"moved the right way | generated / real | greedy | best of {args.rerank} | "
-            f"haoi demo's stage (first of {DemoRequest.proposals} that passes) |"
+            f"haoi demo's stage (first of {DemoRequest.proposals} that passes) | "
+            "generated, amount free | greedy, amount free |"
         )
-        print("|---|---|---|---|---|---|---|---|---|---|")
-        tr = tt = tg = tn = tb = tv = 0
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+        tr = tt = tg = tn = tb = tv = tf = tgf = 0
         for c, r in phy.items():
             lo, hi = wilson_interval(r["generated"], r["n"])
             ratio = r["generated"] / r["real"] if r["real"] else float("nan")
@@ -534,14 +557,18 @@ def main(argv=None) -> int:
                 f"| {c} | {r['real']}/{r['n']} | {r['tokenised']}/{r['n']} | "
                 f"{r['generated']}/{r['n']} | {lo:.2f}-{hi:.2f} | {r['right_way']}/{r['n']} | "
                 f"{ratio:.2f} | {r['greedy']}/{r['n']} | {r['reranked']}/{r['n']} | "
-                f"{r['verified']}/{r['n']} |"
+                f"{r['verified']}/{r['n']} | {r['generated_amount_free']}/{r['n']} | "
+                f"{r['greedy_amount_free']}/{r['n']} |"
             )
             tr, tt, tg, tn = tr + r["real"], tt + r["tokenised"], tg + r["generated"], tn + r["n"]
             tb, tv = tb + r["reranked"], tv + r["verified"]
+            tf, tgf = tf + r["generated_amount_free"], tgf + r["greedy_amount_free"]
+        tgg = sum(r["greedy"] for r in phy.values())
         print(
             f"| all | {tr}/{tn} | {tt}/{tn} | {tg}/{tn} | | | {tg / max(tr, 1):.2f} "
-            f"(target >= 0.90) | | {tb}/{tn} ({tb / max(tr, 1):.2f} of real) | "
-            f"{tv}/{tn} ({tv / max(tr, 1):.2f} of real) |"
+            f"(target >= 0.90) | {tgg}/{tn} | {tb}/{tn} ({tb / max(tr, 1):.2f} of real) | "
+            f"{tv}/{tn} ({tv / max(tr, 1):.2f} of real) | {tf}/{tn} ({tf / max(tr, 1):.2f} of "
+            f"real) | {tgf}/{tn} |"
         )
     if "env" not in args.skip:
         report["env"] = ev = bench_env(policy, test, args.episodes)

@@ -3,7 +3,9 @@
 * :class:`LMConfig` (backbone, prompts, sequence rule, objective; saved as ``lm_config.json``);
 * :class:`ManipulationLM` (``forward(cond, ids, ...) -> (LMOutput, LMLoss)``; the small
   backbone) and the Hugging Face backbone with LoRA (:mod:`policies.lm.hf_backbone`);
-* :func:`generate` (grammar-constrained, batched, seeded, key-value cache);
+* :func:`generate` (grammar-constrained, batched, seeded, key-value cache), with decoding rules
+  on top (:mod:`policies.lm.constraint`: the named side, :mod:`policies.lm.side_constraint`;
+  the stated amount, :mod:`policies.lm.amount_constraint`);
 * :func:`train_lm` with :class:`LMTrainConfig` (``haoi train lm``);
 * :class:`TokenPolicy` (``load(run)``, ``propose(instruction, obj, task, context, n, seed)``,
   ``run_episode(env)``) and :func:`physics_check`.

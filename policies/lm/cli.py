@@ -183,6 +183,12 @@ def register_generate(subparsers) -> None:
         action="store_true",
         help="let the grasp fall on any side (default: on the side the instruction names)",
     )
+    g.add_argument(
+        "--free-amount",
+        action="store_true",
+        help="let the joint's tokens go anywhere (default: between the start and the amount "
+        "the instruction states, closing once there)",
+    )
     g.add_argument("--out", required=True, metavar="DIR", help="output directory")
     g.add_argument("--overwrite", action="store_true", help="replace existing sample files")
     g.add_argument("--video", action="store_true", help="render each sample with the object")
@@ -242,6 +248,7 @@ def run_generate(args: argparse.Namespace) -> int:
         sampling=sampling,
         rerank=args.rerank,
         keep_side=not args.free_side,
+        keep_amount=not args.free_amount,
     )
     os.makedirs(args.out, exist_ok=True)
     rows = []

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import torch
 
+from policies.lm.constraint import DecodeConstraint, FirstIdMask, apply_constraints
 from policies.lm.errors import LMInputError
 from policies.lm.model import Conditioning, ManipulationLM, check_sampling, sample_next
 from policies.lm.prompts import NO_FRAME, Prompt
@@ -52,6 +53,7 @@ def generate(
     sampling: SamplingConfig | None = None,
     seed: int | None = None,
     grasp_mask: torch.Tensor | None = None,
+    constraints: Sequence[DecodeConstraint] = (),
 ) -> list[torch.Tensor]:
     """Samples one output per prompt.
 
@@ -64,7 +66,9 @@ def generate(
         seed: seed of the draws (``None``: the global generator).
         grasp_mask: (V,) or (B, V) bool: the ids allowed at the output's first id, the grasp's
             <g>, on top of the grammar (:func:`policies.lm.side_constraint.side_mask`); a row
-            that allows none of the grammar's ids is left free.
+            that allows none of the grammar's ids is left free (a :class:`FirstIdMask`).
+        constraints: further rules on top of the grammar (:mod:`policies.lm.constraint`),
+            applied in order after ``grasp_mask``.
 
     Returns:
         B tensors (M_b, columns) int64 of codebook indices, one row per output keyframe.
@@ -87,6 +91,7 @@ def generate(
                 "equal output bounds; group them",
             )
     lo, hi = bounds
+    rules = ([FirstIdMask(grasp_mask)] if grasp_mask is not None else []) + list(constraints)
     vocab = model.vocab
     n = vocab.columns
     dev = model.device
@@ -107,9 +112,8 @@ def generate(
         length = torch.zeros(B, dtype=torch.long, device=dev)
         for pos in range(hi * n + 1):
             allowed = model.grammar[vocab.allowed(pos, lo, hi)].expand(B, -1)
-            if pos == 0 and grasp_mask is not None:
-                both = allowed & grasp_mask.to(dev).reshape(-1, allowed.shape[1])
-                allowed = torch.where(both.any(1, keepdim=True), both, allowed)
+            if rules:
+                allowed = apply_constraints(rules, pos, out[:, :pos], allowed, logits)
             nxt = sample_next(
                 logits, allowed, sampling.temperature, sampling.top_k, sampling.top_p, gen
             )

@@ -132,6 +132,35 @@ class InstructionFacts:
     category: str | None
     side: str | None = None
 
+    def targets(self, start: float, lo: float, hi: float) -> tuple[float, ...]:
+        """The joint values the instruction can mean from ``start`` (rad or m), best first.
+
+        A target or a limit gives one value. A change ("by 40 degrees") gives the values the
+        amount reaches either way that lie within the range (widened by :func:`tolerance`): one
+        when only one way fits, whatever the verb says ("lift" opens a screen from low, closes
+        it past upright); the verb's way when both fit and the words say; both when they do not.
+
+        Args:
+            start: the moved joint's current value.
+            lo: its closed limit.
+            hi: its open limit.
+        """
+        if self.form == "target" and self.amount is not None:
+            return (float(np.clip(self.amount, lo, hi)),)
+        if self.form == "limit":
+            ends = {"close": (lo,), "open": (hi,)}.get(self.direction or "", (hi, lo))
+            return tuple(float(e) for e in ends)
+        if self.form != "delta" or self.amount is None:
+            return ()
+        slack = tolerance(self.joint_type or "revolute")
+        ways = {"open": start + self.amount, "close": start - self.amount}
+        fits = [w for w, v in ways.items() if lo - slack <= v <= hi + slack]
+        if len(fits) == 2 and self.direction is not None:
+            fits = [self.direction]
+        elif not fits and self.direction is not None:
+            fits = [self.direction]
+        return tuple(float(np.clip(ways[w], lo, hi)) for w in fits)
+
     def delta(self, start: float, lo: float, hi: float) -> float | None:
         """The joint change the instruction asks for from ``start`` (rad or m; signed).
 
@@ -141,21 +170,16 @@ class InstructionFacts:
             hi: its open limit.
 
         Returns:
-            Target minus start for a target or a limit; the stated amount with the direction's
-            sign for a change (``None`` when the direction is unknown); ``None`` without an
-            amount.
+            The one value of :meth:`targets` minus ``start``; ``None`` when the instruction
+            states no amount or can mean either way.
         """
-        if self.form == "target" and self.amount is not None:
-            return float(np.clip(self.amount, lo, hi)) - start
-        if self.form == "limit":
-            if self.direction == "close":
-                return lo - start
-            if self.direction == "open":
-                return hi - start
-            return None
-        if self.form == "delta" and self.amount is not None and self.direction is not None:
-            return self.amount if self.direction == "open" else -self.amount
-        return None
+        t = self.targets(start, lo, hi)
+        return t[0] - start if len(t) == 1 else None
+
+
+def tolerance(joint_type: str) -> float:
+    """The amount tolerance of a joint type: 5 degrees (revolute) or 1 cm (prismatic)."""
+    return math.radians(5.0) if joint_type == "revolute" else 0.01
 
 
 def _words_present(text: str, words: tuple[str, ...]) -> bool:

@@ -45,17 +45,16 @@ from policies.lm.checkpoint import (
 )
 from policies.lm.conditioning import conditioning, object_inputs
 from policies.lm.config import TASKS, LMConfig
+from policies.lm.context_tokens import TOKENS, context_tokens, start_tokens
 from policies.lm.errors import LMCheckpointError, LMInputError
 from policies.lm.generate import DEFAULT_SAMPLING, SamplingConfig, generate
 from policies.lm.prompts import build_prompt, eval_split
-from policies.lm.sequences import keyframe_indices, upsample
+from policies.lm.sequences import upsample
 from policies.lm.text_encoder import SentenceEncoder
 
 PLAN_SAMPLING = SamplingConfig(temperature=0.0)
 """Greedy decoding: the plans a controller executes (``benchmarks/bench_lm.py`` compares the
 physics check's pass rate of greedy plans and of samples at temperature 1)."""
-TOKENS = "tokens"
-"""Key of the (K, columns) int64 keyframe tokens in a generated sequence's file."""
 KEYFRAMES = "keyframes"
 """Key of the (K,) int64 frame index of each keyframe in the upsampled sequence."""
 TASK_KEY = "lm_task"
@@ -149,38 +148,8 @@ class TokenPolicy:
 
     # ------------------------------------------------------------------ proposing
     def _context_tokens(self, context, obj, joint: int) -> torch.Tensor:
-        """(K, columns) tokens of a context: tokens, or dataset-format frames to tokenise."""
-        n = self.config.columns
-        if isinstance(context, torch.Tensor | np.ndarray) and np.ndim(context) == 2:
-            t = torch.as_tensor(np.asarray(context))
-            if t.shape[1] != n or t.dtype.is_floating_point:
-                raise LMInputError(
-                    "context", f"tokens must be (K, {n}) integers, got {tuple(t.shape)} {t.dtype}"
-                )
-            return t.long()
-        if isinstance(context, Mapping):
-            if TOKENS in context:
-                return self._context_tokens(np.asarray(context[TOKENS]), obj, joint)
-            if HAND_ROT not in context:
-                raise LMInputError(
-                    "context",
-                    f"needs {TOKENS!r} (K, {n}) or the frames "
-                    f"{HAND_ROT!r}, {HAND_POSE!r}, {HAND_TRANS!r}, {OBJECT_J!r}",
-                )
-            T = np.asarray(context[HAND_ROT]).shape[0]
-            kf = keyframe_indices(T, self.config.frame_stride, self.config.max_frames)
-            sub = {
-                k: np.asarray(v)[kf]
-                for k, v in context.items()
-                if k in (HAND_ROT, HAND_POSE, HAND_TRANS, OBJECT_J, OBJECT_Q)
-            }
-            if HAND_SHAPE in context:
-                sub[HAND_SHAPE] = np.asarray(context[HAND_SHAPE])
-            return self.tokenizer.encode(sub, obj, joint=joint)
-        raise LMInputError(
-            "context",
-            f"must be tokens (K, {n}) or a mapping of frames, got {type(context).__name__}",
-        )
+        """(K, columns) tokens of a context (:func:`policies.lm.context_tokens.context_tokens`)."""
+        return context_tokens(self.tokenizer, self.config, context, obj, joint)
 
     def propose(
         self,
@@ -196,6 +165,7 @@ class TokenPolicy:
         shape: np.ndarray | None = None,
         rerank: int = 1,
         keep_side: bool = True,
+        keep_amount: bool = True,
     ) -> list[GeneratedSequence]:
         """Proposes n trajectories for an instruction and an object.
 
@@ -220,6 +190,9 @@ class TokenPolicy:
             keep_side: generation: draw the grasp only among the <g> entries whose hand holds
                 the part on the side the instruction names (:mod:`policies.lm.side_constraint`;
                 no effect when it names none).
+            keep_amount: generation: keep every <j> between the start and the stated amount
+                and close the output only once there (:mod:`policies.lm.amount_constraint`;
+                no effect when the instruction states no amount).
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
@@ -262,33 +235,20 @@ class TokenPolicy:
             known, gap = eval_split(task, K, cfg)
             prompt = build_prompt(task, ctx, vocab, known=known, gap=gap)
             known_tokens = ctx
-        side, mask = None, None
-        if task == "generation" and keep_side:
-            from policies.lm.instruction import parse_instruction
-            from policies.lm.side_constraint import first_frame_sides, off_side_masks, side_mask
-
-            side = parse_instruction(instruction).side
-            probe = self._start_tokens(obj, j, q0)[0]
-            mask = side_mask(self.tokenizer, vocab, obj, j, q0, side, probe)
         cond = conditioning([oi] * n, [instruction] * n, self.encoder, cfg)
-        outs = generate(self.model, cond, [prompt] * n, sampling, seed, grasp_mask=mask)
-        if side is not None:  # the second pass: outputs whose own first frame is elsewhere
-            again = off_side_masks(self.tokenizer, vocab, obj, j, q0, side, outs)
-            if again:
-                redo = sorted(again)
-                masks = torch.stack([again[k] for k in redo])
-                new = generate(
-                    self.model,
-                    cond.take(torch.as_tensor(redo)),
-                    [prompt] * len(redo),
-                    sampling,
-                    seed,
-                    grasp_mask=masks,
-                )
-                sides = first_frame_sides(self.tokenizer, obj, j, q0, new)
-                for k, o, w in zip(redo, new, sides, strict=True):
-                    if w == side:
-                        outs[k] = o
+        if task == "generation":
+            from policies.lm.decode_rules import generate_with_rules, rules_for
+
+            probe = self._start_tokens(obj, j, q0)[0]
+            bound = prompt.length_bounds(cfg)[1]
+            rules = rules_for(
+                self.tokenizer, vocab, obj, j, q0, instruction, probe, bound, keep_side, keep_amount
+            )
+            outs = generate_with_rules(
+                self.model, self.tokenizer, cond, prompt, sampling, seed, rules, obj, j, q0
+            )
+        else:
+            outs = generate(self.model, cond, [prompt] * n, sampling, seed)
         result = []
         for out in outs:
             if known_tokens is not None:
@@ -309,17 +269,8 @@ class TokenPolicy:
         return result[:n_out]
 
     def _start_tokens(self, obj, joint: int, q0: np.ndarray) -> torch.Tensor:
-        """Tokens of one frame at the start state (only its <j> is read by the prompt)."""
-        axis = obj.joint_axis_world(joint, None)
-        jv = (axis / np.linalg.norm(axis) * q0[joint])[None].astype(np.float32)
-        frame = {
-            HAND_ROT: np.zeros((1, 3), np.float32),
-            HAND_POSE: np.zeros((1, 45), np.float32),
-            HAND_TRANS: np.zeros((1, 3), np.float32),
-            OBJECT_J: jv,
-            OBJECT_Q: q0[None].astype(np.float32),
-        }
-        return self.tokenizer.encode(frame, obj, joint=joint, search=1)
+        """Tokens of one frame at the start state (:func:`.context_tokens.start_tokens`)."""
+        return start_tokens(self.tokenizer, obj, joint, q0)
 
     def to_sequence(
         self,
@@ -446,25 +397,8 @@ class TokenPolicy:
             ``joint_error`` (rad or m), ``instruction``, and the ``plan`` (a
             :class:`GeneratedSequence`).
         """
-        from policies.lm.tracking import PlanTracker
+        from policies.lm.tracking import track_plan
 
         env.reset(seed=seed)
         plan = self.plan_for_env(env, seed=seed, sampling=sampling, rerank=rerank)[0]
-        # The same seed gives the same object and task; the hand starts at the plan's first
-        # frame (a free approach from the env's standoff pose sweeps through the object).
-        env.reset(seed=seed, options={"hand_qpos": plan.arrays[HAND_QPOS][0]})
-        tracker = PlanTracker(env.unwrapped, plan.arrays[HAND_QPOS], plan.meta[TIMESTEP])
-        limit = max_steps or (tracker.num_targets * 3 + hold_steps)
-        info: dict = {}
-        steps = 0
-        for steps in range(1, limit + 1):  # noqa: B007
-            _, _, terminated, truncated, info = env.step(tracker.action())
-            if terminated or truncated or (tracker.done and tracker.held >= hold_steps):
-                break
-        return {
-            "success": bool(info.get("success", False)),
-            "steps": steps,
-            "joint_error": float(info.get("joint_error", np.nan)),
-            "instruction": env.unwrapped.task.instruction,
-            "plan": plan,
-        }
+        return track_plan(env, plan, seed, max_steps, hold_steps)

@@ -11,22 +11,15 @@ first samples are kept.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from haoi_envs.data.schema import KEYPOINTS, OBJECT_Q
-from policies.lm.instruction import parse_instruction
+from policies.lm.instruction import parse_instruction, tolerance
 
 SIDE_PENALTY = 2.0
 """Score added when the hand holds another side than the named one (in tolerance units)."""
 WRONG_WAY_PENALTY = 4.0
 """Score added when the joint moves against the stated direction and no amount is stated."""
-
-
-def tolerance(joint_type: str) -> float:
-    """The amount tolerance of a joint type: 5 degrees (revolute) or 1 cm (prismatic)."""
-    return math.radians(5.0) if joint_type == "revolute" else 0.01
 
 
 def instruction_score(arrays: dict, instruction: str, obj, joint: int, q0: np.ndarray) -> float:
@@ -47,10 +40,9 @@ def instruction_score(arrays: dict, instruction: str, obj, joint: int, q0: np.nd
     start = float(q0[int(joint)])
     end = float(np.asarray(arrays[OBJECT_Q])[-1, int(joint)])
     score = 0.0
-    delta = facts.delta(start, lo, hi)
-    if delta is not None:
-        target = float(np.clip(start + delta, lo, hi))
-        score += abs(end - target) / tolerance(spec.type)
+    targets = facts.targets(start, lo, hi)
+    if targets:
+        score += min(abs(end - t) for t in targets) / tolerance(spec.type)
     elif facts.direction is not None:
         moved = end - start
         opens = facts.direction == "open"

@@ -71,3 +71,40 @@ class PlanTracker:
         elif lag <= LAG_STEPS:
             self.index += 1
         return a
+
+
+def track_plan(env, plan, seed: int | None, max_steps: int | None, hold_steps: int) -> dict:
+    """Tracks a plan in a MANO-like environment from its first frame (see
+    :meth:`TokenPolicy.run_episode <policies.lm.policy.TokenPolicy.run_episode>`).
+
+    Args:
+        env: the environment the plan was made for (reset with ``seed`` again here, the hand
+            at the plan's first frame).
+        plan: the :class:`~policies.lm.policy.GeneratedSequence`.
+        seed: the episode's seed.
+        max_steps: the step limit (``None``: three steps per target plus the hold).
+        hold_steps: steps the last frame is held.
+
+    Returns:
+        ``success``, ``steps``, ``joint_error`` (rad or m), ``instruction``, ``plan``.
+    """
+    from haoi_envs.data.schema import HAND_QPOS, TIMESTEP
+
+    # The same seed gives the same object and task; the hand starts at the plan's first
+    # frame (a free approach from the env's standoff pose sweeps through the object).
+    env.reset(seed=seed, options={"hand_qpos": plan.arrays[HAND_QPOS][0]})
+    tracker = PlanTracker(env.unwrapped, plan.arrays[HAND_QPOS], plan.meta[TIMESTEP])
+    limit = max_steps or (tracker.num_targets * 3 + hold_steps)
+    info: dict = {}
+    steps = 0
+    for steps in range(1, limit + 1):  # noqa: B007
+        _, _, terminated, truncated, info = env.step(tracker.action())
+        if terminated or truncated or (tracker.done and tracker.held >= hold_steps):
+            break
+    return {
+        "success": bool(info.get("success", False)),
+        "steps": steps,
+        "joint_error": float(info.get("joint_error", np.nan)),
+        "instruction": env.unwrapped.task.instruction,
+        "plan": plan,
+    }

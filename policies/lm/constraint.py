@@ -1,0 +1,69 @@
+"""Decoding constraints: rules on top of the grammar that narrow the ids a step may draw.
+
+:func:`policies.lm.generate.generate` asks each constraint, at every output position, which
+ids it allows (:meth:`DecodeConstraint.restrict`); the step draws from the grammar's ids that
+every constraint allows. A row left with none keeps the grammar's ids (a constraint narrows the
+choice, it never blocks a sequence). The constraints of the project:
+
+- :class:`FirstIdMask`: fixed ids at the output's first id (the grasp side,
+  :mod:`policies.lm.side_constraint`);
+- :class:`~policies.lm.amount_constraint.JointAmount`: the <j> tokens kept on the way to the
+  instructed joint value, and the output closed only once there.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+class DecodeConstraint:
+    """One rule of constrained decoding (subclasses override :meth:`restrict`)."""
+
+    def restrict(
+        self, position: int, output: torch.Tensor, allowed: torch.Tensor, logits: torch.Tensor
+    ) -> torch.Tensor | None:
+        """The ids this rule allows at ``position``.
+
+        Args:
+            position: output ids already drawn after the opening ``<HO>`` (0: the first).
+            output: (B, position) int64 ids drawn so far (``PAD`` in rows that have ended).
+            allowed: (B, V) bool, the grammar's ids (and earlier constraints') at this step.
+            logits: (B, V) the model's logits at this step (a rule may read what the model
+                would draw, e.g. whether it would close the output here).
+
+        Returns:
+            (B, V) or (V,) bool ids this rule allows, or ``None`` for no restriction here.
+        """
+        raise NotImplementedError
+
+
+class FirstIdMask(DecodeConstraint):
+    """Fixed ids at the output's first id.
+
+    Args:
+        mask: (V,) or (B, V) bool, the ids allowed at the first output position.
+    """
+
+    def __init__(self, mask: torch.Tensor):
+        self.mask = mask
+
+    def restrict(
+        self, position: int, output: torch.Tensor, allowed: torch.Tensor, logits: torch.Tensor
+    ) -> torch.Tensor | None:
+        if position:
+            return None
+        return self.mask.to(allowed.device).reshape(-1, allowed.shape[1])
+
+
+def apply_constraints(
+    constraints, position: int, output: torch.Tensor, allowed: torch.Tensor, logits: torch.Tensor
+) -> torch.Tensor:
+    """(B, V) bool: ``allowed`` narrowed by each constraint in turn; a row a constraint would
+    empty keeps what it had."""
+    for c in constraints:
+        r = c.restrict(position, output, allowed, logits)
+        if r is None:
+            continue
+        both = allowed & r.to(allowed.device)
+        allowed = torch.where(both.any(1, keepdim=True), both, allowed)
+    return allowed

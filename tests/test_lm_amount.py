@@ -1,0 +1,152 @@
+"""The stated amount at decoding: what a change can mean, and the <j> rule that keeps to it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from test_lm import _example_batch, tiny_lm_config
+
+from policies.lm.amount_constraint import JointAmount
+from policies.lm.constraint import FirstIdMask, apply_constraints
+from policies.lm.generate import SamplingConfig, generate
+from policies.lm.instruction import parse_instruction, tolerance
+from policies.lm.model import ManipulationLM
+from policies.lm.vocab import HO_ID, Vocabulary
+
+D40 = math.radians(40)
+
+
+@pytest.mark.parametrize(
+    ("text", "start", "expect"),
+    [
+        ("Push it by 40 degrees.", 0.1, (0.1 + D40,)),  # closing would pass the closed limit
+        ("Push it by 40 degrees.", 1.9, (1.9 - D40,)),  # opening would pass the open limit
+        ("Push it by 40 degrees.", 1.0, (1.0 + D40, 1.0 - D40)),  # either way fits: both
+        ("Lift the screen by 40 degrees.", 1.9, (1.9 - D40,)),  # "lift" past upright closes
+        ("Open it by 40 degrees.", 1.0, (1.0 + D40,)),  # both fit: the verb decides
+        ("Close it by 40 degrees.", 1.0, (1.0 - D40,)),
+        ("Open it to 86 degrees.", 0.3, (math.radians(86),)),
+        ("Open it to 150 degrees.", 0.3, (2.0,)),  # a target past the range is its limit
+        ("Close it fully.", 1.0, (0.0,)),
+        ("Move it until it stops.", 1.0, (2.0, 0.0)),
+        ("Open it.", 1.0, ()),
+    ],
+)
+def test_targets_of_an_instruction_keep_to_the_range(text, start, expect):
+    f = parse_instruction(text)
+    got = f.targets(start, 0.0, 2.0)
+    assert got == pytest.approx(expect)
+    d = f.delta(start, 0.0, 2.0)
+    assert (d is None) if len(expect) != 1 else d == pytest.approx(expect[0] - start)
+
+
+def test_a_change_that_fits_within_the_tolerance_still_fits():
+    # 5 degrees past the limit is within the success tolerance: both ways stay possible.
+    start = D40 - math.radians(4)
+    assert len(parse_instruction("Push it by 40 degrees.").targets(start, 0.0, 2.0)) == 2
+    assert tolerance("prismatic") == 0.01 and tolerance("revolute") == pytest.approx(0.0873, 1e-3)
+
+
+VOCAB = Vocabulary(("g", "l", "r1", "j"), 8)
+VALUES = np.linspace(0.0, 1.4, 8)  # rad of each <j> entry: 0, 0.2, ..., 1.4
+TOL = math.radians(5)
+
+
+def _ids(entries) -> torch.Tensor:
+    return torch.as_tensor([VOCAB.offset(3) + e for e in entries])
+
+
+def _frames(js) -> torch.Tensor:
+    """(1, 4 * len(js)) ids of frames whose <j> entries are ``js`` (other columns 0)."""
+    return VOCAB.frames_to_ids(torch.as_tensor([[0, 0, 0, e] for e in js]))[None]
+
+
+def _allowed(position: int, B: int = 1) -> torch.Tensor:
+    row = VOCAB.column_mask()[VOCAB.allowed(position, 1, 5)]
+    return row.expand(B, -1)
+
+
+def test_the_joint_rule_keeps_the_band_and_closes_only_at_the_target():
+    rule = JointAmount(VALUES, VOCAB, 0.0, (0.8,), TOL, max_frames=5)
+    flat = torch.zeros(1, VOCAB.size)
+    assert rule.restrict(0, torch.zeros(1, 0, dtype=torch.long), _allowed(0), flat) is None  # a <g>: free
+    band = rule.restrict(3, _frames([0])[:, :3], _allowed(3), flat)
+    assert torch.equal(torch.nonzero(band[0]).squeeze(1), _ids(range(5)))  # 0 ... 0.8 rad
+    # After a frame at 0.4 rad the output may not close; after one at 0.8 it may.
+    short = rule.restrict(4, _frames([2]), _allowed(4), flat)
+    there = rule.restrict(4, _frames([4]), _allowed(4), flat)
+    assert not short[0, HO_ID] and there[0, HO_ID]
+    assert short[0, VOCAB.offset(0) : VOCAB.offset(0) + 8].all()  # a new frame may start
+    # The last frame the length bound allows must reach the target.
+    last = rule.restrict(19, _frames([1, 2, 3, 3, 0])[:, :19], _allowed(19), flat)
+    assert torch.equal(torch.nonzero(last[0]).squeeze(1), _ids([4]))
+
+
+def test_where_the_model_would_close_short_the_next_joint_token_reaches_the_target():
+    rule = JointAmount(VALUES, VOCAB, 0.0, (0.8,), TOL, max_frames=5)
+    close = torch.zeros(2, VOCAB.size)
+    close[0, HO_ID] = 10.0  # row 0 would close, row 1 would go on
+    out = torch.cat([_frames([2]), _frames([2])])
+    rule.restrict(0, out[:, :0], _allowed(0, 2), close)
+    gate = rule.restrict(4, out, _allowed(4, 2), close)
+    assert not gate[:, HO_ID].any()
+    nxt = torch.cat([_frames([2, 2]), _frames([2, 2])])
+    j = rule.restrict(7, nxt[:, :7], _allowed(7, 2), close)
+    assert torch.equal(torch.nonzero(j[0]).squeeze(1), _ids([4]))  # row 0: the target only
+    assert torch.equal(torch.nonzero(j[1]).squeeze(1), _ids(range(5)))  # row 1: the band
+    there = torch.cat([_frames([2, 4]), _frames([2, 4])])
+    end = rule.restrict(8, there, _allowed(8, 2), -close)  # neither would close now
+    assert torch.nonzero(end[0]).squeeze(1).tolist() == [HO_ID]  # row 0 closes after it
+    assert end[1, HO_ID] and end[1].sum() > 1  # row 1 may close or go on
+
+
+def test_either_way_an_output_keeps_to_the_side_it_has_taken():
+    rule = JointAmount(VALUES, VOCAB, 0.6, (1.0, 0.2), TOL, max_frames=5)
+    flat = torch.zeros(3, VOCAB.size)
+    out = torch.cat([_frames([3, 0]), _frames([3, 5]), _frames([3, 1])])  # 0.6, 1.0 / 0.2
+    rule.restrict(0, out[:, :0], _allowed(0, 3), flat)
+    first = rule.restrict(3, out[:, :3], _allowed(3, 3), flat)
+    assert torch.equal(torch.nonzero(first[0]).squeeze(1), _ids(range(1, 6)))  # 0.2 ... 1.0
+    out[:, 7] = _ids([3, 5, 1])  # second frames at 0.6 (start), 1.0 (up), 0.2 (down)
+    nxt = torch.cat([out, _frames([0]).expand(3, -1)], 1)
+    j = rule.restrict(11, nxt[:, :11], _allowed(11, 3), flat)
+    assert torch.equal(torch.nonzero(j[0]).squeeze(1), _ids(range(1, 6)))  # still both
+    assert torch.equal(torch.nonzero(j[1]).squeeze(1), _ids(range(3, 6)))  # 0.6 ... 1.0
+    assert torch.equal(torch.nonzero(j[2]).squeeze(1), _ids(range(1, 4)))  # 0.2 ... 0.6
+    gate = rule.restrict(8, out, _allowed(8, 3), flat)
+    assert gate[:, HO_ID].tolist() == [False, True, True]  # either target lets it close
+    assert rule.reachable
+    assert not JointAmount(VALUES, VOCAB, 0.0, (0.9, 1.9), TOL, 5).reachable  # 1.9: no entry
+    with pytest.raises(ValueError, match="target"):
+        JointAmount(VALUES, VOCAB, 0.0, (), TOL, 5)
+
+
+def test_a_rule_that_would_allow_nothing_leaves_the_row_as_it_was():
+    allowed = _allowed(0, 2)
+    none = FirstIdMask(torch.zeros(VOCAB.size, dtype=torch.bool))
+    one = torch.zeros(2, VOCAB.size, dtype=torch.bool)
+    one[0, VOCAB.offset(0) + 3] = True
+    got = apply_constraints([none, FirstIdMask(one)], 0, torch.zeros(2, 0), allowed, None)
+    assert torch.nonzero(got[0]).squeeze(1).tolist() == [VOCAB.offset(0) + 3]
+    assert torch.equal(got[1], allowed[1])
+
+
+@pytest.mark.parametrize("temperature", [0.0, 1.0])
+def test_generated_joint_tokens_keep_to_the_rule(temperature):
+    cfg = tiny_lm_config(min_frames=2, max_frames=5)
+    torch.manual_seed(1)
+    m = ManipulationLM(cfg)
+    cond, *_, p = _example_batch(cfg, B=6)
+    rule = JointAmount(VALUES, m.vocab, 0.0, (0.8,), TOL, max_frames=5)
+    outs = generate(
+        m, cond, [p] * 6, SamplingConfig(temperature=temperature), 3, constraints=[rule]
+    )
+    free = generate(m, cond, [p] * 6, SamplingConfig(temperature=temperature), 3)
+    for o in outs:
+        v = VALUES[o[:, 3].numpy()]
+        assert ((v >= -TOL) & (v <= 0.8 + TOL)).all() and abs(v[-1] - 0.8) <= TOL
+    ends = [abs(VALUES[int(o[-1, 3])] - 0.8) <= TOL for o in free]
+    assert not all(ends)  # the untrained model alone does not end there
