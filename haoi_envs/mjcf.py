@@ -1,8 +1,12 @@
-"""MJCF fragments and scene composition.
+"""MJCF text: fragments, standalone documents and the scene as one document.
 
-Every MuJoCo model in haoi is composed from :class:`MjcfFragment` objects: the articulated object
-contributes one, the hand another, and :func:`compose_scene` joins them with the shared physics
-options (``../shared/notes/contact-physics.md``: 2 ms, implicitfast, elliptic cone, impratio 10).
+Scenes are composed as ``mujoco.MjSpec`` s in :mod:`haoi_envs.scene`: each element (the
+articulated object, a hand) is a spec with its own names, attached under a name prefix. This
+module holds the MJCF *text* forms: an :class:`MjcfFragment` (already-prefixed pieces of MJCF,
+what elements export), :func:`fragment_mjcf` (one fragment as a standalone MJCF document, which
+``MjSpec.from_string`` reads) and :func:`compose_scene` (a scene of fragments as one MJCF
+document, for export), with the shared physics options (``../shared/notes/contact-physics.md``:
+2 ms, implicitfast, elliptic cone, impratio 10).
 
 Collision filtering (``contype``/``conaffinity``): hands use (1, 0), objects and the floor (0, 1).
 A pair collides when ``contype_a & conaffinity_b or contype_b & conaffinity_a``, so the hand
@@ -12,6 +16,9 @@ touches the object and the floor, never itself, and object parts never collide w
 
 from __future__ import annotations
 
+import html
+import os
+import re
 from dataclasses import dataclass, field
 
 HAND_CONTYPE, HAND_CONAFFINITY = 1, 0
@@ -54,6 +61,7 @@ class MjcfFragment:
     tendon: str = ""
     sensor: str = ""
     compiler_meshdir: str | None = None
+    """Directory of the fragment's relative mesh (and skin, height field) files."""
     deformable: str = ""
     """Children of ``<deformable>``: skins (visual meshes deformed by bodies) and flexes."""
 
@@ -74,12 +82,73 @@ class SceneOptions:
     extra_option: str = field(default="")
 
 
+_SECTIONS = (
+    "default",
+    "asset",
+    "deformable",
+    "contact",
+    "equality",
+    "tendon",
+    "actuator",
+    "sensor",
+)
+_COMPILER = 'angle="radian" autolimits="true"'
+_FILE_ATTR = re.compile(r'(<(?:mesh|skin|hfield)\b[^>]*?\bfile=")([^"]*)(")')
+
+
+def fragment_mjcf(fragment: MjcfFragment, model_name: str = "fragment") -> str:
+    """One fragment as a standalone MJCF document (no floor, light or physics options).
+
+    Args:
+        fragment: the fragment.
+        model_name: the ``<mujoco model=...>`` name.
+
+    Returns:
+        The MJCF XML text; its ``<compiler>`` keeps the fragment's ``meshdir``.
+    """
+    meshdir = f' meshdir="{fragment.compiler_meshdir}"' if fragment.compiler_meshdir else ""
+    body = "\n".join(
+        f"<{k}>\n{getattr(fragment, k)}\n</{k}>" for k in _SECTIONS if getattr(fragment, k)
+    )
+    return f"""<mujoco model="{html.escape(model_name, quote=True)}">
+<compiler {_COMPILER}{meshdir}/>
+{body}
+<worldbody>
+{fragment.worldbody}
+</worldbody>
+</mujoco>
+"""
+
+
+def _with_mesh_paths(fragment: MjcfFragment, section: str) -> str:
+    """A section's text with relative mesh/skin/height-field files joined to the fragment's
+    ``compiler_meshdir`` (absolute paths and fragments without a meshdir are unchanged)."""
+    text: str = getattr(fragment, section)
+    meshdir = fragment.compiler_meshdir
+    if not meshdir or not text:
+        return text
+
+    def join(m: re.Match[str]) -> str:
+        path = m.group(2)
+        return (
+            m.group(0)
+            if os.path.isabs(path)
+            else m.group(1) + os.path.join(meshdir, path) + m.group(3)
+        )
+
+    return _FILE_ATTR.sub(join, text)
+
+
 def compose_scene(
     fragments: list[MjcfFragment],
     options: SceneOptions | None = None,
     model_name: str = "haoi_scene",
 ) -> str:
-    """Joins fragments into one MJCF document.
+    """Joins fragments into one MJCF document (the scene's text form, for export).
+
+    Models are composed from specs by :func:`haoi_envs.scene.compose_spec`; this text holds the
+    same scene for fragments whose names already carry their prefixes. Each fragment keeps its
+    own mesh directory: its relative mesh files are written joined to its ``compiler_meshdir``.
 
     Args:
         fragments: model elements (object, hand, ...), each with prefixed names.
@@ -92,7 +161,8 @@ def compose_scene(
     o = options or SceneOptions()
 
     def join(attr: str) -> str:
-        return "\n".join(getattr(f, attr) for f in fragments if getattr(f, attr))
+        texts = (_with_mesh_paths(f, attr) for f in fragments)
+        return "\n".join(t for t in texts if t)
 
     floor = ""
     if o.floor:
@@ -100,10 +170,6 @@ def compose_scene(
             '<geom name="floor" type="plane" size="3 3 0.05" material="floor_mat" '
             f'contype="{OBJECT_CONTYPE}" conaffinity="{OBJECT_CONAFFINITY}"/>'
         )
-    meshdirs = {f.compiler_meshdir for f in fragments if f.compiler_meshdir}
-    compiler = '<compiler angle="radian" autolimits="true"/>'
-    if len(meshdirs) == 1:
-        compiler = f'<compiler angle="radian" autolimits="true" meshdir="{meshdirs.pop()}"/>'
     sections = {
         "default": join("default"),
         "asset": (
@@ -116,16 +182,11 @@ def compose_scene(
             '<material name="floor_mat" texture="grid" texrepeat="8 8" reflectance="0"/>'
             + join("asset")
         ),
-        "deformable": join("deformable"),
-        "contact": join("contact"),
-        "equality": join("equality"),
-        "tendon": join("tendon"),
-        "actuator": join("actuator"),
-        "sensor": join("sensor"),
+        **{k: join(k) for k in _SECTIONS if k not in ("default", "asset")},
     }
     body = "\n".join(f"<{k}>\n{v}\n</{k}>" for k, v in sections.items() if v)
     return f"""<mujoco model="{model_name}">
-{compiler}
+<compiler {_COMPILER}/>
 <option timestep="{o.timestep}" integrator="{o.integrator}" cone="{o.cone}" impratio="{o.impratio}"
         iterations="{o.iterations}" ls_iterations="{o.ls_iterations}" {o.extra_option}/>
 <visual><global offwidth="{o.offwidth}" offheight="{o.offheight}"/>

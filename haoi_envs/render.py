@@ -119,11 +119,11 @@ def render_object(obj, q=None, size: int = 480, zoom: float = 1.5) -> np.ndarray
     Returns:
         (size, size, 3) uint8 image.
     """
-    from haoi_envs.mjcf import compose_scene
     from haoi_envs.model_names import joint_qpos_adr
+    from haoi_envs.scene import compose_model
 
     q = np.zeros(obj.num_joints) if q is None else np.asarray(q, dtype=np.float64)
-    model = mujoco.MjModel.from_xml_string(compose_scene([obj.to_mjcf(prefix=OBJECT_PREFIX)]))
+    model = compose_model([obj.to_element(OBJECT_PREFIX)])
     data = mujoco.MjData(model)
     data.qpos[joint_qpos_adr(model, [OBJECT_PREFIX + j.name for j in obj.joints])] = q
     mujoco.mj_forward(model, data)

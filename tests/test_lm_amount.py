@@ -72,7 +72,8 @@ def _allowed(position: int, B: int = 1) -> torch.Tensor:
 def test_the_joint_rule_keeps_the_band_and_closes_only_at_the_target():
     rule = JointAmount(VALUES, VOCAB, 0.0, (0.8,), TOL, max_frames=5)
     flat = torch.zeros(1, VOCAB.size)
-    assert rule.restrict(0, torch.zeros(1, 0, dtype=torch.long), _allowed(0), flat) is None  # a <g>: free
+    none = torch.zeros(1, 0, dtype=torch.long)
+    assert rule.restrict(0, none, _allowed(0), flat) is None  # a <g>: free
     band = rule.restrict(3, _frames([0])[:, :3], _allowed(3), flat)
     assert torch.equal(torch.nonzero(band[0]).squeeze(1), _ids(range(5)))  # 0 ... 0.8 rad
     # After a frame at 0.4 rad the output may not close; after one at 0.8 it may.

@@ -93,11 +93,12 @@ def _hand_geometry() -> dict[str, np.ndarray]:
     """Keypoints (21, 3) in the hand frame for each strategy's open and closed pose (mean hand)."""
     import mujoco
 
-    from haoi_envs.hand import build_hand_fragment
-    from haoi_envs.mjcf import SceneOptions, compose_scene
+    from haoi_envs.hand import build_hand_element
+    from haoi_envs.mjcf import SceneOptions
+    from haoi_envs.scene import compose_model
 
-    h = build_hand_fragment()
-    m = mujoco.MjModel.from_xml_string(compose_scene([h.fragment], SceneOptions(floor=False)))
+    element, h = build_hand_element()
+    m = compose_model([element], SceneOptions(floor=False))
     d = mujoco.MjData(m)
     sid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in h.site_names]
     out = {}

@@ -12,15 +12,14 @@ Recorded data always uses the canonical (unmounted) hand: :func:`canonical_hand_
 
 from __future__ import annotations
 
-import dataclasses
-
 import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from haoi_envs.envs.embodiment import Embodiment, HandNames
 from haoi_envs.envs.mano_embodiment import hand_names
-from haoi_envs.mjcf import MjcfFragment, compose_scene
+from haoi_envs.mjcf import MjcfFragment
+from haoi_envs.scene import SceneElement, attach, compile_spec, compose_spec
 
 MOUNT_BODY = "mount"
 
@@ -63,18 +62,16 @@ class MountedManoEmbodiment(Embodiment):
         self.shape = None if shape is None else np.asarray(shape, dtype=np.float64)
         self.prefix = prefix
 
-    def build(self, object_fragment: MjcfFragment) -> tuple[mujoco.MjModel, HandNames]:
-        from haoi_envs.hand import build_hand_fragment
+    def build(self, obj: SceneElement | MjcfFragment) -> tuple[mujoco.MjModel, HandNames]:
+        from haoi_envs.hand import build_hand_element
 
-        hand = build_hand_fragment(shape=self.shape, prefix=self.prefix)
-        w, x, y, z = _quat_wxyz(self.mount)
-        body = (
-            f'<body name="{self.prefix}{MOUNT_BODY}" pos="0 0 0" quat="{w:.17g} {x:.17g} '
-            f'{y:.17g} {z:.17g}">\n{hand.fragment.worldbody}\n</body>'
+        element, hand = build_hand_element(shape=self.shape, prefix=self.prefix)
+        scene = compose_spec([obj])
+        mount = scene.worldbody.add_body(
+            name=f"{self.prefix}{MOUNT_BODY}", pos=[0.0, 0.0, 0.0], quat=_quat_wxyz(self.mount)
         )
-        frag = dataclasses.replace(hand.fragment, worldbody=body)
-        model = mujoco.MjModel.from_xml_string(compose_scene([object_fragment, frag]))
-        return model, hand_names(hand)
+        attach(scene, element, body=mount)
+        return compile_spec(scene), hand_names(hand)
 
 
 def _quat_wxyz(R: np.ndarray) -> np.ndarray:

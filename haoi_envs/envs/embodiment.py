@@ -1,7 +1,8 @@
 """Embodiments: the hand that acts in a manipulation scene.
 
-An :class:`Embodiment` turns an articulated object's MJCF fragment into a compiled MuJoCo model
-that contains the object and one hand, and names the hand's parts with :class:`HandNames`. Every
+An :class:`Embodiment` turns an articulated object's scene element
+(:class:`~haoi_envs.scene.SceneElement`) into a compiled MuJoCo model that contains the object and
+one hand attached beside it, and names the hand's parts with :class:`HandNames`. Every
 hand has the same layout, so environments, datasets and replay treat them alike:
 
 * a 6-DoF actuated wrist: three slide joints along the world axes (the wrist position, metres)
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 import mujoco
 
 from haoi_envs.mjcf import MjcfFragment
+from haoi_envs.scene import SceneElement
 
 
 @dataclass(frozen=True)
@@ -56,11 +58,12 @@ class Embodiment(abc.ABC):
     name: str = ""
 
     @abc.abstractmethod
-    def build(self, object_fragment: MjcfFragment) -> tuple[mujoco.MjModel, HandNames]:
+    def build(self, obj: SceneElement | MjcfFragment) -> tuple[mujoco.MjModel, HandNames]:
         """Compiles a scene with the object and this hand.
 
         Args:
-            object_fragment: the object's MJCF fragment (``ArticulatedObject.to_mjcf()``).
+            obj: the object's scene element (``ArticulatedObject.to_element()``), or its
+                already-prefixed MJCF fragment (``ArticulatedObject.to_mjcf()``).
 
         Returns:
             The compiled model and the names of the hand's elements in it.

@@ -29,7 +29,7 @@ class ManipulationScene:
     def __init__(self, obj, embodiment: Embodiment):
         self.obj = obj
         self.embodiment = embodiment
-        self.model, self.names = embodiment.build(obj.to_mjcf(prefix=OBJECT_PREFIX))
+        self.model, self.names = embodiment.build(obj.to_element(OBJECT_PREFIX))
         m = self.model
         n: HandNames = self.names
         J = mujoco.mjtObj.mjOBJ_JOINT

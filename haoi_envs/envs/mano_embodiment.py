@@ -6,7 +6,8 @@ import mujoco
 import numpy as np
 
 from haoi_envs.envs.embodiment import Embodiment, HandNames
-from haoi_envs.mjcf import MjcfFragment, compose_scene
+from haoi_envs.mjcf import MjcfFragment
+from haoi_envs.scene import SceneElement, compose_model
 
 
 class ManoEmbodiment(Embodiment):
@@ -34,18 +35,17 @@ class ManoEmbodiment(Embodiment):
         self.prefix = prefix
         self.show_collision = show_collision
 
-    def build(self, object_fragment: MjcfFragment) -> tuple[mujoco.MjModel, HandNames]:
-        from haoi_envs.hand import build_hand_fragment
+    def build(self, obj: SceneElement | MjcfFragment) -> tuple[mujoco.MjModel, HandNames]:
+        from haoi_envs.hand import build_hand_element
 
-        hand = build_hand_fragment(
+        element, hand = build_hand_element(
             shape=self.shape, prefix=self.prefix, show_collision=self.show_collision
         )
-        model = mujoco.MjModel.from_xml_string(compose_scene([object_fragment, hand.fragment]))
-        return model, hand_names(hand)
+        return compose_model([obj, element]), hand_names(hand)
 
 
 def hand_names(hand) -> HandNames:
-    """The :class:`HandNames` of a MANO-like hand fragment (``haoi_envs.hand.HandMjcf``)."""
+    """The :class:`HandNames` of a MANO-like hand (``haoi_envs.hand.HandMjcf``)."""
     return HandNames(
         wrist_joint_names=tuple(hand.wrist_joint_names),
         finger_joint_names=tuple(hand.finger_joint_names),

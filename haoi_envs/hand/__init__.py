@@ -19,7 +19,13 @@ from haoi_envs.hand.hinges import (
     pose_to_hinges,
 )
 from haoi_envs.hand.mesh_template import FACES, PART_FACES, PART_NAMES, PART_OF_VERTEX
-from haoi_envs.hand.mjcf import HandMjcf, build_hand_fragment, params_to_qpos, qpos_to_params
+from haoi_envs.hand.mjcf import (
+    HandMjcf,
+    build_hand_element,
+    build_hand_fragment,
+    params_to_qpos,
+    qpos_to_params,
+)
 from haoi_envs.hand.model import HandOutput, ManoLikeHand
 from haoi_envs.hand.numpy_api import forward_numpy, rest_keypoints
 
@@ -38,6 +44,7 @@ __all__ = [
     "HandOutput",
     "ManoLikeHand",
     "bone_lengths",
+    "build_hand_element",
     "build_hand_fragment",
     "clip_hinges",
     "forward_numpy",

@@ -21,6 +21,7 @@ capsule hand. Neither changes any physics.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -54,6 +55,7 @@ from haoi_envs.mjcf import (
     HAND_CONTYPE,
     MjcfFragment,
 )
+from haoi_envs.scene import SceneElement, check_prefix, fragment_spec
 
 WRIST_JOINTS: tuple[str, ...] = (
     "wrist_x",
@@ -86,6 +88,9 @@ GEOM_RGBA = "0.86 0.68 0.58 1"
 
 DIGIT_ORDER: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
 """Digits in body (and so qpos) order, matching :data:`HINGE_NAMES`."""
+
+BARE_CLASS_PREFIX = "hand_"
+"""Default class prefix of the unprefixed hand spec (``main`` is MuJoCo's root class)."""
 
 _AXIS_TEXT = {"x": "1 0 0", "y": "0 1 0", "z": "0 0 1"}
 _KEYPOINT_OF_JOINT = {j: MANO16_TO_21.index(j) for j in range(16)}
@@ -234,7 +239,55 @@ def build_hand_fragment(
     Raises:
         InvalidArgumentError: ``shape`` is not (10,).
     """
-    p = prefix
+    return _hand_mjcf(shape, prefix, prefix, skin=skin, show_collision=show_collision)
+
+
+def build_hand_element(
+    shape: np.ndarray | None = None,
+    prefix: str = "hand/",
+    *,
+    skin: bool = True,
+    show_collision: bool = False,
+) -> tuple[SceneElement, HandMjcf]:
+    """The hand as a scene element (its spec without a prefix, attached under ``prefix``).
+
+    Args:
+        shape, prefix, skin, show_collision: as :func:`build_hand_fragment`.
+
+    Returns:
+        The :class:`~haoi_envs.scene.SceneElement` and the :class:`HandMjcf` of the names the hand
+        has in a scene (all with ``prefix``; its ``fragment`` is the unprefixed MJCF the spec is
+        read from).
+
+    Raises:
+        InvalidArgumentError: ``shape`` is not (10,) or ``prefix`` is empty.
+    """
+    check_prefix(prefix)
+    bare = _hand_mjcf(shape, "", BARE_CLASS_PREFIX, skin=skin, show_collision=show_collision)
+    element = SceneElement(fragment_spec(bare.fragment, model_name="hand"), prefix)
+
+    def pre(names: tuple[str, ...]) -> tuple[str, ...]:
+        return tuple(prefix + n for n in names)
+
+    names = dataclasses.replace(
+        bare,
+        wrist_joint_names=pre(bare.wrist_joint_names),
+        finger_joint_names=pre(bare.finger_joint_names),
+        actuator_names=pre(bare.actuator_names),
+        site_names=pre(bare.site_names),
+        palm_site=prefix + bare.palm_site,
+        geom_names=pre(bare.geom_names),
+        body_names=pre(bare.body_names),
+        skin_name=None if bare.skin_name is None else prefix + bare.skin_name,
+    )
+    return element, names
+
+
+def _hand_mjcf(
+    shape: np.ndarray | None, p: str, c: str, *, skin: bool, show_collision: bool
+) -> HandMjcf:
+    """:func:`build_hand_fragment` with element names prefixed by ``p`` and default class names
+    by ``c`` (the top class is ``f"{c}main"``)."""
     sk = _skeleton(shape)
     density = HAND_MASS / _mean_volume()
     geom_group = COLLISION_GEOM_GROUP if skin and not show_collision else 0
@@ -254,7 +307,7 @@ def build_hand_fragment(
     def digit_xml(digit: str) -> str:
         d = anatomy.MANO_DIGITS.index(digit)
         frame_q = matrix_to_quat_wxyz_np(anatomy.DIGIT_FRAMES[d])
-        cls = f' childclass="{p}thumb"' if digit == "thumb" else ""
+        cls = f' childclass="{c}thumb"' if digit == "thumb" else ""
         opened, closing = [], []
         for level in range(3):
             k = 1 + 3 * d + level
@@ -289,10 +342,10 @@ def build_hand_fragment(
         ]
     )
     palm_lines = [
-        f'<body name="{p}palm" pos="0 0 0" childclass="{p}main" gravcomp="1">',
-        *(f'<joint name="{wrist_names[i]}" class="{p}wrist_slide" axis="{_AXIS_TEXT[a]}"/>'
+        f'<body name="{p}palm" pos="0 0 0" childclass="{c}main" gravcomp="1">',
+        *(f'<joint name="{wrist_names[i]}" class="{c}wrist_slide" axis="{_AXIS_TEXT[a]}"/>'
           for i, a in enumerate("xyz")),
-        *(f'<joint name="{wrist_names[3 + i]}" class="{p}wrist_hinge" axis="{_AXIS_TEXT[a]}"/>'
+        *(f'<joint name="{wrist_names[3 + i]}" class="{c}wrist_hinge" axis="{_AXIS_TEXT[a]}"/>'
           for i, a in enumerate("xyz")),
         *(geom_xml(g) for g in geoms if g.body == 0),
         site_xml(0, np.zeros(3)),
@@ -328,7 +381,7 @@ def build_hand_fragment(
         )
     fragment = MjcfFragment(
         worldbody="\n".join(palm_lines),
-        default=_default_xml(p, density, geom_group),
+        default=_default_xml(c, density, geom_group),
         actuator="\n".join(acts),
         deformable=deformable,
     )

@@ -37,10 +37,12 @@ from haoi_envs.objects.surface_sampling import POINT_CLOUD_CACHE_SIZE as POINT_C
 from haoi_envs.objects.surface_sampling import BaseClouds, sample_surface
 
 if TYPE_CHECKING:
+    import mujoco
     import torch
     import trimesh
 
     from haoi_envs.objects.part_sdf import PartSdf
+    from haoi_envs.scene import SceneElement
 
 
 def _index(what: str, key: str | int, names: list[str]) -> int:
@@ -339,6 +341,19 @@ class ArticulatedObject(SignedDistanceMixin):
         from haoi_envs.objects.mjcf_export import object_mjcf
 
         return object_mjcf(self, prefix)
+
+    def to_spec(self) -> mujoco.MjSpec:
+        """The object as a ``mujoco.MjSpec`` without a name prefix
+        (:func:`~haoi_envs.objects.mjcf_export.object_spec`)."""
+        from haoi_envs.objects.mjcf_export import object_spec
+
+        return object_spec(self)
+
+    def to_element(self, prefix: str = OBJECT_PREFIX) -> SceneElement:
+        """The object as a scene element: its spec, attached under ``prefix``."""
+        from haoi_envs.scene import SceneElement
+
+        return SceneElement(self.to_spec(), prefix)
 
     def describe(self) -> dict[str, Any]:
         """A JSON-friendly summary: identity, size, joints (world axis/origin at q = 0), masses,

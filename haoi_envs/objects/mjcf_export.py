@@ -10,6 +10,11 @@ object collision class (``OBJECT_CONTYPE``/``OBJECT_CONAFFINITY``, ``CONTACT_DEF
 the default class ``f"{prefix}default"``; mesh primitives reference mesh assets with absolute
 file paths (MuJoCo collides with their convex hulls). Each grasp region becomes a box site
 ``f"{prefix}grasp_{region.name}"`` whose z axis is the approach direction.
+
+:func:`object_spec` is the same MJCF without a prefix as a ``mujoco.MjSpec``, the object's
+:class:`~haoi_envs.scene.SceneElement` spec (scenes attach it under
+:data:`~haoi_envs.mjcf.OBJECT_PREFIX`); ``fragment_mjcf(object_mjcf(obj))`` is the standalone
+MJCF document for users.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from __future__ import annotations
 import os
 from typing import TYPE_CHECKING
 
+import mujoco
 import numpy as np
 
 from haoi_envs.errors import InvalidArgumentError
@@ -28,6 +34,7 @@ from haoi_envs.mjcf import (
     MjcfFragment,
 )
 from haoi_envs.objects.joint_spec import SOLIMP_FRICTION, SOLREF_FRICTION
+from haoi_envs.scene import fragment_spec
 
 if TYPE_CHECKING:
     from haoi_envs.objects.articulated_object import ArticulatedObject
@@ -135,3 +142,15 @@ def object_mjcf(obj: ArticulatedObject, prefix: str = OBJECT_PREFIX) -> MjcfFrag
 
     world = body(0, 0)
     return MjcfFragment(worldbody=world, asset="\n".join(assets), default=default)
+
+
+def object_spec(obj: ArticulatedObject) -> mujoco.MjSpec:
+    """The object as a spec whose names carry no prefix (the model name is ``obj.name``).
+
+    Args:
+        obj: the object.
+
+    Returns:
+        The uncompiled spec, to attach with :func:`haoi_envs.scene.attach`.
+    """
+    return fragment_spec(object_mjcf(obj, prefix=""), model_name=obj.name)

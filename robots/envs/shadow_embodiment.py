@@ -6,6 +6,7 @@ import mujoco
 
 from haoi_envs.envs.embodiment import Embodiment, HandNames
 from haoi_envs.mjcf import MjcfFragment
+from haoi_envs.scene import SceneElement
 from robots.shadow.model import DEFAULT_PREFIX, build_shadow_scene
 
 
@@ -21,8 +22,8 @@ class ShadowEmbodiment(Embodiment):
     def __init__(self, prefix: str = DEFAULT_PREFIX):
         self.prefix = prefix
 
-    def build(self, object_fragment: MjcfFragment) -> tuple[mujoco.MjModel, HandNames]:
-        model, n = build_shadow_scene([object_fragment], prefix=self.prefix)
+    def build(self, obj: SceneElement | MjcfFragment) -> tuple[mujoco.MjModel, HandNames]:
+        model, n = build_shadow_scene([obj], prefix=self.prefix)
         names = HandNames(
             wrist_joint_names=n.wrist_joint_names,
             finger_joint_names=n.finger_joint_names,

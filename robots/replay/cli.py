@@ -300,7 +300,7 @@ def _view(result, obj, object_q) -> None:
         raise HaoiError("--viewer needs a display; without one, write a video instead")
     import mujoco.viewer
 
-    model, _ = build_shadow_scene([obj.to_mjcf(prefix=OBJECT_PREFIX)] if obj is not None else [])
+    model, _ = build_shadow_scene([obj.to_element(OBJECT_PREFIX)] if obj is not None else [])
     data = mujoco.MjData(model)
     adr = joint_qpos_adr(model, result.joint_names)
     obj_adr = joint_qpos_adr(model, [OBJECT_PREFIX + j.name for j in obj.joints]) if obj else None

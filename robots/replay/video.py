@@ -12,9 +12,10 @@ from tqdm import tqdm
 from haoi_envs.constants import FINGER_KEYPOINTS
 from haoi_envs.errors import InvalidArgumentError
 from haoi_envs.gl_backend import ensure_gl_backend
-from haoi_envs.mjcf import OBJECT_PREFIX, MjcfFragment, compose_scene
+from haoi_envs.mjcf import OBJECT_PREFIX
 from haoi_envs.model_names import joint_qpos_adr
 from haoi_envs.render import SceneRenderer, look_at_camera
+from haoi_envs.scene import SceneElement, compose_model
 from haoi_envs.video import write_video
 from robots.shadow.model import build_shadow_scene
 
@@ -78,8 +79,8 @@ def render_retargeted(
         The video path.
     """
     ensure_gl_backend()
-    frags: list[MjcfFragment] = [obj.to_mjcf(prefix=OBJECT_PREFIX)] if obj is not None else []
-    model, _ = build_shadow_scene(frags)
+    elements: list[SceneElement] = [obj.to_element(OBJECT_PREFIX)] if obj is not None else []
+    model, _ = build_shadow_scene(elements)
     data = mujoco.MjData(model)
     hand_adr = joint_qpos_adr(model, result.joint_names)
     obj_adr = (
@@ -102,10 +103,10 @@ def render_retargeted(
     r = SceneRenderer(model, size, size)
     src = None
     if source_qpos is not None:
-        from haoi_envs.hand import build_hand_fragment
+        from haoi_envs.hand import build_hand_element
 
-        hand = build_hand_fragment()
-        smodel = mujoco.MjModel.from_xml_string(compose_scene([*frags, hand.fragment]))
+        element, hand = build_hand_element()
+        smodel = compose_model([*elements, element])
         sdata = mujoco.MjData(smodel)
         s_adr = joint_qpos_adr(smodel, [*hand.wrist_joint_names, *hand.finger_joint_names])
         s_obj = (

@@ -45,7 +45,7 @@ def object_retargeter(
     from robots.shadow.model import build_shadow_scene
 
     obj = make_object(category, instance, variant=variant or None)
-    model, names = build_shadow_scene([obj.to_mjcf(prefix=OBJECT_PREFIX)])
+    model, names = build_shadow_scene([obj.to_element(OBJECT_PREFIX)])
     return Retargeter(config or RetargetConfig(scale=1.0), model=model, names=names, obj=obj)
 
 

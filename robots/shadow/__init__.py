@@ -5,7 +5,9 @@ from robots.shadow.model import (
     build_shadow_model,
     build_shadow_scene,
     build_shadow_spec,
+    shadow_element,
     shadow_names,
+    shadow_spec,
 )
 from robots.shadow.names import ShadowNames
 
@@ -15,5 +17,7 @@ __all__ = [
     "build_shadow_model",
     "build_shadow_scene",
     "build_shadow_spec",
+    "shadow_element",
     "shadow_names",
+    "shadow_spec",
 ]

@@ -1,12 +1,13 @@
-"""Building ShadowHand models: standalone, or attached into a scene of MJCF fragments.
+"""Building ShadowHand models: standalone, or attached into a scene beside other elements.
 
 The floating ShadowHand (:mod:`robots.shadow.hand_xml`) has its own defaults, assets, tendons and
-mesh paths, so it is combined with other scene elements through ``mujoco.MjSpec.attach`` (which
-prefixes every name, default classes and assets included) instead of text concatenation.
+mesh paths; it is a :class:`haoi_envs.scene.SceneElement` (:func:`shadow_element`) that
+:mod:`haoi_envs.scene` attaches under its prefix (``mujoco.MjSpec.attach`` prefixes every name,
+default classes and assets included), like every other scene element.
 
 Example::
 
-    model, names = build_shadow_scene([object_fragment])
+    model, names = build_shadow_scene([obj.to_element()])
     data = mujoco.MjData(model)
     data.ctrl[:3] = (0.3, 0.0, 0.2)  # wrist position targets, metres
 """
@@ -19,7 +20,8 @@ from collections.abc import Sequence
 import mujoco
 
 from haoi_envs.errors import InvalidArgumentError
-from haoi_envs.mjcf import MjcfFragment, SceneOptions, compose_scene
+from haoi_envs.mjcf import MjcfFragment, SceneOptions
+from haoi_envs.scene import SceneElement, compile_spec, compose_spec
 from robots.shadow.hand_xml import (
     HAND_FRAME_SITE,
     PALM_SITE,
@@ -88,9 +90,29 @@ def shadow_names(prefix: str = DEFAULT_PREFIX) -> ShadowNames:
     )
 
 
-def _attach_hand(parent: mujoco.MjSpec, prefix: str) -> None:
-    child = mujoco.MjSpec.from_string(shadow_hand_xml())
-    parent.attach(child, prefix=prefix, frame=parent.worldbody.add_frame())
+def shadow_spec() -> mujoco.MjSpec:
+    """The floating ShadowHand as a spec whose names carry no prefix.
+
+    Returns:
+        A new uncompiled spec of :func:`robots.shadow.hand_xml.shadow_hand_xml`.
+    """
+    return mujoco.MjSpec.from_string(shadow_hand_xml())
+
+
+def shadow_element(prefix: str = DEFAULT_PREFIX) -> SceneElement:
+    """The floating ShadowHand as a scene element attached under ``prefix``.
+
+    Args:
+        prefix: prefix of every hand name.
+
+    Returns:
+        The element (:func:`shadow_spec`, ``prefix``).
+
+    Raises:
+        InvalidArgumentError: the prefix is invalid.
+    """
+    _check_prefix(prefix)
+    return SceneElement(shadow_spec(), prefix)
 
 
 def build_shadow_spec(
@@ -105,23 +127,22 @@ def build_shadow_spec(
     Returns:
         An uncompiled ``mujoco.MjSpec``; ``spec.compile()`` gives the model.
     """
-    _check_prefix(prefix)
     opts = options or SceneOptions(floor=False)
-    parent = mujoco.MjSpec.from_string(compose_scene([], opts, model_name=STANDALONE_MODEL_NAME))
-    _attach_hand(parent, prefix)
-    return parent
+    return compose_spec([shadow_element(prefix)], opts, model_name=STANDALONE_MODEL_NAME)
 
 
 def build_shadow_scene(
-    fragments: Sequence[MjcfFragment] = (),
+    fragments: Sequence[SceneElement | MjcfFragment] = (),
     prefix: str = DEFAULT_PREFIX,
     options: SceneOptions | None = None,
 ) -> tuple[mujoco.MjModel, ShadowNames]:
-    """Compiles a scene of MJCF fragments with the floating ShadowHand attached.
+    """Compiles a scene of other elements with the floating ShadowHand attached after them.
 
     Args:
-        fragments: the other scene elements (objects), each with its own prefixed names.
-        prefix: prefix of every hand name; must not clash with the fragments' names.
+        fragments: the other scene elements (objects): :class:`~haoi_envs.scene.SceneElement` s
+            (e.g. ``obj.to_element()``) or MJCF fragments whose names carry their own prefixes
+            (fragments first; the parameter keeps its old name).
+        prefix: prefix of every hand name; must not clash with the other elements' names.
         options: physics options (:class:`haoi_envs.mjcf.SceneOptions`; floor included by
             default).
 
@@ -130,18 +151,15 @@ def build_shadow_scene(
 
     Raises:
         InvalidArgumentError: if the prefix is invalid or the scene does not compile (e.g. a
-            name clash between a fragment and the hand).
+            name clash between an element and the hand).
     """
-    _check_prefix(prefix)
-    parent = mujoco.MjSpec.from_string(compose_scene(list(fragments), options))
-    _attach_hand(parent, prefix)
+    hand = shadow_element(prefix)
+    what = f"the ShadowHand scene (prefix {prefix!r})"
     try:
-        model = parent.compile()
-    except ValueError as exc:  # MuJoCo compile errors
-        raise InvalidArgumentError(
-            f"the ShadowHand scene (prefix {prefix!r}) does not compile: {exc}"
-        ) from exc
-    return model, shadow_names(prefix)
+        spec = compose_spec([*fragments, hand], options)
+    except InvalidArgumentError as exc:
+        raise InvalidArgumentError(f"{what} does not compile: {exc}") from exc
+    return compile_spec(spec, what), shadow_names(prefix)
 
 
 def build_shadow_model(prefix: str = DEFAULT_PREFIX) -> tuple[mujoco.MjModel, ShadowNames]:
