@@ -16,7 +16,8 @@ Prints (and writes as JSON with ``--json FILE``):
    instruction and start state) whose joint reaches the instructed target when replayed with
    the object moved only through contact, against the real test sequences' share (target: at
    least 90% of it), per category; with the stated amount kept at decoding
-   (:mod:`policies.lm.amount_constraint`) and left free;
+   (:mod:`policies.lm.amount_constraint`) and the grasp within reach of the part
+   (:mod:`policies.lm.reach_constraint`), and with each left free;
 4. the token policy's episodes in the registered MANO-like environments (test instances);
 5. does the motion do what the words say: on test objects, instructions whose direction, amount
    and side are varied while the rest stays: the joint moves the instructed way, ends within
@@ -217,7 +218,7 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
         j = int(item["joint"])
         target = float(item["goal"][j])
         real = physics_check(item, *key, target=target, env=env)
-        g, gg, rr, gf, ggf = (
+        g, gg, rr, gf, ggf, gr, ggr = (
             physics_check(
                 policy.propose(
                     item["instruction"],
@@ -230,17 +231,20 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
                     sampling=s,
                     rerank=r,
                     keep_amount=a,
+                    keep_reach=h,
                 )[0].as_dict(),
                 *key,
                 target=target,
                 env=env,
             )
-            for s, r, a in (
-                (SamplingConfig(), 1, True),
-                (SamplingConfig(temperature=0.0), 1, True),
-                (SamplingConfig(), rerank, True),
-                (SamplingConfig(), 1, False),
-                (SamplingConfig(temperature=0.0), 1, False),
+            for s, r, a, h in (
+                (SamplingConfig(), 1, True, True),
+                (SamplingConfig(temperature=0.0), 1, True, True),
+                (SamplingConfig(), rerank, True, True),
+                (SamplingConfig(), 1, False, True),
+                (SamplingConfig(temperature=0.0), 1, False, True),
+                (SamplingConfig(), 1, True, False),
+                (SamplingConfig(temperature=0.0), 1, True, False),
             )
         )
         # The main job's stage (haoi demo): proposals sampled and reranked as it does, the
@@ -277,6 +281,8 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
                 "verified": 0,
                 "generated_amount_free": 0,
                 "greedy_amount_free": 0,
+                "generated_reach_free": 0,
+                "greedy_reach_free": 0,
                 "right_way": 0,
                 "n": 0,
             },
@@ -289,6 +295,8 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
         row["generated"] += int(g.success)
         row["generated_amount_free"] += int(gf.success)
         row["greedy_amount_free"] += int(ggf.success)
+        row["generated_reach_free"] += int(gr.success)
+        row["greedy_reach_free"] += int(ggr.success)
         row["right_way"] += int(g.moved_right_way)
         row["n"] += 1
     for env in envs.values():
@@ -546,10 +554,11 @@ def main(argv=None) -> int:
             "| category | real | real, through the tokens | generated | 95% interval | "
             f"moved the right way | generated / real | greedy | best of {args.rerank} | "
             f"haoi demo's stage (first of {DemoRequest.proposals} that passes) | "
-            "generated, amount free | greedy, amount free |"
+            "generated, amount free | greedy, amount free | generated, reach free | "
+            "greedy, reach free |"
         )
-        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-        tr = tt = tg = tn = tb = tv = tf = tgf = 0
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+        tr = tt = tg = tn = tb = tv = tf = tgf = th = tgh = 0
         for c, r in phy.items():
             lo, hi = wilson_interval(r["generated"], r["n"])
             ratio = r["generated"] / r["real"] if r["real"] else float("nan")
@@ -558,17 +567,19 @@ def main(argv=None) -> int:
                 f"{r['generated']}/{r['n']} | {lo:.2f}-{hi:.2f} | {r['right_way']}/{r['n']} | "
                 f"{ratio:.2f} | {r['greedy']}/{r['n']} | {r['reranked']}/{r['n']} | "
                 f"{r['verified']}/{r['n']} | {r['generated_amount_free']}/{r['n']} | "
-                f"{r['greedy_amount_free']}/{r['n']} |"
+                f"{r['greedy_amount_free']}/{r['n']} | {r['generated_reach_free']}/{r['n']} | "
+                f"{r['greedy_reach_free']}/{r['n']} |"
             )
             tr, tt, tg, tn = tr + r["real"], tt + r["tokenised"], tg + r["generated"], tn + r["n"]
             tb, tv = tb + r["reranked"], tv + r["verified"]
             tf, tgf = tf + r["generated_amount_free"], tgf + r["greedy_amount_free"]
+            th, tgh = th + r["generated_reach_free"], tgh + r["greedy_reach_free"]
         tgg = sum(r["greedy"] for r in phy.values())
         print(
             f"| all | {tr}/{tn} | {tt}/{tn} | {tg}/{tn} | | | {tg / max(tr, 1):.2f} "
             f"(target >= 0.90) | {tgg}/{tn} | {tb}/{tn} ({tb / max(tr, 1):.2f} of real) | "
             f"{tv}/{tn} ({tv / max(tr, 1):.2f} of real) | {tf}/{tn} ({tf / max(tr, 1):.2f} of "
-            f"real) | {tgf}/{tn} |"
+            f"real) | {tgf}/{tn} | {th}/{tn} ({th / max(tr, 1):.2f} of real) | {tgh}/{tn} |"
         )
     if "env" not in args.skip:
         report["env"] = ev = bench_env(policy, test, args.episodes)

@@ -498,3 +498,75 @@ def test_the_grasp_is_drawn_on_the_side_the_words_name(lm_data, lm_run):
 
 
 LOCATION = {"left": "on the left", "right": "on the right", "centre": "in the middle"}
+
+
+def test_fingertips_within_reach_of_the_moved_part(lm_data):
+    from policies.lm.reach_constraint import REACH_M, fingertip_distances, reach_ok
+
+    ds = HaoiLangDataset(lm_data, "test")
+    obj, item = ds.object(0), ds.raw(0)
+    part = obj.joints[int(item["joint"])].part
+    q = np.asarray(item["start"], dtype=np.float64)
+    k = obj.part_index(part)
+    surface = obj.sample_point_cloud(256, q=q, seed=0)
+    tip = surface.points[surface.part_id == k][0]  # a point on the part's surface
+    hand = np.zeros((2, 21, 3)) + tip + np.array([0.3, 0.3, 0.3])  # far from everything
+    hand[0, 8] = tip  # the index fingertip of hand 0 on the surface
+    d = fingertip_distances(hand, obj, part, q)
+    assert abs(d[0]) < 2e-3 and d[1] > 0.2
+    assert reach_ok(hand, obj, part, q).tolist() == [True, False]
+    assert reach_ok(hand, obj, part, q, reach=float(d[1]) + 1e-6).tolist() == [True, True]
+    assert REACH_M == 0.015
+
+
+def test_outputs_out_of_reach_are_drawn_again_with_entries_that_reach(lm_data, lm_run):
+    from policies.lm.decode_rules import (
+        DecodeRules,
+        first_frame_misses,
+        generate_with_rules,
+        grasp_mask_of,
+    )
+    from policies.lm.reach_constraint import fingertip_distances, reach_ok
+
+    policy = TokenPolicy.load(lm_run[0])
+    ds = HaoiLangDataset(lm_data, "test")
+    obj = ds.object(0)
+    j = int(ds.raw(0)["joint"])
+    q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
+    vocab, tok = policy.model.vocab, policy.tokenizer
+    probe = policy._start_tokens(obj, j, q0)[0]
+    rows = probe.reshape(1, -1).repeat(vocab.codebook_size, 1)
+    rows[:, 0] = torch.arange(vocab.codebook_size)
+    kp = tok.decode(rows, obj, joint=j).keypoints.numpy()
+    # The untrained tokenizer's hands lie far from the part: a reach that half the entries meet.
+    reach = float(np.median(fingertip_distances(kp, obj, obj.joints[j].part, q0)))
+    ok = reach_ok(kp, obj, obj.joints[j].part, q0, reach=reach)
+    assert 0 < ok.sum() < len(ok)
+    rules = DecodeRules(reach=reach)
+    assert first_frame_misses(tok, obj, j, q0, list(rows[:, None]), rules) == [
+        int(not o) for o in ok
+    ]
+    mask = grasp_mask_of(tok, vocab, obj, j, q0, probe, rules)
+    assert mask is not None
+    g_ids = torch.nonzero(mask).squeeze(1) - vocab.offset(0)
+    assert np.array_equal(g_ids.numpy(), np.flatnonzero(ok))
+    assert grasp_mask_of(tok, vocab, obj, j, q0, probe, DecodeRules(reach=1.0)) is None  # all do
+    from policies.lm.conditioning import conditioning, object_inputs
+    from policies.lm.generate import SamplingConfig
+    from policies.lm.prompts import build_prompt
+
+    cond = conditioning(
+        [object_inputs(obj, j, q0, policy.config.object_points)] * 6, ["Open it."] * 6,
+        policy.encoder, policy.config,
+    )  # fmt: skip
+    prompt = build_prompt("generation", probe[None], vocab)
+    s = SamplingConfig()
+    free = generate_with_rules(policy.model, tok, cond, prompt, s, 3, DecodeRules(), obj, j, q0)
+    kept = generate_with_rules(policy.model, tok, cond, prompt, s, 3, rules, obj, j, q0)
+    before = first_frame_misses(tok, obj, j, q0, free, rules)
+    after = first_frame_misses(tok, obj, j, q0, kept, rules)
+    assert all(a <= b for a, b in zip(after, before, strict=True))  # never a worse grasp
+    assert sum(after) < sum(before)  # some out of reach drawn again within it
+    for f, k, b in zip(free, kept, before, strict=True):
+        if b == 0:
+            assert torch.equal(f, k)  # an output within reach is kept as drawn

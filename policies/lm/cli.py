@@ -189,6 +189,12 @@ def register_generate(subparsers) -> None:
         help="let the joint's tokens go anywhere (default: between the start and the amount "
         "the instruction states, closing once there)",
     )
+    g.add_argument(
+        "--free-reach",
+        action="store_true",
+        help="keep grasps whose fingertips are far from the moved part (default: draw those "
+        "again with <g> entries that reach it)",
+    )
     g.add_argument("--out", required=True, metavar="DIR", help="output directory")
     g.add_argument("--overwrite", action="store_true", help="replace existing sample files")
     g.add_argument("--video", action="store_true", help="render each sample with the object")
@@ -249,6 +255,7 @@ def run_generate(args: argparse.Namespace) -> int:
         rerank=args.rerank,
         keep_side=not args.free_side,
         keep_amount=not args.free_amount,
+        keep_reach=not args.free_reach,
     )
     os.makedirs(args.out, exist_ok=True)
     rows = []

@@ -4,7 +4,8 @@
 <policies.lm.policy.TokenPolicy.propose>` runs for the generation task: it builds the rules
 that apply (:class:`DecodeRules`: the grasp's <g> mask of :mod:`policies.lm.side_constraint`,
 the <j> rule of :mod:`policies.lm.amount_constraint`), draws the n outputs under them, and gives
-each output whose own first keyframe holds the part off the named side a second draw.
+each output whose own first keyframe holds the part off the named side, or holds no fingertip
+within reach of it (:mod:`policies.lm.reach_constraint`), a second draw.
 """
 
 from __future__ import annotations
@@ -19,6 +20,10 @@ from policies.lm.generate import SamplingConfig, generate
 from policies.lm.model import Conditioning
 from policies.lm.prompts import Prompt
 
+GRASP_PASSES = 1
+"""Draws again at most per output for the grasp rules (each masked with the last draw's own
+first keyframe)."""
+
 
 @dataclass(frozen=True)
 class DecodeRules:
@@ -29,11 +34,14 @@ class DecodeRules:
         grasp_mask: (V,) bool <g> ids of the first keyframe on that side, or ``None``.
         constraints: the other rules (the stated amount's :class:`JointAmount
             <policies.lm.amount_constraint.JointAmount>`), possibly none.
+        reach: redraw outputs whose first keyframe has no fingertip within this many metres of
+            the moved part (:mod:`policies.lm.reach_constraint`); ``None``: no such rule.
     """
 
     side: str | None = None
     grasp_mask: torch.Tensor | None = None
     constraints: list[DecodeConstraint] = field(default_factory=list)
+    reach: float | None = None
 
 
 def rules_for(
@@ -47,6 +55,7 @@ def rules_for(
     max_frames: int,
     keep_side: bool = True,
     keep_amount: bool = True,
+    keep_reach: bool = True,
 ) -> DecodeRules:
     """The rules that apply to an instruction (none of a kind that is off or not stated).
 
@@ -61,6 +70,7 @@ def rules_for(
         max_frames: the output's length bound (frames).
         keep_side: keep the grasp on the named side.
         keep_amount: keep the joint's tokens to the stated amount.
+        keep_reach: keep the grasp keyframe's fingertips within reach of the moved part.
     """
     from policies.lm.amount_constraint import amount_constraint
     from policies.lm.instruction import parse_instruction
@@ -72,10 +82,14 @@ def rules_for(
         if rule is not None:
             constraints.append(rule)
     side, mask = None, None
+    if "g" not in vocab.token_names:  # no grasp token (a one-codebook tokenizer): no grasp rules
+        return DecodeRules(None, None, constraints)
     if keep_side:
         side = parse_instruction(instruction).side
         mask = side_mask(tokenizer, vocab, obj, joint, q0, side, probe)
-    return DecodeRules(side, mask, constraints)
+    from policies.lm.reach_constraint import REACH_M
+
+    return DecodeRules(side, mask, constraints, REACH_M if keep_reach else None)
 
 
 def generate_with_rules(
@@ -107,8 +121,6 @@ def generate_with_rules(
     Returns:
         n tensors (M, columns) int64 of codebook indices.
     """
-    from policies.lm.side_constraint import first_frame_sides, off_side_masks
-
     n = len(cond)
     outs = generate(
         model,
@@ -119,23 +131,86 @@ def generate_with_rules(
         grasp_mask=rules.grasp_mask,
         constraints=rules.constraints,
     )
-    if rules.side is None:
+    if rules.side is None and rules.reach is None:
         return outs
-    # The second pass: outputs whose own first frame holds the part elsewhere.
-    again = off_side_masks(tokenizer, model.vocab, obj, joint, q0, rules.side, outs)
-    if again:
-        redo = sorted(again)
+    # Further passes: outputs whose own first keyframe holds the part elsewhere, or with no
+    # fingertip within reach, drawn again with <g> entries that fix it with that frame's tokens.
+    misses = first_frame_misses(tokenizer, obj, joint, q0, outs, rules)
+    for _ in range(GRASP_PASSES):
+        masks = {}
+        for k, miss in enumerate(misses):
+            if miss:
+                m = grasp_mask_of(tokenizer, model.vocab, obj, joint, q0, outs[k][0], rules)
+                if m is not None:
+                    masks[k] = m
+        if not masks:
+            break
+        redo = sorted(masks)
         new = generate(
             model,
             cond.take(torch.as_tensor(redo)),
             [prompt] * len(redo),
             sampling,
             seed,
-            grasp_mask=torch.stack([again[k] for k in redo]),
+            grasp_mask=torch.stack([masks[k] for k in redo]),
             constraints=rules.constraints,
         )
-        sides = first_frame_sides(tokenizer, obj, joint, q0, new)
-        for k, o, w in zip(redo, new, sides, strict=True):
-            if w == rules.side:
-                outs[k] = o
+        again = first_frame_misses(tokenizer, obj, joint, q0, new, rules)
+        changed = False
+        for k, o, miss in zip(redo, new, again, strict=True):
+            if miss < misses[k]:
+                outs[k], misses[k], changed = o, miss, True
+        if not changed:
+            break
     return outs
+
+
+def _grasp_checks(tokenizer, obj, joint: int, q0: np.ndarray, rows: torch.Tensor, rules):
+    """(side held (R,), fingertip within reach (R,)) bool of the frames ``rows`` (R, columns)."""
+    from policies.lm.reach_constraint import reach_ok
+    from policies.lm.side_constraint import hand_location
+
+    part = obj.joints[joint].part
+    with torch.no_grad():
+        kp = tokenizer.decode(rows, obj, joint=joint).keypoints.numpy()  # (R, 21, 3)
+    ones = np.ones(len(rows), dtype=bool)
+    side = (
+        ones
+        if rules.side is None
+        else np.asarray([w == rules.side for w in hand_location(kp.mean(1), obj, part, q0)])
+    )
+    reach = ones if rules.reach is None else reach_ok(kp, obj, part, q0, rules.reach)
+    return side, reach
+
+
+def first_frame_misses(tokenizer, obj, joint: int, q0: np.ndarray, outputs, rules) -> list[int]:
+    """How many of the grasp rules (named side, reach) each output's first keyframe breaks
+    (0 for an empty output)."""
+    rows = [k for k, o in enumerate(outputs) if len(o)]
+    out = [0] * len(outputs)
+    if rows:
+        first = torch.stack([outputs[k][0] for k in rows])
+        side, reach = _grasp_checks(tokenizer, obj, joint, q0, first, rules)
+        for k, s, r in zip(rows, side, reach, strict=True):
+            out[k] = int(not s) + int(not r)
+    return out
+
+
+def grasp_mask_of(
+    tokenizer, vocab, obj, joint: int, q0: np.ndarray, frame: torch.Tensor, rules
+) -> torch.Tensor | None:
+    """(V,) bool <g> ids that, with ``frame``'s other tokens, keep both grasp rules (or the
+    named side alone when none keeps both); ``None`` when no entry helps."""
+    col = vocab.token_names.index("g")
+    n = vocab.codebook_size
+    rows = frame.reshape(1, -1).repeat(n, 1).clone()
+    rows[:, col] = torch.arange(n)
+    side, reach = _grasp_checks(tokenizer, obj, joint, q0, rows, rules)
+    ok = side & reach
+    if not ok.any():
+        ok = side if rules.side is not None and side.any() else reach
+    if not ok.any() or ok.all():  # nothing helps, or nothing to choose between
+        return None
+    mask = torch.zeros(vocab.size, dtype=torch.bool)
+    mask[vocab.offset(col) + torch.from_numpy(np.flatnonzero(ok))] = True
+    return mask

@@ -166,6 +166,7 @@ class TokenPolicy:
         rerank: int = 1,
         keep_side: bool = True,
         keep_amount: bool = True,
+        keep_reach: bool = True,
     ) -> list[GeneratedSequence]:
         """Proposes n trajectories for an instruction and an object.
 
@@ -193,6 +194,8 @@ class TokenPolicy:
             keep_amount: generation: keep every <j> between the start and the stated amount
                 and close the output only once there (:mod:`policies.lm.amount_constraint`;
                 no effect when the instruction states no amount).
+            keep_reach: generation: draw again each output whose grasp keyframe holds no
+                fingertip within reach of the moved part (:mod:`policies.lm.reach_constraint`).
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
@@ -242,7 +245,17 @@ class TokenPolicy:
             probe = self._start_tokens(obj, j, q0)[0]
             bound = prompt.length_bounds(cfg)[1]
             rules = rules_for(
-                self.tokenizer, vocab, obj, j, q0, instruction, probe, bound, keep_side, keep_amount
+                self.tokenizer,
+                vocab,
+                obj,
+                j,
+                q0,
+                instruction,
+                probe,
+                bound,
+                keep_side,
+                keep_amount,
+                keep_reach,
             )
             outs = generate_with_rules(
                 self.model, self.tokenizer, cond, prompt, sampling, seed, rules, obj, j, q0
