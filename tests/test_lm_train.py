@@ -429,9 +429,10 @@ def test_env_surface_the_policy_relies_on():
 
 def test_the_grasp_is_drawn_on_the_side_the_words_name(lm_data, lm_run):
     from haoi_envs.errors import HaoiError
+    from policies.lm.decode_rules import DecodeRules, first_frame_misses, grasp_mask_of
     from policies.lm.generate import generate
     from policies.lm.instruction import parse_instruction
-    from policies.lm.side_constraint import first_frame_sides, hand_location, side_mask
+    from policies.lm.side_constraint import hand_location, side_mask
 
     policy = TokenPolicy.load(lm_run[0])
     ds = HaoiLangDataset(lm_data, "test")
@@ -462,26 +463,29 @@ def test_the_grasp_is_drawn_on_the_side_the_words_name(lm_data, lm_run):
         text = f"Grab the {part} {LOCATION[side]} and open it by 20 degrees."
         assert parse_instruction(text).side == side
         seqs = policy.propose(text, obj, n=4, seed=0, joint=j, q_start=q0)
-        firsts = first_frame_sides(tok, obj, j, q0, [torch.as_tensor(s.tokens) for s in seqs])
-        for seq, own in zip(seqs, firsts, strict=True):
+        firsts = first_frame_misses(
+            tok, obj, j, q0, [torch.as_tensor(s.tokens) for s in seqs], DecodeRules(side=side)
+        )
+        for seq, miss in zip(seqs, firsts, strict=True):
             # its own first frame holds on the side, or its <g> does with the probe hand
-            assert own == side or where[int(seq.arrays["tokens"][0, 0])] == side
+            assert miss == 0 or where[int(seq.arrays["tokens"][0, 0])] == side
     assert reached >= 2  # the untrained tokenizer's entries spread over more than one side
     # The second pass: an output whose own first frame holds elsewhere gets a mask built with
     # that frame's other tokens; one already on the side gets none.
-    from policies.lm.side_constraint import off_side_masks
-
     on = next(s for s in ("left", "right", "centre") if (where == s).any())
     first = rows[int(np.flatnonzero(where == on)[0])]
     out = torch.stack([first, first])  # a two-keyframe output starting on ``on``
-    assert off_side_masks(tok, vocab, obj, j, q0, on, [out]) == {}
+    assert first_frame_misses(tok, obj, j, q0, [out], DecodeRules(side=on)) == [0]
     off = [s for s in ("left", "right", "centre") if s != on]
     for s in off:
-        again = off_side_masks(tok, vocab, obj, j, q0, s, [out])
+        rules = DecodeRules(side=s)
+        assert first_frame_misses(tok, obj, j, q0, [out], rules) == [1]
+        again = grasp_mask_of(tok, vocab, obj, j, q0, first, rules)
         expect = side_mask(tok, vocab, obj, j, q0, s, first)
-        assert (0 in again) == (expect is not None)
-        if expect is not None:
-            assert torch.equal(again[0], expect)
+        if expect is None or bool(expect[vocab.offset(0) : vocab.offset(1)].all()):
+            assert again is None
+        else:
+            assert again is not None and torch.equal(again, expect)
     # A mask that allows none of the grammar's ids leaves the row free.
     from policies.lm.conditioning import conditioning, object_inputs
     from policies.lm.prompts import build_prompt

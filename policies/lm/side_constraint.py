@@ -14,7 +14,8 @@ measure of :func:`policies.lm.evaluation.grasp_side`), and allows only the entri
 named side at the output's first id (``generate(grasp_mask=...)``). An instruction that names
 no side, or a side no entry reaches, leaves the grasp free. A second pass draws again each
 output whose own first keyframe holds elsewhere, masked with that keyframe's tokens as the
-probe (:func:`off_side_masks`), and keeps the new draw when its first keyframe is on the side.
+probe, and keeps the new draw when its first keyframe is on the side
+(:func:`policies.lm.decode_rules.generate_with_rules`, with the reach rule's check).
 """
 
 from __future__ import annotations
@@ -102,62 +103,3 @@ def side_mask(
     mask = torch.zeros(vocab.size, dtype=torch.bool)
     mask[vocab.offset(col) + torch.from_numpy(np.flatnonzero(ok))] = True
     return mask
-
-
-def first_frame_sides(tokenizer, obj, joint: int, q0: np.ndarray, outputs) -> list[str | None]:
-    """Where each output's first keyframe holds the moved part (``None`` for an empty output).
-
-    Args:
-        tokenizer: the frozen tokenizer.
-        obj: the articulated object.
-        joint: the moved joint.
-        q0: (J,) the object's joint values at the start.
-        outputs: generated (M, columns) tokens, one per sample.
-    """
-    rows = [k for k, o in enumerate(outputs) if len(o)]
-    out: list[str | None] = [None] * len(outputs)
-    if rows:
-        first = torch.stack([outputs[k][0] for k in rows])  # (R, columns)
-        with torch.no_grad():
-            kp = tokenizer.decode(first, obj, joint=joint).keypoints.numpy()
-        for k, w in zip(rows, hand_location(kp.mean(1), obj, obj.joints[joint].part, q0),
-                        strict=True):  # fmt: skip
-            out[k] = w
-    return out
-
-
-def off_side_masks(
-    tokenizer,
-    vocab: Vocabulary,
-    obj,
-    joint: int,
-    q0: np.ndarray,
-    side: str,
-    outputs: list[torch.Tensor],
-) -> dict[int, torch.Tensor]:
-    """The second pass: a mask for each output whose first keyframe holds the part elsewhere.
-
-    The first pass's mask reads every <g> with a probe hand's <l> and <r>; an output's own first
-    <l> and <r> can carry the hand across. Each such output gets the mask of the <g> entries that
-    reach ``side`` with its own first keyframe's other tokens (:func:`side_mask` with that frame
-    as the probe); outputs that no entry lets reach it are left out.
-
-    Args:
-        tokenizer: the frozen tokenizer.
-        vocab: the language model's vocabulary.
-        obj: the articulated object.
-        joint: the moved joint.
-        q0: (J,) the object's joint values at the start.
-        side: the side the instruction names.
-        outputs: generated (M, columns) tokens, one per sample.
-
-    Returns:
-        ``{output index: (V,) bool mask}`` of the outputs to draw again.
-    """
-    masks = {}
-    for k, w in enumerate(first_frame_sides(tokenizer, obj, joint, q0, outputs)):
-        if w is not None and w != side:
-            m = side_mask(tokenizer, vocab, obj, joint, q0, side, outputs[k][0])
-            if m is not None:
-                masks[k] = m
-    return masks
