@@ -427,6 +427,16 @@ def test_env_surface_the_policy_relies_on():
     env.close()
 
 
+def _grasp_setup(lm_data, lm_run):
+    """(policy, object, joint, closed start (J,), probe (columns,) start-state tokens)."""
+    policy = TokenPolicy.load(lm_run[0])
+    ds = HaoiLangDataset(lm_data, "test")
+    obj = ds.object(0)
+    j = int(ds.raw(0)["joint"])
+    q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
+    return policy, obj, j, q0, policy._start_tokens(obj, j, q0)[0]
+
+
 def test_the_grasp_is_drawn_on_the_side_the_words_name(lm_data, lm_run):
     from haoi_envs.errors import HaoiError
     from policies.lm.decode_rules import DecodeRules, first_frame_misses, grasp_mask_of
@@ -434,13 +444,8 @@ def test_the_grasp_is_drawn_on_the_side_the_words_name(lm_data, lm_run):
     from policies.lm.instruction import parse_instruction
     from policies.lm.side_constraint import hand_location, side_mask
 
-    policy = TokenPolicy.load(lm_run[0])
-    ds = HaoiLangDataset(lm_data, "test")
-    obj = ds.object(0)
-    j = int(ds.raw(0)["joint"])
-    q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
+    policy, obj, j, q0, probe = _grasp_setup(lm_data, lm_run)
     vocab, tok = policy.model.vocab, policy.tokenizer
-    probe = policy._start_tokens(obj, j, q0)[0]
     assert side_mask(tok, vocab, obj, j, q0, None, probe) is None
     with pytest.raises(HaoiError, match="centre"):  # the valid choices are named
         side_mask(tok, vocab, obj, j, q0, "center-left", probe)
@@ -532,13 +537,8 @@ def test_outputs_out_of_reach_are_drawn_again_with_entries_that_reach(lm_data, l
     )
     from policies.lm.reach_constraint import fingertip_distances, reach_ok
 
-    policy = TokenPolicy.load(lm_run[0])
-    ds = HaoiLangDataset(lm_data, "test")
-    obj = ds.object(0)
-    j = int(ds.raw(0)["joint"])
-    q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
+    policy, obj, j, q0, probe = _grasp_setup(lm_data, lm_run)
     vocab, tok = policy.model.vocab, policy.tokenizer
-    probe = policy._start_tokens(obj, j, q0)[0]
     rows = probe.reshape(1, -1).repeat(vocab.codebook_size, 1)
     rows[:, 0] = torch.arange(vocab.codebook_size)
     kp = tok.decode(rows, obj, joint=j).keypoints.numpy()
