@@ -244,19 +244,8 @@ class TokenPolicy:
 
             probe = self._start_tokens(obj, j, q0)[0]
             bound = prompt.length_bounds(cfg)[1]
-            rules = rules_for(
-                self.tokenizer,
-                vocab,
-                obj,
-                j,
-                q0,
-                instruction,
-                probe,
-                bound,
-                keep_side,
-                keep_amount,
-                keep_reach,
-            )
+            keep = (keep_side, keep_amount, keep_reach)
+            rules = rules_for(self.tokenizer, vocab, obj, j, q0, instruction, probe, bound, *keep)
             outs = generate_with_rules(
                 self.model, self.tokenizer, cond, prompt, sampling, seed, rules, obj, j, q0
             )
