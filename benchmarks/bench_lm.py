@@ -8,7 +8,8 @@ Prints (and writes as JSON with ``--json FILE``):
    the time to generate one sequence with and without the key-value cache (target: under 1 s
    with it), sequences/s batched (16) against one at a time, peak memory;
 2. prediction and interpolation on the test split (instances never trained on): ADE/FDE of hand
-   keypoints and of the wrist (mm, at the model's keyframes) for the model (sampled, and greedy)
+   keypoints and of the wrist (mm, at the model's keyframes) for the model (sampled, and greedy;
+   each also with <g> kept among the known frames', :func:`policies.lm.constraint.known_grasp`)
    against holding the last known frame, filling the gap linearly (interpolation), and
    retrieving the training sequence of the same category with the nearest instruction (plain,
    and moved to continue from the known frames); the model must beat the best baseline by 20%;
@@ -43,6 +44,7 @@ from haoi_envs.constants import CATEGORIES
 from haoi_envs.demo_stages import DemoRequest
 from policies.lm.batches import BatchMaker, batch_sequences
 from policies.lm.checkpoint import tokenizer_checksum
+from policies.lm.constraint import ColumnMask, known_grasp
 from policies.lm.corpus import load_corpus
 from policies.lm.demo_stage import DEMO_SAMPLING, RERANK, first_passing
 from policies.lm.evaluation import (
@@ -58,7 +60,7 @@ from policies.lm.evaluation import (
 from policies.lm.generate import SamplingConfig, generate
 from policies.lm.physics_check import physics_check
 from policies.lm.policy import TokenPolicy
-from policies.lm.prompts import eval_prompt, eval_split
+from policies.lm.prompts import eval_prompt, eval_split, known_frames
 from policies.lm.trainer import CORPUS_DIR, Objective, build_model
 
 
@@ -159,10 +161,22 @@ def bench_completion(policy, train, test, seqs: np.ndarray, encoder) -> dict:
             prompts = [
                 eval_prompt(task, test.sequence_tokens(i), policy.model.vocab, config) for i in idx
             ]
+            kept = torch.as_tensor(known_frames(task, K, config))
+            masks = [known_grasp(policy.model.vocab, test.sequence_tokens(i), kept) for i in idx]
+            rule = (
+                []
+                if masks[0] is None
+                else [ColumnMask(0, config.columns, torch.stack([m.mask for m in masks]))]
+            )
+            greedy = SamplingConfig(temperature=0.0)
             outs = {
                 "model (sampled)": generate(policy.model, cond, prompts, SamplingConfig(), seed=0),
-                "model (greedy)": generate(
-                    policy.model, cond, prompts, SamplingConfig(temperature=0.0), seed=0
+                "model (greedy)": generate(policy.model, cond, prompts, greedy, seed=0),
+                "model (sampled, <g> of the known frames)": generate(
+                    policy.model, cond, prompts, SamplingConfig(), seed=0, constraints=rule
+                ),
+                "model (greedy, <g> of the known frames)": generate(
+                    policy.model, cond, prompts, greedy, seed=0, constraints=rule
                 ),
             }
             for k, i in enumerate(idx):
@@ -538,9 +552,13 @@ def main(argv=None) -> int:
                 )
             base = min(v["ade"] for k, v in res["rows"].items() if not k.startswith("model"))
             basef = min(v["fde"] for k, v in res["rows"].items() if not k.startswith("model"))
-            m = res["rows"]["model (sampled)"]
-            g = res["rows"]["model (greedy)"]
-            for label, row in (("sampled", m), ("greedy", g)):
+            for label in (
+                "sampled",
+                "greedy",
+                "sampled, <g> of the known frames",
+                "greedy, <g> of the known frames",
+            ):
+                row = res["rows"][f"model ({label})"]
                 print(
                     f"model ({label}) / best baseline: ADE {row['ade'] / base:.2f}, FDE "
                     f"{row['fde'] / basef:.2f} (target <= 0.80: "

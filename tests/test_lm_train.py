@@ -218,6 +218,11 @@ def test_policy_proposes_dataset_format_sequences(lm_data, lm_run, tmp_path):
         assert r.tokens.shape == (K, 4) and r.meta["lm_task"] == task
         known = policy._context_tokens(item, obj, item["joint"])
         assert torch.equal(r.tokens[0], known[0])  # the known first frame is kept
+        if task == "interpolation":  # the gap's <g> among the known frames' (keep_grasp)
+            assert set(r.tokens[:, 0].tolist()) <= set(known[:, 0].tolist())
+        else:
+            n_known = round(policy.config.prediction_fraction * K)
+            assert set(r.tokens[:, 0].tolist()) <= set(known[: max(1, n_known), 0].tolist())
     path = seqs[0].save(tmp_path / "s.npz")
     back = load_sequence(path)
     np.testing.assert_array_equal(back["tokens"], seqs[0].arrays["tokens"])

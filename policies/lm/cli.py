@@ -195,6 +195,12 @@ def register_generate(subparsers) -> None:
         help="keep grasps whose fingertips are far from the moved part (default: draw those "
         "again with <g> entries that reach it)",
     )
+    g.add_argument(
+        "--free-grasp",
+        action="store_true",
+        help="prediction and interpolation: let <g> take any entry (default: the entries of "
+        "the known frames)",
+    )
     g.add_argument("--out", required=True, metavar="DIR", help="output directory")
     g.add_argument("--overwrite", action="store_true", help="replace existing sample files")
     g.add_argument("--video", action="store_true", help="render each sample with the object")
@@ -256,6 +262,7 @@ def run_generate(args: argparse.Namespace) -> int:
         keep_side=not args.free_side,
         keep_amount=not args.free_amount,
         keep_reach=not args.free_reach,
+        keep_grasp=not args.free_grasp,
     )
     os.makedirs(args.out, exist_ok=True)
     rows = []

@@ -8,7 +8,9 @@ choice, it never blocks a sequence). The constraints of the project:
 - :class:`FirstIdMask`: fixed ids at the output's first id (the grasp side,
   :mod:`policies.lm.side_constraint`);
 - :class:`~policies.lm.amount_constraint.JointAmount`: the <j> tokens kept on the way to the
-  instructed joint value, and the output closed only once there.
+  instructed joint value, and the output closed only once there;
+- :class:`ColumnMask`: fixed ids in one column (:func:`known_grasp`: a completion's <g> among
+  its context's).
 """
 
 from __future__ import annotations
@@ -67,3 +69,48 @@ def apply_constraints(
         both = allowed & r.to(allowed.device)
         allowed = torch.where(both.any(1, keepdim=True), both, allowed)
     return allowed
+
+
+class ColumnMask(DecodeConstraint):
+    """Fixed ids at every position of one column (e.g. the <g> entries a context already uses:
+    :func:`known_grasp`).
+
+    Args:
+        column: the column (0: the first of each frame).
+        columns: ids per frame.
+        mask: (V,) or (B, V) bool, the ids allowed there.
+    """
+
+    def __init__(self, column: int, columns: int, mask: torch.Tensor):
+        self.column, self.columns, self.mask = column, columns, mask
+
+    def restrict(
+        self, position: int, output: torch.Tensor, allowed: torch.Tensor, logits: torch.Tensor
+    ) -> torch.Tensor | None:
+        if position % self.columns != self.column:
+            return None
+        return self.mask.to(allowed.device).reshape(-1, allowed.shape[1])
+
+
+def known_grasp(vocab, tokens: torch.Tensor, known: torch.Tensor) -> ColumnMask | None:
+    """The rule that keeps a completion's <g> among the entries its known frames use.
+
+    A hand holding a moving part keeps one <g> while <j> follows the joint (the tokenizer's
+    articulated frame), so the frames of a prediction or an interpolation gap rarely need a <g>
+    their context does not hold. ``benchmarks/bench_lm.py`` prints the completions with the rule
+    and without it.
+
+    Args:
+        vocab: the language model's vocabulary.
+        tokens: (K, columns) the context's tokens.
+        known: (M,) int64 indices of the known keyframes.
+
+    Returns:
+        The :class:`ColumnMask` of column ``g``, or ``None`` without a <g> column.
+    """
+    if "g" not in vocab.token_names:
+        return None
+    col = vocab.token_names.index("g")
+    mask = torch.zeros(vocab.size, dtype=torch.bool)
+    mask[vocab.offset(col) + tokens[known, col].long()] = True
+    return ColumnMask(col, vocab.columns, mask)

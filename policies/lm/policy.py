@@ -167,6 +167,7 @@ class TokenPolicy:
         keep_side: bool = True,
         keep_amount: bool = True,
         keep_reach: bool = True,
+        keep_grasp: bool = True,
     ) -> list[GeneratedSequence]:
         """Proposes n trajectories for an instruction and an object.
 
@@ -196,6 +197,8 @@ class TokenPolicy:
                 no effect when the instruction states no amount).
             keep_reach: generation: draw again each output whose grasp keyframe holds no
                 fingertip within reach of the moved part (:mod:`policies.lm.reach_constraint`).
+            keep_grasp: prediction and interpolation: draw <g> among the entries the known
+                frames use (:func:`policies.lm.constraint.known_grasp`).
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
@@ -250,7 +253,13 @@ class TokenPolicy:
                 self.model, self.tokenizer, cond, prompt, sampling, seed, rules, obj, j, q0
             )
         else:
-            outs = generate(self.model, cond, [prompt] * n, sampling, seed)
+            from policies.lm.constraint import known_grasp
+            from policies.lm.prompts import known_frames
+
+            kept = torch.as_tensor(known_frames(task, len(ctx), cfg))
+            rule = known_grasp(vocab, ctx, kept) if keep_grasp else None
+            rules_ = [] if rule is None else [rule]
+            outs = generate(self.model, cond, [prompt] * n, sampling, seed, constraints=rules_)
         result = []
         for out in outs:
             if known_tokens is not None:

@@ -140,6 +140,13 @@ def eval_split(task: str, K: int, config: LMConfig) -> tuple[int, tuple[int, int
     return known, (a, a + g)
 
 
+def known_frames(task: str, K: int, config: LMConfig) -> np.ndarray:
+    """(M,) int64 indices of the keyframes a completion task knows under :func:`eval_split`:
+    the first ``known`` (prediction), all but the gap (interpolation)."""
+    known, (a, b) = eval_split(task, K, config)
+    return np.arange(known) if task == "prediction" else np.r_[0:a, b:K].astype(np.int64)
+
+
 def eval_prompt(task: str, tokens: torch.Tensor, vocab: Vocabulary, config: LMConfig) -> Prompt:
     """The prompt of ``task`` for a whole sequence's tokens (K, columns) under the fixed split."""
     known, gap = eval_split(task, tokens.shape[0], config)

@@ -1,4 +1,5 @@
-"""The stated amount at decoding: what a change can mean, and the <j> rule that keeps to it."""
+"""Decoding rules: what a stated change can mean, the <j> rule that keeps to it, and a
+completion's <g> kept among its context's."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import torch
 from test_lm import _example_batch, tiny_lm_config
 
 from policies.lm.amount_constraint import JointAmount
-from policies.lm.constraint import FirstIdMask, apply_constraints
+from policies.lm.constraint import ColumnMask, FirstIdMask, apply_constraints, known_grasp
 from policies.lm.generate import SamplingConfig, generate
 from policies.lm.instruction import parse_instruction, tolerance
 from policies.lm.model import ManipulationLM
@@ -151,3 +152,26 @@ def test_generated_joint_tokens_keep_to_the_rule(temperature):
         assert ((v >= -TOL) & (v <= 0.8 + TOL)).all() and abs(v[-1] - 0.8) <= TOL
     ends = [abs(VALUES[int(o[-1, 3])] - 0.8) <= TOL for o in free]
     assert not all(ends)  # the untrained model alone does not end there
+
+
+def test_a_completion_keeps_the_grasp_entries_of_its_known_frames():
+    tokens = torch.as_tensor([[1, 0, 0, 0], [1, 0, 0, 1], [5, 0, 0, 2], [6, 0, 0, 3]])
+    rule = known_grasp(VOCAB, tokens, torch.as_tensor([0, 1, 2]))
+    assert isinstance(rule, ColumnMask)
+    g = torch.nonzero(rule.restrict(4, torch.zeros(1, 4), _allowed(4), None)[0]).squeeze(1)
+    assert g.tolist() == [VOCAB.offset(0) + 1, VOCAB.offset(0) + 5]  # not 6: frame 3 is unknown
+    assert rule.restrict(5, torch.zeros(1, 5), _allowed(5), None) is None  # other columns free
+    assert known_grasp(Vocabulary(("s",), 8), tokens[:, :1], torch.as_tensor([0])) is None
+    cfg = tiny_lm_config(min_frames=2, max_frames=5)
+    torch.manual_seed(1)
+    m = ManipulationLM(cfg)
+    cond, *_ = _example_batch(cfg, B=4)
+    from policies.lm.prompts import build_prompt
+
+    ctx = torch.as_tensor([[2, 1, 1, 1]] * 3 + [[7, 1, 1, 1]] * 3)
+    pred = build_prompt("prediction", ctx, m.vocab, known=3)
+    rule = known_grasp(m.vocab, ctx, torch.arange(3))
+    outs = generate(m, cond, [pred] * 4, SamplingConfig(), seed=0, constraints=[rule])
+    free = generate(m, cond, [pred] * 4, SamplingConfig(), seed=0)
+    assert all((o[:, 0] == 2).all() for o in outs)
+    assert not all((o[:, 0] == 2).all() for o in free)  # the untrained model alone wanders
