@@ -254,15 +254,35 @@ def test_rerank_keeps_the_proposals_closest_to_the_instruction(lm_data, lm_run):
     got = [instruction_score(p.arrays, text, obj, j, q0) for p in best]
     assert got == sorted(scores)[:2]  # the two best of the same six draws, best first
     # a proposal ending on the asked value scores 0; 10 degrees off scores 2 (tolerance 5)
+    # (a hand with a fingertip on the moved part at every frame: no hold gap)
+    from policies.lm.rerank import HOLD_UNIT_M, hold_gap
+
     target = np.radians(round(deg))
-    arrays = {
-        "object_q": np.full((3, obj.num_joints), target),
-        "keypoints": pool[0].arrays["keypoints"],
-    }
+    q_end = np.clip(np.full(obj.num_joints, target), *np.asarray(obj.joint_ranges).T)
+    pc = obj.sample_point_cloud(256, q=q_end, seed=0)
+    tip = pc.points[pc.part_id == obj.part_index(obj.joints[j].part)][0]
+    arrays = {"object_q": np.repeat(q_end[None], 3, 0), "keypoints": np.tile(tip, (3, 21, 1))}
+    assert hold_gap(arrays, obj, j) == 0.0
     assert instruction_score(arrays, text, obj, j, q0) == pytest.approx(0.0, abs=1e-6)
-    arrays["object_q"] = arrays["object_q"] + np.radians(10)
     if obj.joints[j].type == "revolute" and target + np.radians(10) <= hi:
-        assert instruction_score(arrays, text, obj, j, q0) == pytest.approx(2.0, rel=0.05)
+        off = dict(arrays, object_q=arrays["object_q"] + np.radians(10))
+        gap = hold_gap(off, obj, j)  # the part turned away from the hand
+        want = 2.0 + gap / HOLD_UNIT_M
+        assert instruction_score(off, text, obj, j, q0) == pytest.approx(want, rel=0.05)
+    # a hand left behind while the part moves away: the gap is the distance it is left at
+    q_far = np.asarray(obj.joint_ranges)[:, 0].copy()
+    k = obj.part_index(obj.joints[j].part)
+    a = obj.sample_point_cloud(256, q=q_end, seed=0)
+    b = obj.sample_point_cloud(256, q=q_far, seed=0)
+    pa, pb = a.points[a.part_id == k], b.points[b.part_id == k]
+    far = int(np.argmax(np.linalg.norm(pa - pb, axis=1)))  # the point the motion carries most
+    stay = {
+        "object_q": np.stack([q_end] * 4 + [q_far] * 4),
+        "keypoints": np.tile(pa[far], (8, 21, 1)),
+    }
+    left = float(obj.part_signed_distances(pa[far][None], q_far)[k, 0])
+    assert left > 0.03  # the fixture's part moves away from where the hand stays
+    assert hold_gap(stay, obj, j) == pytest.approx(left - 0.015, abs=2e-3)
     with pytest.raises(LMInputError, match="rerank"):
         policy.propose(text, obj, rerank=0)
 
