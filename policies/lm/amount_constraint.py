@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from policies.lm.constraint import DecodeConstraint
+from policies.lm.constraint import DecodeConstraint, every_entry
 from policies.lm.vocab import HO_ID, Vocabulary
 
 
@@ -38,8 +38,7 @@ def joint_values(tokenizer, vocab: Vocabulary, obj, joint: int, probe: torch.Ten
     """
     col = vocab.token_names.index("j")
     k = vocab.codebook_size
-    rows = probe.reshape(1, -1).repeat(k, 1).clone()
-    rows[:, col] = torch.arange(k)
+    rows = every_entry(probe, col, k)
     with torch.no_grad():
         jv = tokenizer.decode(rows, obj, joint=joint).joint_vec
     axis = np.asarray(obj.joint_axis_world(joint, None), dtype=np.float64)

@@ -15,7 +15,27 @@ choice, it never blocks a sequence). The constraints of the project:
 
 from __future__ import annotations
 
+import numpy as np
 import torch
+
+
+def every_entry(frame: torch.Tensor, column: int, size: int) -> torch.Tensor:
+    """(size, columns) copies of ``frame`` (columns,) whose ``column`` runs over every entry
+    of its codebook (what a rule decodes to learn what each entry would do)."""
+    rows = frame.reshape(1, -1).repeat(size, 1).clone()
+    rows[:, column] = torch.arange(size)
+    return rows
+
+
+def entry_mask(vocab, column: int, entries) -> torch.Tensor:
+    """(V,) bool over the vocabulary: ``True`` at the ids of ``column``'s codebook ``entries``
+    (int indices, or a (codebook,) bool array)."""
+    e = torch.as_tensor(np.asarray(entries))
+    if e.dtype == torch.bool:
+        e = torch.nonzero(e).squeeze(1)
+    mask = torch.zeros(vocab.size, dtype=torch.bool)
+    mask[vocab.offset(column) + e.long()] = True
+    return mask
 
 
 class DecodeConstraint:
@@ -111,6 +131,4 @@ def known_grasp(vocab, tokens: torch.Tensor, known: torch.Tensor) -> ColumnMask 
     if "g" not in vocab.token_names:
         return None
     col = vocab.token_names.index("g")
-    mask = torch.zeros(vocab.size, dtype=torch.bool)
-    mask[vocab.offset(col) + tokens[known, col].long()] = True
-    return ColumnMask(col, vocab.columns, mask)
+    return ColumnMask(col, vocab.columns, entry_mask(vocab, col, tokens[known, col]))

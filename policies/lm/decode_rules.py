@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from policies.lm.constraint import DecodeConstraint
+from policies.lm.constraint import DecodeConstraint, entry_mask, every_entry
 from policies.lm.generate import SamplingConfig, generate
 from policies.lm.model import Conditioning
 from policies.lm.prompts import Prompt
@@ -203,14 +203,11 @@ def grasp_mask_of(
     named side alone when none keeps both); ``None`` when no entry helps."""
     col = vocab.token_names.index("g")
     n = vocab.codebook_size
-    rows = frame.reshape(1, -1).repeat(n, 1).clone()
-    rows[:, col] = torch.arange(n)
+    rows = every_entry(frame, col, n)
     side, reach = _grasp_checks(tokenizer, obj, joint, q0, rows, rules)
     ok = side & reach
     if not ok.any():
         ok = side if rules.side is not None and side.any() else reach
     if not ok.any() or ok.all():  # nothing helps, or nothing to choose between
         return None
-    mask = torch.zeros(vocab.size, dtype=torch.bool)
-    mask[vocab.offset(col) + torch.from_numpy(np.flatnonzero(ok))] = True
-    return mask
+    return entry_mask(vocab, col, ok)

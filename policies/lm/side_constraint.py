@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from haoi_envs.errors import check_choice
+from policies.lm.constraint import entry_mask, every_entry
 from policies.lm.vocab import Vocabulary
 
 SIDES: tuple[str, ...] = ("left", "right", "centre")
@@ -92,14 +93,11 @@ def side_mask(
     check_choice("side", side, SIDES)
     col = vocab.token_names.index("g")
     n = vocab.codebook_size
-    rows = probe.reshape(1, -1).repeat(n, 1).clone()
-    rows[:, col] = torch.arange(n)
+    rows = every_entry(probe, col, n)
     with torch.no_grad():
         kp = tokenizer.decode(rows, obj, joint=joint).keypoints.numpy()  # (n, 21, 3)
     where = hand_location(kp.mean(1), obj, obj.joints[joint].part, q0)
     ok = np.asarray([w == side for w in where])
     if not ok.any():
         return None
-    mask = torch.zeros(vocab.size, dtype=torch.bool)
-    mask[vocab.offset(col) + torch.from_numpy(np.flatnonzero(ok))] = True
-    return mask
+    return entry_mask(vocab, col, ok)
