@@ -3,6 +3,12 @@
 The model files are read from the installed package at run time and never copied into this
 repository. The package is located without importing it (importing gymnasium_robotics registers
 its environments, which is slow and unneeded: only the MJCF and STL files are used).
+
+:func:`original_spec` parses the three files together as MuJoCo includes, the way
+gymnasium-robotics' hand scenes do. The one edit made to their text is removing the ``robot0:``
+name prefix: renaming a ``mujoco.MjSpec`` element leaves the references to it (contact pairs,
+actuators, sensors, meshes, materials, default classes) unchanged, and a fixed tendon's joint
+wraps cannot be re-pointed from Python (``MjsWrap.target`` is read-only in mujoco 4.0.1).
 """
 
 from __future__ import annotations
@@ -10,6 +16,8 @@ from __future__ import annotations
 import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
+
+import mujoco
 
 from haoi_envs.errors import HaoiError
 
@@ -19,6 +27,14 @@ MESH_SUBDIR = ("envs", "assets", "stls", "hand")
 ROBOT_XML = "robot.xml"
 SHARED_XML = "shared.xml"
 SHARED_ASSET_XML = "shared_asset.xml"
+ORIGINAL_PREFIX = "robot0:"
+"""Prefix of every name in the original files."""
+INCLUDE_XML = (
+    '<mujoco model="{model}"><compiler angle="radian" autolimits="true"/>'
+    f'<include file="{SHARED_XML}"/><asset><include file="{SHARED_ASSET_XML}"/></asset>'
+    f'<worldbody><include file="{ROBOT_XML}"/></worldbody></mujoco>'
+)
+"""The document that includes the three files (``{model}``: the model name)."""
 
 
 class ShadowAssetsNotFoundError(HaoiError, FileNotFoundError):
@@ -75,3 +91,25 @@ def shadow_asset_paths() -> ShadowAssetPaths:
             f"ShadowHand model files missing from {ASSET_PACKAGE}: {', '.join(missing)}"
         )
     return paths
+
+
+def original_spec(model_name: str) -> mujoco.MjSpec:
+    """The three Shadow Hand files parsed together, without the ``robot0:`` prefix.
+
+    Args:
+        model_name: the spec's model name.
+
+    Returns:
+        A new uncompiled spec (the forearm mount, textures and ``<size>`` settings included); mesh
+        files are absolute paths.
+
+    Raises:
+        ShadowAssetsNotFoundError: if gymnasium-robotics or one of the files is missing.
+    """
+    paths = shadow_asset_paths()
+    files = (paths.robot_xml, paths.shared_xml, paths.shared_asset_xml)
+    include = {p.name: p.read_text().replace(ORIGINAL_PREFIX, "").encode() for p in files}
+    spec = mujoco.MjSpec.from_string(INCLUDE_XML.format(model=model_name), include=include)
+    for mesh in spec.meshes:
+        mesh.file = str(paths.mesh_dir / mesh.file)
+    return spec

@@ -1,10 +1,15 @@
-"""The floating ShadowHand as MJCF text, generated from the gymnasium-robotics model files.
+"""The floating ShadowHand as a ``mujoco.MjSpec`` edited from the gymnasium-robotics model files.
+
+:func:`shadow_hand_spec` edits, in code, the spec of the three original files parsed together as
+MuJoCo includes (:func:`robots.shadow.assets.original_spec`, whose one edit to the files' text is
+removing the ``robot0:`` name prefix); :func:`shadow_hand_xml` is its MJCF text (``to_xml``).
 
 What is changed from the original ``robot.xml`` / ``shared.xml`` / ``shared_asset.xml``:
 
-- The forearm mount is removed: the ``hand mount`` and ``forearm`` bodies (with the forearm
-  meshes, its 4 kg inertia and its collision mesh) are dropped. The hand starts at the original
-  ``wrist`` body, which now hangs from a world-aligned wrapper body ``wrist_base``.
+- The forearm mount is removed: the ``forearm`` body's meshes, collision mesh and 4 kg inertia are
+  dropped and the body becomes a frame (``MjsBody.to_frame``) that places the original ``wrist``
+  body in the hand frame; the ``hand mount`` body becomes the world-aligned wrapper body
+  ``wrist_base`` (at the world origin, 10 g). The hand starts at the original ``wrist`` body.
 - ``wrist_base`` carries an actuated 6-DoF base: slides ``wrist_tx/ty/tz`` along the world axes,
   then hinges ``wrist_rx/ry/rz`` about x, y, z in that order, so that the wrapper's world
   orientation is ``Rx(rx) Ry(ry) Rz(rz)`` and its world position is ``(tx, ty, tz)`` exactly (the
@@ -13,16 +18,19 @@ What is changed from the original ``robot.xml`` / ``shared.xml`` / ``shared_asse
   thumb, z dorsal): with every wrist joint at zero the hand lies palm down, fingers along +x.
   The hinge pivot is the wrist keypoint (palm origin, on the WRJ0 axis).
 - The Shadow's own wrist joints WRJ1 (radial/ulnar deviation) and WRJ0 (flexion) are kept as
-  actuated joints: 24 hand joints and 20 original actuators remain, plus 6 base actuators.
+  actuated joints: 24 hand joints and 20 original actuators remain, plus 6 base actuators, which
+  come first.
 - Base actuators are position servos: slides kp 3000 N/m with joint damping 80 N s/m, hinges
   kp 60 N m/rad with damping 1.5 N m s/rad (``shared/notes/contact-physics.md``); the hinge
   targets are unlimited, like the hinges, so unwrapped angles pass through. Finger
   actuators keep the Shadow's gains and force ranges.
-- Every hand body has gravity compensation (``gravcomp="1"``).
+- Every hand body has gravity compensation (``gravcomp="1"``); the ``thbase`` axis-angle
+  orientation is stored as a quaternion (10 significant digits).
 - Collision geoms (class ``DC_Hand``) use ``HAND_CONTYPE``/``HAND_CONAFFINITY`` and the measured
-  contact parameters ``CONTACT_DEFAULTS``; the two 1 mm placeholder boxes of the thumb (which
-  collided with everything) no longer collide. The original thumb/finger contact pairs are kept.
-- The J1/J0 (middle/distal) coupling tendons ``T_*J1c`` and all other fixed tendons are kept.
+  contact parameters ``CONTACT_DEFAULTS`` (the class default, and every geom of the class that
+  does not set its own value); the two 1 mm placeholder boxes of the thumb (which collided with
+  everything) no longer collide. The original thumb/finger contact pairs are kept.
+- The J1/J0 coupling tendons ``T_*J1c``, all other fixed tendons and the sensors are kept.
 - Sites are added: the 21 keypoint sites of :mod:`robots.shadow.keypoints`, ``palm`` (hand-frame
   orientation, palm centre) and ``hand_frame`` (on the wrapper, identity orientation).
 - ``user`` data, the ``<size>``/``<visual>`` settings, textures, unused materials and the
@@ -32,20 +40,19 @@ What is changed from the original ``robot.xml`` / ``shared.xml`` / ``shared_asse
 
 from __future__ import annotations
 
-import copy
 import functools
 import math
 import shlex
-import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 
+import mujoco
 import numpy as np
 
 from haoi_envs.mjcf import CONTACT_DEFAULTS, HAND_CONAFFINITY, HAND_CONTYPE
-from robots.shadow.assets import shadow_asset_paths
+from robots.shadow.assets import original_spec
 from robots.shadow.keypoints import KEYPOINT_BODIES, KEYPOINT_SITE_PREFIX
 
-ORIGINAL_PREFIX = "robot0:"
-
+MODEL_NAME = "shadow_hand"
 WRAPPER_BODY = "wrist_base"
 HAND_FRAME_SITE = "hand_frame"
 PALM_SITE = "palm"
@@ -53,7 +60,7 @@ WRIST_SLIDES: tuple[str, ...] = ("wrist_tx", "wrist_ty", "wrist_tz")
 WRIST_HINGES: tuple[str, ...] = ("wrist_rx", "wrist_ry", "wrist_rz")
 WRIST_JOINTS: tuple[str, ...] = WRIST_SLIDES + WRIST_HINGES
 WRIST_ACTUATOR_PREFIX = "A_"
-WRIST_AXES: tuple[str, ...] = ("1 0 0", "0 1 0", "0 0 1")
+WRIST_AXES: tuple[tuple[float, float, float], ...] = ((1, 0, 0), (0, 1, 0), (0, 0, 1))
 
 SLIDE_RANGE = 2.0
 """Wrist slide range (m), symmetric about the world origin."""
@@ -61,147 +68,220 @@ SLIDE_KP, SLIDE_DAMPING = 3000.0, 80.0
 """Wrist slide servo gain (N/m) and joint damping (N s/m)."""
 HINGE_KP, HINGE_DAMPING = 60.0, 1.5
 """Wrist hinge servo gain (N m/rad) and joint damping (N m s/rad)."""
-HINGE_CTRL_RANGE = 2.0 * math.pi
-"""Wrist hinge target range (rad), symmetric about 0, as the MANO-like hand's. The hinges
-themselves are unlimited; an unlimited target range would read as [0, 0] to anything that clips
-targets to ``actuator_ctrlrange`` (the environments' wrist targets were frozen at 0)."""
+HINGE_CTRL_RANGE = round(2.0 * math.pi, 11)
+"""Wrist hinge target range (rad), symmetric about 0: 2 pi to 12 significant digits, the value the
+recorded rollouts were made with. The hinges themselves are unlimited; an unlimited target range
+would read as [0, 0] to anything that clips targets to ``actuator_ctrlrange`` (the environments'
+wrist targets were frozen at 0)."""
 BASE_ARMATURE = 0.001
+"""Armature of the six wrist joints (kg m^2 for the hinges, kg for the slides)."""
+WRAPPER_MASS, WRAPPER_INERTIA = 0.01, 1e-5
+"""Mass (kg) and principal moments of inertia (kg m^2) of the wrapper body."""
 
-HAND_QUAT = "0.5 0.5 0.5 0.5"
+IDENTITY_QUAT = (1.0, 0.0, 0.0, 0.0)
+QUAT_DIGITS = 10
+"""Significant digits of a quaternion resolved from an axis-angle: those of the MJCF text the
+recorded rollouts were built from, so that the compiled model is bit-identical to it."""
+HAND_QUAT = (0.5, 0.5, 0.5, 0.5)
 """Orientation of the Shadow's body frames in the hand frame (x_s -> y, y_s -> z, z_s -> x)."""
-PALM_SITE_QUAT = "0.5 -0.5 -0.5 -0.5"
+PALM_SITE_QUAT = (0.5, -0.5, -0.5, -0.5)
 """Orientation of the palm site in the Shadow palm body (the inverse of :data:`HAND_QUAT`)."""
-PALM_SITE_POS = "0 0 0.05"
+PALM_SITE_POS = (0.0, 0.0, 0.05)
 """Palm-centre site, halfway from the wrist keypoint to the knuckles (Shadow palm frame, m)."""
 PALM_TO_WRIST_BODY = 0.034
 """Distance (m) from the original ``wrist`` body (WRJ1) to the palm origin (WRJ0)."""
+KEYPOINT_SITE_RADIUS, PALM_SITE_RADIUS, HAND_FRAME_SITE_RADIUS = 0.004, 0.005, 0.006
+"""Radii (m) of the added (visual-only, group 3) sites."""
 
+MOUNT_BODY, FOREARM_BODY, HAND_BODY = "hand mount", "forearm", "wrist"
+COLLISION_CLASS = "DC_Hand"
 DROPPED_MESHES = ("forearm", "forearm_cvx")
 KEPT_MATERIALS = ("MatColl", "MatViz")
 PLACEHOLDER_GEOMS = ("V_thbase", "V_thhub")
+SIZE_SETTINGS = (
+    "njmax nconmax nstack memory nuserdata nuser_body nuser_jnt nuser_geom nuser_site nuser_cam "
+    "nuser_tendon nuser_actuator nuser_sensor"
+).split()
+"""The ``<size>`` settings, reset to MuJoCo's defaults."""
+USER_DATA_LISTS = "bodies joints geoms sites cameras tendons actuators sensors".split()
+"""The spec lists whose elements carry ``user`` data."""
 
 
-def _strip(name: str) -> str:
-    return name.replace(ORIGINAL_PREFIX, "")
+def _place(
+    element: mujoco.MjsBody | mujoco.MjsFrame, pos: Sequence[float], quat: Sequence[float]
+) -> None:
+    """Sets an element's position (m) and orientation (unit quaternion w, x, y, z)."""
+    element.pos = list(pos)
+    element.quat = list(quat)
+    element.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
 
 
-def _contact_attributes() -> dict[str, str]:
-    """The ``CONTACT_DEFAULTS`` attribute string as a dict."""
-    out = {}
+def _drop_extras(spec: mujoco.MjSpec) -> None:
+    """Drops the ``<size>``/``<visual>`` settings, ``user`` data, textures, unused assets."""
+    fresh = mujoco.MjSpec()
+    for setting in SIZE_SETTINGS:
+        setattr(spec, setting, getattr(fresh, setting))
+    spec.visual = fresh.visual
+    for kind in USER_DATA_LISTS:
+        for element in getattr(spec, kind):
+            element.userdata = []
+    dropped = [
+        *spec.textures,
+        *(m for m in spec.materials if m.name not in KEPT_MATERIALS),
+        *(m for m in spec.meshes if m.name in DROPPED_MESHES),
+    ]
+    for element in dropped:
+        spec.delete(element)
+
+
+def _contact_values(geom_default: mujoco.MjsGeom) -> dict[str, object]:
+    """``HAND_CONTYPE``/``HAND_CONAFFINITY`` and ``CONTACT_DEFAULTS`` as geom attribute values.
+
+    Args:
+        geom_default: the class's geom defaults; a vector attribute given in part keeps the rest
+            of its entries from it, as in MJCF.
+    """
+    out: dict[str, object] = {"contype": HAND_CONTYPE, "conaffinity": HAND_CONAFFINITY}
     for item in shlex.split(CONTACT_DEFAULTS):
-        key, value = item.split("=", 1)
-        out[key] = value
+        key, text = item.split("=", 1)
+        values = [float(v) for v in text.split()]
+        current = getattr(geom_default, key)
+        if np.ndim(current):
+            out[key] = values + list(current[len(values) :])
+        else:
+            out[key] = type(current)(values[0])
     return out
 
 
-def _drop_user(elem: ET.Element) -> None:
-    for e in elem.iter():
-        e.attrib.pop("user", None)
+def _collision_contacts(spec: mujoco.MjSpec) -> None:
+    """Gives the collision class and its geoms the hand's contact bits and parameters."""
+    cls = spec.find_default(COLLISION_CLASS)
+    values = _contact_values(cls.geom)
+    inherited = {key: np.copy(getattr(cls.geom, key)) for key in values}
+    for geom in spec.geoms:
+        if geom.classname.name != COLLISION_CLASS:
+            continue
+        for key, value in values.items():
+            if np.array_equal(getattr(geom, key), inherited[key]):  # not set by the geom itself
+                setattr(geom, key, value)
+    for key, value in values.items():
+        setattr(cls.geom, key, value)
+    for name in PLACEHOLDER_GEOMS:
+        spec.geom(name).contype = spec.geom(name).conaffinity = 0
 
 
-def _axisangle_to_quat(text: str) -> str:
-    """MJCF ``axisangle`` (radians) as a ``quat`` string (w, x, y, z)."""
-    x, y, z, a = (float(v) for v in text.split())
-    axis = np.array([x, y, z]) / np.linalg.norm([x, y, z])
-    q = np.concatenate([[np.cos(a / 2)], np.sin(a / 2) * axis])
-    return " ".join(f"{v:.10g}" for v in q)
-
-
-def _hand_body(robot: ET.Element) -> ET.Element:
-    """The original ``wrist`` body, adapted (see the module docstring)."""
-    wrist = next(b for b in robot.iter("body") if b.get("name") == ORIGINAL_PREFIX + "wrist")
-    wrist = copy.deepcopy(wrist)
-    _drop_user(wrist)
-    wrist.set("childclass", ORIGINAL_PREFIX + "asset_class")
-    wrist.set("pos", f"{-PALM_TO_WRIST_BODY:g} 0 0")
-    wrist.set("quat", HAND_QUAT)
-    bodies = {_strip(b.get("name", "")): b for b in wrist.iter("body")}
-    for body in bodies.values():
-        body.set("gravcomp", "1")
-        if "axisangle" in body.attrib:
-            body.set("quat", _axisangle_to_quat(body.attrib.pop("axisangle")))
-    for geom in wrist.iter("geom"):
-        if _strip(geom.get("name", "")) in PLACEHOLDER_GEOMS:
-            geom.set("contype", "0")
-            geom.set("conaffinity", "0")
-    for kp, body_name, pos in KEYPOINT_BODIES:
-        ET.SubElement(
-            bodies[body_name],
-            "site",
-            name=KEYPOINT_SITE_PREFIX + kp,
-            pos=" ".join(f"{v:g}" for v in pos),
-            size="0.004",
-            rgba="0.9 0.2 0.2 1",
-            group="3",
-        )
-    ET.SubElement(
-        bodies["palm"],
-        "site",
-        name=PALM_SITE,
-        pos=PALM_SITE_POS,
-        quat=PALM_SITE_QUAT,
-        size="0.005",
-        rgba="0.2 0.2 0.9 1",
-        group="3",
-    )
-    return wrist
-
-
-def _wrapper(hand: ET.Element) -> ET.Element:
-    """The world-aligned 6-DoF wrapper body holding the hand."""
-    base = ET.Element("body", name=WRAPPER_BODY, pos="0 0 0", gravcomp="1")
-    ET.SubElement(base, "inertial", pos="0 0 0", mass="0.01", diaginertia="1e-5 1e-5 1e-5")
-    for name, axis in zip(WRIST_SLIDES, WRIST_AXES, strict=True):
-        ET.SubElement(
-            base,
-            "joint",
-            name=name,
-            type="slide",
-            axis=axis,
-            limited="true",
-            range=f"{-SLIDE_RANGE:g} {SLIDE_RANGE:g}",
-            damping=f"{SLIDE_DAMPING:g}",
-            armature=f"{BASE_ARMATURE:g}",
-        )
-    for name, axis in zip(WRIST_HINGES, WRIST_AXES, strict=True):
-        ET.SubElement(
-            base,
-            "joint",
-            name=name,
-            type="hinge",
-            axis=axis,
-            limited="false",
-            damping=f"{HINGE_DAMPING:g}",
-            armature=f"{BASE_ARMATURE:g}",
-        )
-    ET.SubElement(base, "site", name=HAND_FRAME_SITE, size="0.006", rgba="0.2 0.9 0.2 1", group="3")
-    base.append(hand)
+def _floating_base(spec: mujoco.MjSpec) -> mujoco.MjsBody:
+    """Turns the forearm mount into the world-aligned 6-DoF wrapper body holding the hand."""
+    forearm = spec.body(FOREARM_BODY)
+    for geom in forearm.geoms:
+        spec.delete(geom)
+    _place(forearm.to_frame(), (-PALM_TO_WRIST_BODY, 0.0, 0.0), HAND_QUAT)
+    _place(spec.body(HAND_BODY), (0.0, 0.0, 0.0), IDENTITY_QUAT)
+    base = spec.body(MOUNT_BODY)
+    base.name = WRAPPER_BODY
+    _place(base, (0.0, 0.0, 0.0), IDENTITY_QUAT)
+    base.ipos, base.iquat = [0.0, 0.0, 0.0], list(IDENTITY_QUAT)
+    base.ialt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
+    base.mass, base.inertia = WRAPPER_MASS, [WRAPPER_INERTIA] * 3
+    base.fullinertia = [math.nan, 0.0, 0.0, 0.0, 0.0, 0.0]  # unset: to_frame merged the forearm's
+    for name, axis in zip(WRIST_JOINTS, WRIST_AXES * 2, strict=True):
+        joint = base.add_joint(name=name, axis=list(axis), armature=BASE_ARMATURE)  # a hinge
+        if name in WRIST_SLIDES:
+            joint.type, joint.range = mujoco.mjtJoint.mjJNT_SLIDE, [-SLIDE_RANGE, SLIDE_RANGE]
+            joint.damping[0], joint.limited = SLIDE_DAMPING, mujoco.mjtLimited.mjLIMITED_TRUE
+        else:  # unlimited hinge
+            joint.damping[0], joint.limited = HINGE_DAMPING, mujoco.mjtLimited.mjLIMITED_FALSE
+    _add_site(base, HAND_FRAME_SITE, HAND_FRAME_SITE_RADIUS, (0.2, 0.9, 0.2, 1.0))
     return base
 
 
-def _wrist_actuators() -> list[ET.Element]:
-    out = []
-    for name in WRIST_SLIDES:
-        out.append(
-            ET.Element(
-                "position",
-                name=WRIST_ACTUATOR_PREFIX + name,
-                joint=name,
-                kp=f"{SLIDE_KP:g}",
-                ctrlrange=f"{-SLIDE_RANGE:g} {SLIDE_RANGE:g}",
-            )
+def _add_site(
+    body: mujoco.MjsBody,
+    name: str,
+    radius: float,
+    rgba: Sequence[float],
+    pos: Sequence[float] = (0.0, 0.0, 0.0),
+    quat: Sequence[float] = IDENTITY_QUAT,
+) -> None:
+    """Adds a visual-only (group 3) sphere site of ``radius`` (m) at ``pos`` (m) in ``body``."""
+    site = body.add_site(name=name, pos=list(pos), quat=list(quat), rgba=list(rgba), group=3)
+    site.size[0] = radius
+
+
+def _hand_sites(spec: mujoco.MjSpec) -> None:
+    """Adds the keypoint sites (red) and the palm site (blue)."""
+    for kp, body_name, pos in KEYPOINT_BODIES:
+        body = spec.body(body_name)
+        _add_site(body, KEYPOINT_SITE_PREFIX + kp, KEYPOINT_SITE_RADIUS, (0.9, 0.2, 0.2, 1), pos)
+    palm, blue = spec.body("palm"), (0.2, 0.2, 0.9, 1.0)
+    _add_site(palm, PALM_SITE, PALM_SITE_RADIUS, blue, PALM_SITE_POS, PALM_SITE_QUAT)
+
+
+def _actuators(spec: mujoco.MjSpec) -> None:
+    """Adds the wrist servos, then moves the original actuators after them (same order).
+
+    A spec's elements cannot be reordered: each original actuator is deleted and added again
+    with every settable property copied (``plugin`` left out: the Shadow's actuators have none).
+    """
+    originals = list(spec.actuators)
+    for name in WRIST_JOINTS:
+        kp, limit = (
+            (SLIDE_KP, SLIDE_RANGE) if name in WRIST_SLIDES else (HINGE_KP, HINGE_CTRL_RANGE)
         )
-    for name in WRIST_HINGES:  # unlimited hinges; targets within one turn either way
-        out.append(
-            ET.Element(
-                "position",
-                name=WRIST_ACTUATOR_PREFIX + name,
-                joint=name,
-                kp=f"{HINGE_KP:g}",
-                ctrlrange=f"{-HINGE_CTRL_RANGE:.12g} {HINGE_CTRL_RANGE:.12g}",
-            )
+        servo = spec.add_actuator(
+            name=WRIST_ACTUATOR_PREFIX + name,
+            target=name,
+            trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            ctrlrange=[-limit, limit],
         )
-    return out
+        servo.set_to_position(kp=kp)
+    keys = [
+        key
+        for key, prop in vars(mujoco.MjsActuator).items()
+        if isinstance(prop, property) and prop.fset is not None and key != "plugin"
+    ]
+    for old in originals:
+        values = {key: getattr(old, key) for key in keys}
+        values = {k: np.copy(v) if isinstance(v, np.ndarray) else v for k, v in values.items()}
+        spec.delete(old)  # arrays copied above: they are views into the deleted element
+        new = spec.add_actuator()
+        for key, value in values.items():
+            setattr(new, key, value)
+
+
+def _resolve_orientations(spec: mujoco.MjSpec) -> None:
+    """Stores every body's alternative orientation (axis-angle, Euler) as a quaternion, its
+    components rounded to :data:`QUAT_DIGITS` significant digits."""
+    for body in spec.bodies:
+        if body.alt.type != mujoco.mjtOrientation.mjORIENTATION_QUAT:
+            quat = mujoco.MjSpec.resolve_orientation(
+                spec.compiler.degree, spec.compiler.eulerseq, body.alt
+            )
+            _place(body, body.pos, [float(f"{q:.{QUAT_DIGITS}g}") for q in quat])
+
+
+@functools.lru_cache(maxsize=1)
+def _built_spec() -> mujoco.MjSpec:
+    spec = original_spec(MODEL_NAME)
+    _drop_extras(spec)
+    _resolve_orientations(spec)
+    _floating_base(spec)
+    for body in spec.bodies[1:]:
+        body.gravcomp = 1.0
+    _collision_contacts(spec)
+    _hand_sites(spec)
+    _actuators(spec)
+    return spec
+
+
+def shadow_hand_spec() -> mujoco.MjSpec:
+    """The floating ShadowHand as a new spec with unprefixed names (see the module docstring).
+
+    Returns:
+        An uncompiled spec, a copy of the one built on first use (about 20 ms); mesh files are
+        absolute paths into the installed gymnasium-robotics.
+    """
+    return _built_spec().copy()
 
 
 @functools.lru_cache(maxsize=1)
@@ -209,56 +289,8 @@ def shadow_hand_xml() -> str:
     """The floating ShadowHand as a standalone MJCF document, with unprefixed names.
 
     Returns:
-        MJCF text; mesh files are absolute paths into the installed gymnasium-robotics.
+        MJCF text of :func:`shadow_hand_spec` (``MjSpec.to_xml``: numbers with 6 significant
+        digits, so the document compiles to the spec's model up to that rounding); mesh files are
+        absolute paths into the installed gymnasium-robotics.
     """
-    paths = shadow_asset_paths()
-    robot = ET.parse(paths.robot_xml).getroot()
-    shared = ET.parse(paths.shared_xml).getroot()
-    shared_asset = ET.parse(paths.shared_asset_xml).getroot()
-
-    root = ET.Element("mujoco", model="shadow_hand")
-    ET.SubElement(root, "compiler", angle="radian", autolimits="true")
-
-    default = copy.deepcopy(shared.find("default"))
-    assert default is not None
-    for cls in default.iter("default"):
-        if cls.get("class") == ORIGINAL_PREFIX + "DC_Hand":
-            geom = cls.find("geom")
-            assert geom is not None
-            geom.set("contype", str(HAND_CONTYPE))
-            geom.set("conaffinity", str(HAND_CONAFFINITY))
-            geom.attrib.update(_contact_attributes())
-    root.append(default)
-
-    asset = ET.SubElement(root, "asset")
-    for mat in shared_asset.iter("material"):
-        if _strip(mat.get("name", "")) in KEPT_MATERIALS:
-            asset.append(copy.deepcopy(mat))
-    for mesh in shared_asset.iter("mesh"):
-        if _strip(mesh.get("name", "")) in DROPPED_MESHES:
-            continue
-        mesh = copy.deepcopy(mesh)
-        mesh.set("file", str(paths.mesh_dir / mesh.get("file", "")))
-        asset.append(mesh)
-
-    worldbody = ET.SubElement(root, "worldbody")
-    worldbody.append(_wrapper(_hand_body(robot)))
-
-    for section in ("contact", "tendon", "sensor"):
-        elem = shared.find(section)
-        if elem is not None:
-            elem = copy.deepcopy(elem)
-            _drop_user(elem)
-            root.append(elem)
-
-    actuator = ET.SubElement(root, "actuator")
-    for act in _wrist_actuators():
-        actuator.append(act)
-    original = shared.find("actuator")
-    assert original is not None
-    for act in original:
-        act = copy.deepcopy(act)
-        act.attrib.pop("user", None)
-        actuator.append(act)
-
-    return _strip(ET.tostring(root, encoding="unicode"))
+    return shadow_hand_spec().to_xml()

@@ -1,9 +1,10 @@
 """Building ShadowHand models: standalone, or attached into a scene beside other elements.
 
-The floating ShadowHand (:mod:`robots.shadow.hand_xml`) has its own defaults, assets, tendons and
-mesh paths; it is a :class:`haoi_envs.scene.SceneElement` (:func:`shadow_element`) that
-:mod:`haoi_envs.scene` attaches under its prefix (``mujoco.MjSpec.attach`` prefixes every name,
-default classes and assets included), like every other scene element.
+The floating ShadowHand (a ``mujoco.MjSpec`` edited in code by :mod:`robots.shadow.hand_xml`) has
+its own defaults, assets, tendons and mesh paths; it is a :class:`haoi_envs.scene.SceneElement`
+(:func:`shadow_element`) that :mod:`haoi_envs.scene` attaches under its prefix
+(``mujoco.MjSpec.attach`` prefixes every name, default classes and assets included), like every
+other scene element.
 
 Example::
 
@@ -27,7 +28,7 @@ from robots.shadow.hand_xml import (
     PALM_SITE,
     WRAPPER_BODY,
     WRIST_JOINTS,
-    shadow_hand_xml,
+    shadow_hand_spec,
 )
 from robots.shadow.keypoints import keypoint_site_names
 from robots.shadow.names import ShadowNames
@@ -48,7 +49,7 @@ def _check_prefix(prefix: str) -> None:
 
 @functools.lru_cache(maxsize=1)
 def _unprefixed_model() -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_string(shadow_hand_xml())
+    return shadow_hand_spec().compile()
 
 
 def _names(model: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> list[str]:
@@ -94,9 +95,10 @@ def shadow_spec() -> mujoco.MjSpec:
     """The floating ShadowHand as a spec whose names carry no prefix.
 
     Returns:
-        A new uncompiled spec of :func:`robots.shadow.hand_xml.shadow_hand_xml`.
+        A new uncompiled spec (:func:`robots.shadow.hand_xml.shadow_hand_spec`); its MJCF text
+        is :func:`robots.shadow.hand_xml.shadow_hand_xml`.
     """
-    return mujoco.MjSpec.from_string(shadow_hand_xml())
+    return shadow_hand_spec()
 
 
 def shadow_element(prefix: str = DEFAULT_PREFIX) -> SceneElement:
