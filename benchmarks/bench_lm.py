@@ -17,8 +17,9 @@ Prints (and writes as JSON with ``--json FILE``):
    instruction and start state) whose joint reaches the instructed target when replayed with
    the object moved only through contact, against the real test sequences' share (target: at
    least 90% of it), per category; with the stated amount kept at decoding
-   (:mod:`policies.lm.amount_constraint`) and the grasp within reach of the part
-   (:mod:`policies.lm.reach_constraint`), and with each left free;
+   (:mod:`policies.lm.amount_constraint`), the grasp within reach of the part
+   (:mod:`policies.lm.reach_constraint`) and the wrist carried with the part
+   (:mod:`policies.lm.follow_part`), and with each left free;
 4. the token policy's episodes in the registered MANO-like environments (test instances);
 5. does the motion do what the words say: on test objects, instructions whose direction, amount
    and side are varied while the rest stays: the joint moves the instructed way, ends within
@@ -213,6 +214,38 @@ def bench_completion(policy, train, test, seqs: np.ndarray, encoder) -> dict:
 
 
 # ---------------------------------------------------------------------------- physics
+GREEDY = SamplingConfig(temperature=0.0)
+PHYSICS_ROWS: tuple[tuple[str, str, SamplingConfig, bool, dict], ...] = (
+    # (key, column, sampling, reranked, propose's switches)
+    ("generated", "generated", SamplingConfig(), False, {}),
+    ("greedy", "greedy", GREEDY, False, {}),
+    ("reranked", "best of {rerank}", SamplingConfig(), True, {}),
+    (
+        "generated_follow_free",
+        "generated, wrist as decoded",
+        SamplingConfig(),
+        False,
+        {"follow": False},
+    ),
+    ("greedy_follow_free", "greedy, wrist as decoded", GREEDY, False, {"follow": False}),
+    (
+        "generated_amount_free",
+        "generated, amount free",
+        SamplingConfig(),
+        False,
+        {"keep_amount": False},
+    ),
+    (
+        "generated_reach_free",
+        "generated, reach free",
+        SamplingConfig(),
+        False,
+        {"keep_reach": False},
+    ),
+)
+"""The physics table's proposal rows: the default decoding, and each rule left out."""
+
+
 def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
     import gymnasium as gym
 
@@ -231,36 +264,23 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
         env = envs[key]
         j = int(item["joint"])
         target = float(item["goal"][j])
-        real = physics_check(item, *key, target=target, env=env)
-        g, gg, rr, gf, ggf, gr, ggr = (
-            physics_check(
-                policy.propose(
-                    item["instruction"],
-                    env.obj,
-                    "generation",
-                    n=1,
-                    seed=int(i),
-                    joint=j,
-                    q_start=np.asarray(item["start"]),
-                    sampling=s,
-                    rerank=r,
-                    keep_amount=a,
-                    keep_reach=h,
-                )[0].as_dict(),
-                *key,
-                target=target,
-                env=env,
-            )
-            for s, r, a, h in (
-                (SamplingConfig(), 1, True, True),
-                (SamplingConfig(temperature=0.0), 1, True, True),
-                (SamplingConfig(), rerank, True, True),
-                (SamplingConfig(), 1, False, True),
-                (SamplingConfig(temperature=0.0), 1, False, True),
-                (SamplingConfig(), 1, True, False),
-                (SamplingConfig(temperature=0.0), 1, True, False),
-            )
-        )
+        q0 = np.asarray(item["start"])
+        checks = {}
+        for name, _, sampling, reranked, switches in PHYSICS_ROWS:
+            seq = policy.propose(
+                item["instruction"],
+                env.obj,
+                "generation",
+                n=1,
+                seed=int(i),
+                joint=j,
+                q_start=q0,
+                sampling=sampling,
+                rerank=rerank if reranked else 1,
+                **switches,
+            )[0]
+            checks[name] = physics_check(seq.as_dict(), *key, target=target, env=env)
+        checks["real"] = physics_check(item, *key, target=target, env=env)
         # The main job's stage (haoi demo): proposals sampled and reranked as it does, the
         # first that passes the physics check kept; a success when one passes.
         pool = policy.propose(
@@ -269,53 +289,66 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
             n=DemoRequest.proposals,
             seed=int(i),
             joint=j,
-            q_start=np.asarray(item["start"]),
+            q_start=q0,
             sampling=SamplingConfig(*DEMO_SAMPLING),
             rerank=RERANK,
         )
-        k, checks = first_passing(pool, env.obj, target, env)
-        # The ceiling of any token model: the real sequence's own keyframe tokens, decoded.
-        own = policy.to_sequence(
-            test.sequence_tokens(int(i)),
-            env.obj,
-            j,
-            np.asarray(item["start"]),
-            item["instruction"],
-            "tokens",
-        )
-        t = physics_check(own.as_dict(), *key, target=target, env=env)
-        row = out.setdefault(
-            key[0],
-            {
-                "real": 0,
-                "tokenised": 0,
-                "generated": 0,
-                "greedy": 0,
-                "reranked": 0,
-                "verified": 0,
-                "generated_amount_free": 0,
-                "greedy_amount_free": 0,
-                "generated_reach_free": 0,
-                "greedy_reach_free": 0,
-                "right_way": 0,
-                "n": 0,
-            },
-        )
-        row["reranked"] += int(rr.success)
-        row["verified"] += int(checks[k].success)
-        row["greedy"] += int(gg.success)
-        row["real"] += int(real.success)
-        row["tokenised"] += int(t.success)
-        row["generated"] += int(g.success)
-        row["generated_amount_free"] += int(gf.success)
-        row["greedy_amount_free"] += int(ggf.success)
-        row["generated_reach_free"] += int(gr.success)
-        row["greedy_reach_free"] += int(ggr.success)
-        row["right_way"] += int(g.moved_right_way)
+        k, verified = first_passing(pool, env.obj, target, env)
+        checks["verified"] = verified[k]
+        # The ceiling of any token model: the real sequence's own keyframe tokens, decoded
+        # (wrist as decoded, and carried with the part as generated motions are).
+        for name, carry in (("tokenised", None), ("tokenised_follow", 0)):
+            own = policy.to_sequence(
+                test.sequence_tokens(int(i)),
+                env.obj,
+                j,
+                q0,
+                item["instruction"],
+                "tokens",
+                follow_from=carry,
+            )
+            checks[name] = physics_check(own.as_dict(), *key, target=target, env=env)
+        row = out.setdefault(key[0], {name: 0 for name in (*checks, "right_way", "n")})
+        for name, c in checks.items():
+            row[name] += int(c.success)
+        row["right_way"] += int(checks["generated"].moved_right_way)
         row["n"] += 1
     for env in envs.values():
         env.close()
     return out
+
+
+def print_physics(phy: dict, rerank: int) -> None:
+    """The physics table: real, through the tokens, the default decoding, each rule left out."""
+    cols = [(k, c.format(rerank=rerank)) for k, c, *_ in PHYSICS_ROWS]
+    head = [
+        "real",
+        "real, through the tokens",
+        "real, through the tokens, wrist carried",
+        "generated",
+        "95% interval",
+        "moved the right way",
+        "generated / real",
+        *[c for k, c in cols if k != "generated"],
+        f"haoi demo's stage (first of {DemoRequest.proposals} that passes)",
+    ]
+    print("| category | " + " | ".join(head) + " |")
+    print("|---" * (len(head) + 1) + "|")
+    keys = ["real", "tokenised", "tokenised_follow", "generated"]
+    rest = [k for k, _ in cols if k != "generated"] + ["verified"]
+    total = {k: sum(r[k] for r in phy.values()) for k in (*keys, *rest, "right_way", "n")}
+    for c, r in [*phy.items(), ("all", total)]:
+        n = r["n"]
+        lo, hi = wilson_interval(r["generated"], n)
+        ratio = r["generated"] / r["real"] if r["real"] else float("nan")
+        cells = [f"{r[k]}/{n}" for k in keys]
+        cells += [f"{lo:.2f}-{hi:.2f}", f"{r['right_way']}/{n}", f"{ratio:.2f}"]
+        if c == "all":
+            cells[-1] += " (target >= 0.90)"
+        for k in rest:
+            of_real = f" ({r[k] / max(r['real'], 1):.2f} of real)" if c == "all" else ""
+            cells.append(f"{r[k]}/{n}{of_real}")
+        print(f"| {c} | " + " | ".join(cells) + " |")
 
 
 # ---------------------------------------------------------------------------- environments
@@ -568,37 +601,7 @@ def main(argv=None) -> int:
         seqs = pick(test, args.physics, seed=1)
         report["physics"] = phy = bench_physics(policy, test, seqs, args.rerank)
         print("\n## Physics: joint reaches the instructed target, object moved only by contact")
-        print(
-            "| category | real | real, through the tokens | generated | 95% interval | "
-            f"moved the right way | generated / real | greedy | best of {args.rerank} | "
-            f"haoi demo's stage (first of {DemoRequest.proposals} that passes) | "
-            "generated, amount free | greedy, amount free | generated, reach free | "
-            "greedy, reach free |"
-        )
-        print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-        tr = tt = tg = tn = tb = tv = tf = tgf = th = tgh = 0
-        for c, r in phy.items():
-            lo, hi = wilson_interval(r["generated"], r["n"])
-            ratio = r["generated"] / r["real"] if r["real"] else float("nan")
-            print(
-                f"| {c} | {r['real']}/{r['n']} | {r['tokenised']}/{r['n']} | "
-                f"{r['generated']}/{r['n']} | {lo:.2f}-{hi:.2f} | {r['right_way']}/{r['n']} | "
-                f"{ratio:.2f} | {r['greedy']}/{r['n']} | {r['reranked']}/{r['n']} | "
-                f"{r['verified']}/{r['n']} | {r['generated_amount_free']}/{r['n']} | "
-                f"{r['greedy_amount_free']}/{r['n']} | {r['generated_reach_free']}/{r['n']} | "
-                f"{r['greedy_reach_free']}/{r['n']} |"
-            )
-            tr, tt, tg, tn = tr + r["real"], tt + r["tokenised"], tg + r["generated"], tn + r["n"]
-            tb, tv = tb + r["reranked"], tv + r["verified"]
-            tf, tgf = tf + r["generated_amount_free"], tgf + r["greedy_amount_free"]
-            th, tgh = th + r["generated_reach_free"], tgh + r["greedy_reach_free"]
-        tgg = sum(r["greedy"] for r in phy.values())
-        print(
-            f"| all | {tr}/{tn} | {tt}/{tn} | {tg}/{tn} | | | {tg / max(tr, 1):.2f} "
-            f"(target >= 0.90) | {tgg}/{tn} | {tb}/{tn} ({tb / max(tr, 1):.2f} of real) | "
-            f"{tv}/{tn} ({tv / max(tr, 1):.2f} of real) | {tf}/{tn} ({tf / max(tr, 1):.2f} of "
-            f"real) | {tgf}/{tn} | {th}/{tn} ({th / max(tr, 1):.2f} of real) | {tgh}/{tn} |"
-        )
+        print_physics(phy, args.rerank)
     if "env" not in args.skip:
         report["env"] = ev = bench_env(policy, test, args.episodes)
         print(

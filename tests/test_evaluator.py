@@ -13,6 +13,7 @@ import torch
 from test_lm_train import _cfg, lm_config
 from test_tokenizer_fixtures import build_fake_dataset, tiny_config
 
+from haoi_envs.errors import HaoiError
 from policies.evaluator import (
     EvaluatorCheckpointError,
     EvaluatorConfig,
@@ -342,9 +343,16 @@ def test_report_writes_both_tables_with_every_row(ev_data, ev_run, ev_lm_run, tm
     )  # 2 test sequences x (Real, tiny, Retrieval, Regressor)
     assert video.shape[1] == 2 * 180 and video.shape[2] == 4 * 240
     again = run_report(
-        replace(cfg, out=str(tmp_path / "rep2"), tasks=("generation",), video_sequences=0)
+        replace(
+            cfg, out=str(tmp_path / "rep2"), tasks=("generation",), video_sequences=0, wrist="both"
+        )
     )
-    assert again["tasks"]["generation"]["tiny"]["fid"] == gen["tiny"]["fid"]  # same seed
+    g2 = again["tasks"]["generation"]
+    assert g2["tiny"]["fid"] == gen["tiny"]["fid"]  # same seed
+    # The same draws with the wrist as decoded: a row of its own, with other motions.
+    assert g2["tiny, wrist as decoded"]["ade_mm"]["mean"] != g2["tiny"]["ade_mm"]["mean"]
+    with pytest.raises(HaoiError, match="carried"):
+        replace(cfg, wrist="sideways")
     with pytest.raises(EvaluatorInputError, match="R-precision pool of 1000"):
         run_report(replace(cfg, r_precision_pool=1000, out=str(tmp_path / "rep3")))
 

@@ -599,3 +599,29 @@ def test_outputs_out_of_reach_are_drawn_again_with_entries_that_reach(lm_data, l
     for f, k, b in zip(free, kept, before, strict=True):
         if b == 0:
             assert torch.equal(f, k)  # an output within reach is kept as drawn
+
+
+def test_generated_wrist_is_carried_with_the_part(lm_data, lm_run):
+    from scipy.spatial.transform import Rotation
+
+    policy, obj, j, q0, _ = _grasp_setup(lm_data, lm_run)
+    text = "Open it by 40 degrees."
+    kept = policy.propose(text, obj, n=2, seed=3, joint=j)
+    free = policy.propose(text, obj, n=2, seed=3, joint=j, follow=False)
+    part = obj.joints[j].part
+    for a, b in zip(kept, free, strict=True):
+        # The same draw: tokens, joint values and fingers; only the wrist differs.
+        assert torch.equal(a.tokens, b.tokens)
+        np.testing.assert_array_equal(a.arrays["object_q"], b.arrays["object_q"])
+        np.testing.assert_array_equal(a.arrays["hand_pose"], b.arrays["hand_pose"])
+        np.testing.assert_allclose(a.arrays["hand_trans"][0], b.arrays["hand_trans"][0], atol=1e-6)
+        q = a.arrays["object_q"].astype(np.float64)
+        rel = []
+        for r, t, qq in zip(a.arrays["hand_rot"], a.arrays["hand_trans"], q, strict=True):
+            w = np.eye(4)
+            w[:3, :3], w[:3, 3] = Rotation.from_rotvec(r).as_matrix(), t
+            rel.append(np.linalg.inv(obj.part_pose(part, qq)) @ w)
+        np.testing.assert_allclose(np.stack(rel), np.repeat(rel[:1], len(rel), 0), atol=1e-4)
+        # Keypoints and the simulator's joints follow the carried wrist.
+        np.testing.assert_allclose(a.arrays["keypoints"][:, 0], a.arrays["hand_trans"], atol=1e-5)
+        np.testing.assert_allclose(a.arrays["hand_qpos"][:, :3], a.arrays["hand_trans"], atol=1e-4)

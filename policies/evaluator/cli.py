@@ -8,7 +8,7 @@ from dataclasses import MISSING, fields
 
 from haoi_envs.cli.outputs import add_overwrite_argument, add_quiet_argument
 from policies.evaluator.config import EvaluatorTrainConfig
-from policies.evaluator.report import TASK_NAMES, ReportConfig
+from policies.evaluator.report import TASK_NAMES, WRIST_CHOICES, ReportConfig
 
 
 def _defaults(cls) -> dict:
@@ -152,6 +152,13 @@ def add_eval_generation(sub) -> None:
         metavar="N",
         help=f"test sequences in samples.mp4 (0: no video; default {d['video_sequences']})",
     )
+    p.add_argument(
+        "--wrist",
+        choices=WRIST_CHOICES,
+        default=d["wrist"],
+        help="generated motions' wrist: carried with the moved part as haoi generate gives it, "
+        "as decoded, or both (a second row per run)",
+    )
     p.add_argument("--seed", type=int, default=d["seed"])
     p.add_argument(
         "--allow-other-dataset",
@@ -193,6 +200,7 @@ def run_eval_generation(args: argparse.Namespace) -> int:
         allow_other_dataset=args.allow_other_dataset,
         device=args.device,
         progress=not args.quiet,
+        wrist=args.wrist,
     )
     run_report(cfg)
     with open(os.path.join(args.out, TABLE_FILE)) as f:

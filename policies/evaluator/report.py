@@ -47,6 +47,10 @@ RESULTS_FILE = "results.json"
 TABLE_FILE = "table.md"
 PLOT_FILE = "comparison.png"
 VIDEO_FILE = "samples.mp4"
+WRIST_CHOICES = ("carried", "decoded", "both")
+"""The token-model rows' wrist (:attr:`ReportConfig.wrist`)."""
+DECODED_WRIST = "wrist as decoded"
+"""Suffix of the second row of a run with ``wrist="both"``."""
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,10 @@ class ReportConfig:
         allow_other_dataset: score a dataset other than the evaluator's.
         device: ``"auto"``, ``"cpu"`` or ``"cuda"``.
         progress: show a progress bar.
+        wrist: generated motions' wrist in the token-model rows: ``"carried"`` with the moved
+            part (as :meth:`~policies.lm.policy.TokenPolicy.propose` gives it,
+            :mod:`policies.lm.follow_part`), ``"decoded"``, or ``"both"`` (a second row per run,
+            named ``"NAME, wrist as decoded"``).
     """
 
     evaluator: str
@@ -95,10 +103,12 @@ class ReportConfig:
     allow_other_dataset: bool = False
     device: str = "auto"
     progress: bool = True
+    wrist: str = "carried"
 
     def __post_init__(self) -> None:
         from haoi_envs.errors import check_choice
 
+        check_choice("wrist", self.wrist, WRIST_CHOICES)
         for t in self.tasks:
             check_choice("task", t, TASK_NAMES)
         for name in ("replications", "mmodality_samples", "r_precision_pool"):
@@ -230,7 +240,7 @@ def run_report(cfg: ReportConfig) -> dict:
     ec = evaluator.config
     if not cfg.allow_other_dataset:
         check_dataset(ec, cfg.data, ev_state["path"])
-    lm_rows = [(name, *_load_lm_row(run, cfg.data, ec, device)) for name, run in cfg.lm_runs]
+    lm_rows = _lm_rows(cfg, ec, device)
     test_all = load_motions(cfg.data, "test", ec.frame_stride, ec.max_frames)
     train = load_motions(
         cfg.data,
@@ -454,8 +464,23 @@ def _mmodality(row, test: MotionSet, sel: np.ndarray, ext, cfg: ReportConfig, se
     rep = np.repeat(pick, cfg.mmodality_samples)
     sub = test.take(rep)
     tokens = row.tokens("generation", sel[rep], seed)
-    f = ext.motion(row.decode(tokens, sub))
+    f = ext.motion(row.decode(tokens, sub, carry=row.follow))
     return multimodality(f.reshape(len(pick), cfg.mmodality_samples, -1))
+
+
+def _lm_rows(cfg: ReportConfig, ec, device) -> list:
+    """(name, row, run path) of every token-model row (two per run with ``wrist="both"``)."""
+    from policies.evaluator.rows import TokenModelRow
+
+    rows = []
+    for name, run in cfg.lm_runs:
+        row, path = _load_lm_row(run, cfg.data, ec, device)
+        row.follow = cfg.wrist != "decoded"
+        rows.append((name, row, path))
+        if cfg.wrist == "both":
+            free = TokenModelRow(row.policy, row.corpus, row.sampling, follow=False)
+            rows.append((f"{name}, {DECODED_WRIST}", free, path))
+    return rows
 
 
 def _load_lm_row(run: str, data: str, ec, device):

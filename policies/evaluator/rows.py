@@ -96,15 +96,19 @@ class TokenModelRow:
         corpus: its tokenised test split (:func:`policies.lm.corpus.load_corpus`), in the same
             order as the motions the row is called with (``corpus.index``).
         sampling: how ids are drawn (default: temperature 1, top-p 0.95).
+        follow: generation: carry the first keyframe's wrist with the moved part by the decoded
+            joint's change, as :meth:`~policies.lm.policy.TokenPolicy.propose` does
+            (:mod:`policies.lm.follow_part`).
     """
 
-    def __init__(self, policy, corpus, sampling=None):
+    def __init__(self, policy, corpus, sampling=None, follow: bool = True):
         from policies.lm.batches import BatchMaker
         from policies.lm.generate import DEFAULT_SAMPLING
 
         self.policy = policy
         self.corpus = corpus
         self.sampling = sampling or DEFAULT_SAMPLING
+        self.follow = follow
         self.maker = BatchMaker(corpus, policy.config, policy.encoder)
 
     def check_aligned(self, motions: MotionSet, name: str) -> None:
@@ -164,9 +168,12 @@ class TokenModelRow:
         return out
 
     @torch.no_grad()
-    def decode(self, tokens: list[torch.Tensor], motions: MotionSet) -> MotionSet:
+    def decode(
+        self, tokens: list[torch.Tensor], motions: MotionSet, carry: bool = False
+    ) -> MotionSet:
         """Motions decoded from tokens (one batched decoder call), resampled to the motions' K
-        keyframes."""
+        keyframes; ``carry``: the first keyframe's wrist carried with the moved part
+        (:func:`policies.lm.follow_part.follow_part`)."""
         K = motions.num_frames
         tok = self.policy.tokenizer
         objs = [motion_object(tuple(k)) for k in motions.object_keys]
@@ -205,18 +212,38 @@ class TokenModelRow:
                 value = np.clip(jv[n].numpy() @ (axis / np.linalg.norm(axis)), lo, hi)
             else:
                 value = np.full(lens[n], start)
-            kp.append(resample(parts["keypoints"][n].numpy(), K))
+            r, p, t, k = (parts[a][n].numpy() for a in ("rot", "pose", "trans", "keypoints"))
+            if carry:
+                r, t, k = self._carried(r, p, t, obj, j, motions, n, value)
+            kp.append(resample(k, K))
             dq.append(resample(value - start, K))
-            rot.append(resample(parts["rot"][n].numpy(), K))
-            pose.append(resample(parts["pose"][n].numpy(), K))
-            trans.append(resample(parts["trans"][n].numpy(), K))
+            rot.append(resample(r, K))
+            pose.append(resample(p, K))
+            trans.append(resample(t, K))
         return motions.replace(*(np.stack(a) for a in (kp, dq, rot, pose, trans)))
+
+    def _carried(self, rot, pose, trans, obj, joint: int, motions: MotionSet, n: int, value):
+        """(rot, trans, keypoints) of one decoded motion with its wrist carried with the part."""
+        from policies.lm.follow_part import follow_part
+
+        q = np.repeat(np.asarray(motions.start[n], dtype=np.float64)[None], len(rot), 0)
+        q[:, joint] = value
+        rot, trans = follow_part(rot, trans, obj, joint, q)
+        hand = self.policy.tokenizer.model.hand
+        dev = next(self.policy.tokenizer.model.parameters()).device
+        shape = torch.as_tensor(motions.hand_params(n)[3], dtype=torch.float32)[None]
+        kp = hand(
+            *(torch.as_tensor(a, dtype=torch.float32).to(dev) for a in (rot, pose, trans)),
+            shape.expand(len(rot), 10).to(dev),
+        ).keypoints
+        return rot, trans, kp.cpu().numpy()
 
     def __call__(self, task: str, motions: MotionSet, seed: int, idx=None) -> Completion:
         """Samples the task for the motions (corpus rows ``idx``, default all in order)."""
         idx = np.arange(len(motions)) if idx is None else np.asarray(idx)
         tokens = self.tokens(task, idx, seed)
-        gen = _merge_known(task, motions, self.decode(tokens, motions), self.policy.config)
+        carry = self.follow and task == "generation"
+        gen = _merge_known(task, motions, self.decode(tokens, motions, carry), self.policy.config)
         t = np.concatenate([x.numpy() for x in tokens]).astype(np.int64)
         return Completion(gen, t, int(self.policy.config.codebook_size))
 

@@ -201,6 +201,12 @@ def register_generate(subparsers) -> None:
         help="prediction and interpolation: let <g> take any entry (default: the entries of "
         "the known frames)",
     )
+    g.add_argument(
+        "--free-follow",
+        action="store_true",
+        help="generation: keep the wrist as decoded (default: carried with the moved part by "
+        "the decoded joint's change from the grasp keyframe on)",
+    )
     g.add_argument("--out", required=True, metavar="DIR", help="output directory")
     g.add_argument("--overwrite", action="store_true", help="replace existing sample files")
     g.add_argument("--video", action="store_true", help="render each sample with the object")
@@ -263,6 +269,7 @@ def run_generate(args: argparse.Namespace) -> int:
         keep_amount=not args.free_amount,
         keep_reach=not args.free_reach,
         keep_grasp=not args.free_grasp,
+        follow=not args.free_follow,
     )
     os.makedirs(args.out, exist_ok=True)
     rows = []

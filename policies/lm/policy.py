@@ -14,27 +14,11 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from haoi_envs.data.schema import (
-    CATEGORY,
-    HAND_POSE,
-    HAND_QPOS,
-    HAND_ROT,
-    HAND_SHAPE,
-    HAND_TRANS,
-    INSTANCE,
-    INSTRUCTION,
-    JOINT,
-    KEYPOINTS,
-    OBJECT_J,
-    OBJECT_Q,
-    TIMESTEP,
-    VARIANT,
-)
+from haoi_envs.data.schema import OBJECT_Q
 from haoi_envs.errors import check_choice
 from policies.lm.checkpoint import (
     TOKENIZER_DIR,
@@ -45,67 +29,31 @@ from policies.lm.checkpoint import (
 )
 from policies.lm.conditioning import conditioning, object_inputs
 from policies.lm.config import TASKS, LMConfig
-from policies.lm.context_tokens import TOKENS, context_tokens, start_tokens
+from policies.lm.context_tokens import context_tokens, start_tokens
 from policies.lm.errors import LMCheckpointError, LMInputError
 from policies.lm.generate import DEFAULT_SAMPLING, SamplingConfig, generate
+from policies.lm.generated_sequence import (
+    KEYFRAMES,
+    TASK_KEY,
+    GeneratedSequence,
+    decode_sequence,
+    load_sequence,
+)
 from policies.lm.prompts import build_prompt, eval_split
-from policies.lm.sequences import upsample
 from policies.lm.text_encoder import SentenceEncoder
+
+__all__ = [
+    "KEYFRAMES",
+    "PLAN_SAMPLING",
+    "TASK_KEY",
+    "GeneratedSequence",
+    "TokenPolicy",
+    "load_sequence",
+]
 
 PLAN_SAMPLING = SamplingConfig(temperature=0.0)
 """Greedy decoding: the plans a controller executes (``benchmarks/bench_lm.py`` compares the
 physics check's pass rate of greedy plans and of samples at temperature 1)."""
-KEYFRAMES = "keyframes"
-"""Key of the (K,) int64 frame index of each keyframe in the upsampled sequence."""
-TASK_KEY = "lm_task"
-"""Key of the task (generation, prediction, interpolation) that produced a sequence."""
-
-
-@dataclass(frozen=True)
-class GeneratedSequence:
-    """One proposed sequence.
-
-    Attributes:
-        tokens: (K, columns) int64 keyframe tokens (the model's output; for prediction and
-            interpolation the known frames' tokens are merged in at their places).
-        arrays: dataset-format arrays at the full rate: ``hand_rot`` (T, 3), ``hand_pose``
-            (T, 45), ``hand_trans`` (T, 3) m, ``keypoints`` (T, 21, 3) m, ``hand_qpos``
-            (T, 27), ``object_q`` (T, J), ``object_J`` (T, 3), ``hand_shape`` (10,), and
-            ``tokens``, ``keyframes``.
-        meta: ``category``, ``instance``, ``variant``, ``joint``, ``instruction``,
-            ``timestep``, ``lm_task``.
-    """
-
-    tokens: torch.Tensor
-    arrays: dict[str, np.ndarray]
-    meta: dict
-
-    def as_dict(self) -> dict:
-        """Arrays and meta in one mapping (what the physics check and the renderers read)."""
-        return {**self.arrays, **self.meta}
-
-    def save(self, path: str | os.PathLike) -> str:
-        """Writes the sequence as ``.npz`` (numbers and strings only; atomic)."""
-        from haoi_envs.atomic import atomic_savez
-
-        path = os.fspath(path)
-        atomic_savez(path, {**self.arrays, **self.meta})
-        return path
-
-
-def load_sequence(path: str | os.PathLike) -> dict:
-    """Reads a sequence ``.npz`` (generated, or any dataset-format arrays) without pickle.
-
-    Raises:
-        LMInputError: not a readable ``.npz`` of arrays.
-    """
-    try:
-        with np.load(os.fspath(path), allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except (OSError, ValueError) as e:
-        raise LMInputError(
-            "context", f"{os.fspath(path)!r} is not a readable .npz of arrays ({e})"
-        ) from None
 
 
 class TokenPolicy:
@@ -168,6 +116,7 @@ class TokenPolicy:
         keep_amount: bool = True,
         keep_reach: bool = True,
         keep_grasp: bool = True,
+        follow: bool = True,
     ) -> list[GeneratedSequence]:
         """Proposes n trajectories for an instruction and an object.
 
@@ -199,6 +148,9 @@ class TokenPolicy:
                 fingertip within reach of the moved part (:mod:`policies.lm.reach_constraint`).
             keep_grasp: prediction and interpolation: draw <g> among the entries the known
                 frames use (:func:`policies.lm.constraint.known_grasp`).
+            follow: generation: carry the grasp keyframe's wrist with the moved part by the
+                decoded joint's change (:mod:`policies.lm.follow_part`; the fingers keep their
+                decoded articulation).
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
@@ -271,7 +223,8 @@ class TokenPolicy:
                 out = full
             if len(out) < 2:
                 out = torch.cat([out, out])[:2] if len(out) else ctx[:1].repeat(2, 1)
-            result.append(self.to_sequence(out, obj, j, q0, instruction, task, shape))
+            carry = 0 if follow and task == "generation" else None
+            result.append(self.to_sequence(out, obj, j, q0, instruction, task, shape, carry))
         if rerank > 1:
             from policies.lm.rerank import instruction_score
 
@@ -292,70 +245,23 @@ class TokenPolicy:
         instruction: str,
         task: str,
         shape=None,
+        follow_from: int | None = None,
     ) -> GeneratedSequence:
-        """Decodes keyframe tokens into a full-rate dataset-format sequence."""
-        from haoi_envs.hand.mjcf import continuous_wrist_angles, params_to_qpos
-
-        cfg = self.config
-        dec = self.tokenizer.decode(tokens, obj, shape=shape, joint=joint)
-        lo, hi = (float(v) for v in obj.joint_ranges[joint])
-        axis = obj.joint_axis_world(joint, None)
-        axis = axis / np.linalg.norm(axis)
-        if dec.joint_vec is not None:
-            value = np.clip(dec.joint_vec.numpy() @ axis, lo, hi)
-        else:
-            value = np.full(len(tokens), q0[joint])
-        q = np.repeat(q0[None], len(tokens), 0)
-        q[:, joint] = value
-        rot, pose, trans, extra = upsample(
-            dec.rot.numpy(), dec.pose.numpy(), dec.trans.numpy(), {"q": q}, cfg.frame_stride
+        """Decodes keyframe tokens into a full-rate dataset-format sequence
+        (:func:`policies.lm.generated_sequence.decode_sequence`)."""
+        return decode_sequence(
+            self.tokenizer,
+            self.config,
+            tokens,
+            obj,
+            joint,
+            q0,
+            instruction,
+            task,
+            shape,
+            follow_from,
+            self.device,
         )
-        q_full = extra["q"].astype(np.float32)
-        q_full[:, joint] = np.clip(q_full[:, joint], lo, hi)
-        hand = self.tokenizer.model.hand
-        sh = (
-            None
-            if shape is None
-            else torch.as_tensor(shape, dtype=torch.float32)[None].expand(len(rot), 10)
-        )
-        with torch.no_grad():
-            kp = (
-                hand(
-                    torch.from_numpy(rot).to(self.device),
-                    torch.from_numpy(pose).to(self.device),
-                    torch.from_numpy(trans).to(self.device),
-                    None if sh is None else sh.to(self.device),
-                )
-                .keypoints.cpu()
-                .numpy()
-            )
-        K = len(tokens)
-        qpos = params_to_qpos(rot, trans, pose, clip=True)
-        qpos[:, 3:6] = continuous_wrist_angles(qpos[:, 3:6])
-        arrays = {
-            HAND_ROT: rot,
-            HAND_POSE: pose,
-            HAND_TRANS: trans,
-            KEYPOINTS: kp.astype(np.float32),
-            HAND_QPOS: qpos.astype(np.float32),
-            OBJECT_Q: q_full,
-            OBJECT_J: (q_full[:, joint : joint + 1] * axis).astype(np.float32),
-            HAND_SHAPE: np.zeros(10, np.float32)
-            if shape is None
-            else np.asarray(shape, np.float32),
-            TOKENS: tokens.numpy().astype(np.int64),
-            KEYFRAMES: (np.arange(K) * cfg.frame_stride).astype(np.int64),
-        }
-        meta = {
-            CATEGORY: obj.category,
-            INSTANCE: int(obj.instance or 0),
-            VARIANT: obj.variant or "",
-            JOINT: int(joint),
-            INSTRUCTION: instruction,
-            TIMESTEP: float(cfg.timestep),
-            TASK_KEY: task,
-        }
-        return GeneratedSequence(tokens, arrays, meta)
 
     # ------------------------------------------------------------------ environments
     def plan_for_env(

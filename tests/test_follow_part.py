@@ -1,0 +1,80 @@
+"""The wrist carried with the moved part (:mod:`policies.lm.follow_part`)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from haoi_envs.objects.registry import make_object
+from policies.lm.errors import LMInputError
+from policies.lm.follow_part import follow_part
+
+
+def _wrist_in_part(rot, trans, obj, part, q) -> np.ndarray:
+    """(T, 4, 4) the wrist's pose in the part's frame at each frame's joint values."""
+    out = []
+    for r, t, qq in zip(rot, trans, q, strict=True):
+        w = np.eye(4)
+        w[:3, :3], w[:3, 3] = Rotation.from_rotvec(r).as_matrix(), t
+        out.append(np.linalg.inv(obj.part_pose(part, qq)) @ w)
+    return np.stack(out)
+
+
+def _motion(obj, j, T=12, seed=0):
+    rng = np.random.default_rng(seed)
+    lo, hi = (float(v) for v in obj.joint_ranges[j])
+    q = np.repeat(np.asarray(obj.joint_ranges)[:, :1].T, T, 0).astype(np.float64)
+    q[:, j] = np.linspace(lo + 0.1 * (hi - lo), lo + 0.7 * (hi - lo), T)
+    rot = rng.normal(0, 0.5, (T, 3))  # a wrist that wanders as decoded motions do
+    trans = rng.normal(0, 0.05, (T, 3)) + np.array([0.1, 0.0, 0.2])
+    return rot, trans, q
+
+
+@pytest.mark.parametrize(
+    ("category", "instance", "kind"), [("laptop", 0, "revolute"), ("dishwasher", 1, "prismatic")]
+)
+def test_the_wrist_keeps_its_place_on_the_part(category, instance, kind):
+    obj = make_object(category, instance)  # odd instances: the prismatic variant
+    j = next(k for k, spec in enumerate(obj.joints) if spec.type == kind)
+    rot, trans, q = _motion(obj, j)
+    part = obj.joints[j].part
+    start = 3
+    new_rot, new_trans = follow_part(rot, trans, obj, j, q, start)
+    assert new_rot.shape == (12, 3) and new_trans.dtype == np.float32
+    # Frames before the start are kept; from it on the wrist sits where it sat on the part.
+    np.testing.assert_allclose(new_rot[:start], rot[:start], atol=1e-6)
+    np.testing.assert_allclose(new_trans[:start], trans[:start], atol=1e-6)
+    rel = _wrist_in_part(new_rot.astype(np.float64), new_trans, obj, part, q)
+    np.testing.assert_allclose(
+        rel[start:], np.repeat(rel[start : start + 1], 12 - start, 0), atol=1e-5
+    )
+    # As decoded, it did not.
+    raw = _wrist_in_part(rot, trans, obj, part, q)
+    assert np.abs(raw[start + 1 :] - raw[start]).max() > 0.01
+    if kind == "prismatic":  # slid along the axis by the joint's change, never turned
+        axis = obj.joint_axis_world(j, q[start])
+        moved = new_trans[-1] - trans[start]
+        np.testing.assert_allclose(moved, axis * (q[-1, j] - q[start, j]), atol=1e-6)
+        np.testing.assert_allclose(
+            new_rot[start:], np.repeat(rot[start : start + 1], 12 - start, 0), atol=1e-6
+        )
+
+
+def test_a_still_joint_keeps_the_start_frame_wrist():
+    obj = make_object("laptop", 0)
+    rot, trans, q = _motion(obj, 0)
+    q[:, 0] = q[0, 0]
+    new_rot, new_trans = follow_part(rot, trans, obj, 0, q)
+    np.testing.assert_allclose(new_trans, np.repeat(trans[:1], 12, 0), atol=1e-6)
+    got = Rotation.from_rotvec(new_rot) * Rotation.from_rotvec(rot[0]).inv()
+    assert np.abs(got.magnitude()).max() < 1e-5
+
+
+def test_mismatched_motions_are_refused():
+    obj = make_object("laptop", 0)
+    rot, trans, q = _motion(obj, 0)
+    with pytest.raises(LMInputError, match=r"\(T, J\)"):
+        follow_part(rot, trans, obj, 0, q[:-1])
+    with pytest.raises(LMInputError, match="outside"):
+        follow_part(rot, trans, obj, 0, q, start=12)
