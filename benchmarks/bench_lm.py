@@ -13,6 +13,8 @@ Prints (and writes as JSON with ``--json FILE``):
    against holding the last known frame, filling the gap linearly (interpolation), and
    retrieving the training sequence of the same category with the nearest instruction (plain,
    and moved to continue from the known frames); the model must beat the best baseline by 20%;
+   propose's default (<g> kept, the generated keyframes joined to the real known ones,
+   :mod:`policies.lm.join_known`) has rows of its own;
 3. physics: the share of generated sequences (generation task, from each test sequence's
    instruction and start state) whose joint reaches the instructed target when replayed with
    the object moved only through contact, against the real test sequences' share (target: at
@@ -42,6 +44,7 @@ import numpy as np
 import torch
 
 from haoi_envs.constants import CATEGORIES
+from haoi_envs.data.schema import HAND_POSE, HAND_ROT, HAND_TRANS
 from haoi_envs.demo_stages import DemoRequest
 from policies.lm.batches import BatchMaker, batch_sequences
 from policies.lm.checkpoint import tokenizer_checksum
@@ -59,9 +62,11 @@ from policies.lm.evaluation import (
     wilson_interval,
 )
 from policies.lm.generate import SamplingConfig, generate
+from policies.lm.join_known import KnownFrames
 from policies.lm.physics_check import physics_check
 from policies.lm.policy import TokenPolicy
 from policies.lm.prompts import eval_prompt, eval_split, known_frames
+from policies.lm.sequences import keyframe_indices
 from policies.lm.trainer import CORPUS_DIR, Objective, build_model
 
 
@@ -147,6 +152,9 @@ def bench_completion(policy, train, test, seqs: np.ndarray, encoder) -> dict:
             objects[key] = make_object(key[0], key[1], variant=key[2] or None)
         return objects[key]
 
+    from haoi_envs.data import HaoiLangDataset
+
+    ds = HaoiLangDataset(os.environ["HAOI_BENCH_DATA"], split="test")
     results: dict = {}
     for task in ("prediction", "interpolation"):
         rows: dict[str, list] = {}
@@ -185,10 +193,30 @@ def bench_completion(policy, train, test, seqs: np.ndarray, encoder) -> dict:
                 obj, j = obj_of(i), int(test.joint[i])
                 cat = test.category[i]
                 preds = {}
+                item = ds.raw(int(test.index[i]))
+                kf = keyframe_indices(len(item[HAND_TRANS]), config.frame_stride, config.max_frames)
+                given = np.ones(K, dtype=bool)
+                given[frames] = False
+                real_hand = KnownFrames(
+                    *(item[key][kf] for key in (HAND_ROT, HAND_POSE, HAND_TRANS)), given
+                )
                 for name, o in outs.items():
                     full = test.sequence_tokens(i).clone()
                     full[torch.as_tensor(frames)] = o[k][: len(frames)]
                     preds[name] = decode_keypoints(policy, full, obj, j, test.shape[i])[frames]
+                    if "known frames" in name:  # propose's default: joined to the known frames
+                        seq = policy.to_sequence(
+                            full,
+                            obj,
+                            j,
+                            np.asarray(item["start"]),
+                            test.instruction[i],
+                            task,
+                            test.shape[i],
+                            known=real_hand,
+                        )
+                        at = seq.arrays["keyframes"][frames]
+                        preds[name.replace(")", ", joined to them)")] = seq.arrays["keypoints"][at]
                 if task == "prediction":
                     preds["hold last frame"] = hold_last(real, known - 1, frames)
                 else:
@@ -590,6 +618,8 @@ def main(argv=None) -> int:
                 "greedy",
                 "sampled, <g> of the known frames",
                 "greedy, <g> of the known frames",
+                "sampled, <g> of the known frames, joined to them",
+                "greedy, <g> of the known frames, joined to them",
             ):
                 row = res["rows"][f"model ({label})"]
                 print(

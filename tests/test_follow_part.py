@@ -78,3 +78,64 @@ def test_mismatched_motions_are_refused():
         follow_part(rot, trans, obj, 0, q[:-1])
     with pytest.raises(LMInputError, match="outside"):
         follow_part(rot, trans, obj, 0, q, start=12)
+
+
+def test_generated_runs_are_the_gaps_between_known_keyframes():
+    from policies.lm.join_known import generated_runs
+
+    known = np.array([1, 1, 0, 0, 1, 0, 1, 0, 0], dtype=bool)
+    assert generated_runs(known) == [(2, 4), (5, 6), (7, 9)]
+    assert generated_runs(np.ones(3, bool)) == [] and generated_runs(np.zeros(2, bool)) == [(0, 2)]
+
+
+def _data_like(obj, j, K=12):
+    """A motion as the dataset's: the wrist carried with the part, the fingers still."""
+    rot, trans, q = _motion(obj, j, K)
+    rot[:], trans[:] = rot[0], trans[0]
+    rot, trans = follow_part(rot, trans, obj, j, q)
+    pose = np.tile(np.linspace(0.0, 0.4, 45), (K, 1))
+    return rot.astype(np.float64), pose, trans.astype(np.float64), q
+
+
+@pytest.mark.parametrize("task", ["prediction", "interpolation"])
+def test_a_completion_is_joined_to_its_known_frames(task):
+    from policies.lm.join_known import KnownFrames, join_known
+
+    obj = make_object("laptop", 0)
+    rot, pose, trans, q = _data_like(obj, 0)
+    known = np.ones(12, dtype=bool)
+    known[3:12] = False
+    if task == "interpolation":
+        known[3:8] = False
+        known[8:] = True
+    # The decode: the real motion off by a wandering wrist and a finger offset, the joint right.
+    rng = np.random.default_rng(1)
+    d_rot = rot + rng.normal(0, 0.2, rot.shape)
+    d_trans = trans + rng.normal(0, 0.02, trans.shape)
+    d_pose = pose + 0.1
+    frames = KnownFrames(rot, pose, trans, known)
+    j_rot, j_pose, j_trans = join_known(d_rot, d_pose, d_trans, q, obj, 0, frames)
+    # Known keyframes are the context's; the generated ones recover the real motion, because
+    # the real wrist rides the part and the decoded joint is right.
+    np.testing.assert_allclose(j_trans, trans, atol=1e-5)
+    np.testing.assert_allclose(j_pose, pose, atol=1e-5)
+    got = Rotation.from_rotvec(j_rot) * Rotation.from_rotvec(rot).inv()
+    assert got.magnitude().max() < 1e-4
+    with pytest.raises(LMInputError, match="keyframes"):
+        join_known(d_rot[:-1], d_pose, d_trans, q, obj, 0, frames)
+
+
+def test_an_interpolation_gap_meets_the_frame_after_it():
+    from policies.lm.join_known import KnownFrames, join_known
+
+    obj = make_object("laptop", 0)
+    rot, pose, trans, q = _data_like(obj, 0)
+    known = np.ones(12, dtype=bool)
+    known[4:8] = False
+    real_trans = trans.copy()
+    real_trans[8:] += np.array([0.03, 0.0, 0.0])  # the suffix is 3 cm off the part's path
+    frames = KnownFrames(rot, pose, real_trans, known)
+    _, _, j_trans = join_known(rot, pose, trans, q, obj, 0, frames)
+    off = j_trans - trans  # the miss is blended in over the gap: 1/5, 2/5, ... of it
+    np.testing.assert_allclose(off[4:8, 0], 0.03 * np.arange(1, 5) / 5, atol=1e-5)
+    np.testing.assert_allclose(j_trans[8:], real_trans[8:], atol=1e-6)

@@ -223,6 +223,21 @@ def test_policy_proposes_dataset_format_sequences(lm_data, lm_run, tmp_path):
         else:
             n_known = round(policy.config.prediction_fraction * K)
             assert set(r.tokens[:, 0].tolist()) <= set(known[: max(1, n_known), 0].tolist())
+        # Given as frames, the known keyframes are the context's own hand (joined to the
+        # generated ones); given as tokens, they are the tokens' decode.
+        from policies.lm.prompts import known_frames
+        from policies.lm.sequences import keyframe_indices
+
+        cfg = policy.config
+        kf = keyframe_indices(len(item["hand_trans"]), cfg.frame_stride, cfg.max_frames)
+        at = known_frames(task, K, cfg)
+        own = r.arrays["hand_trans"][np.asarray(r.arrays["keyframes"])[at]]
+        np.testing.assert_allclose(own, item["hand_trans"][kf[at]], atol=1e-6)
+        as_tokens = policy.propose(item["instruction"], obj, task, context=known, n=1, seed=0)[0]
+        assert torch.equal(as_tokens.tokens, r.tokens)
+        free = policy.propose(item["instruction"], obj, task, context=item, seed=0, follow=False)
+        np.testing.assert_array_equal(free[0].arrays["hand_trans"], as_tokens.arrays["hand_trans"])
+        assert np.abs(as_tokens.arrays["hand_trans"] - r.arrays["hand_trans"]).max() > 1e-4
     path = seqs[0].save(tmp_path / "s.npz")
     back = load_sequence(path)
     np.testing.assert_array_equal(back["tokens"], seqs[0].arrays["tokens"])

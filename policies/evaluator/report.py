@@ -389,8 +389,10 @@ def run_report(cfg: ReportConfig) -> dict:
         bar.close()
     if phys is not None:
         phys.close()
-    for name, row, _ in lm_rows:
-        if "generation" in cfg.tasks:
+    seen: set[str] = set()
+    for name, row, path in lm_rows:
+        if "generation" in cfg.tasks and path not in seen:  # once per run (and tokenizer)
+            seen.add(path)
             real_tokens = np.concatenate([row.corpus.sequence_tokens(i).numpy() for i in sel])
             results["tasks"]["generation"][REAL].setdefault(
                 f"cuc ({name} tokenizer)",

@@ -97,8 +97,9 @@ class TokenModelRow:
             order as the motions the row is called with (``corpus.index``).
         sampling: how ids are drawn (default: temperature 1, top-p 0.95).
         follow: generation: carry the first keyframe's wrist with the moved part by the decoded
-            joint's change, as :meth:`~policies.lm.policy.TokenPolicy.propose` does
-            (:mod:`policies.lm.follow_part`).
+            joint's change; prediction and interpolation: join the generated keyframes to the
+            real known ones; as :meth:`~policies.lm.policy.TokenPolicy.propose` does
+            (:mod:`policies.lm.follow_part`, :mod:`policies.lm.join_known`).
     """
 
     def __init__(self, policy, corpus, sampling=None, follow: bool = True):
@@ -169,11 +170,25 @@ class TokenModelRow:
 
     @torch.no_grad()
     def decode(
-        self, tokens: list[torch.Tensor], motions: MotionSet, carry: bool = False
+        self,
+        tokens: list[torch.Tensor],
+        motions: MotionSet,
+        carry: bool = False,
+        join: str | None = None,
     ) -> MotionSet:
         """Motions decoded from tokens (one batched decoder call), resampled to the motions' K
-        keyframes; ``carry``: the first keyframe's wrist carried with the moved part
-        (:func:`policies.lm.follow_part.follow_part`)."""
+        keyframes.
+
+        Args:
+            tokens: each motion's (M, columns) keyframe tokens.
+            motions: the real motions (objects, joints, starts, hand shapes; their hand
+                parameters when joining).
+            carry: generation: the first keyframe's wrist carried with the moved part
+                (:func:`policies.lm.follow_part.follow_part`).
+            join: ``"prediction"`` or ``"interpolation"``: the task's known keyframes are the
+                real motions' and the generated ones are joined to them
+                (:func:`policies.lm.join_known.join_known`); ``None``: as decoded.
+        """
         K = motions.num_frames
         tok = self.policy.tokenizer
         objs = [motion_object(tuple(k)) for k in motions.object_keys]
@@ -212,23 +227,35 @@ class TokenModelRow:
                 value = np.clip(jv[n].numpy() @ (axis / np.linalg.norm(axis)), lo, hi)
             else:
                 value = np.full(lens[n], start)
-            r, p, t, k = (parts[a][n].numpy() for a in ("rot", "pose", "trans", "keypoints"))
-            if carry:
-                r, t, k = self._carried(r, p, t, obj, j, motions, n, value)
-            kp.append(resample(k, K))
-            dq.append(resample(value - start, K))
-            rot.append(resample(r, K))
-            pose.append(resample(p, K))
-            trans.append(resample(t, K))
+            r, p, t, k = (
+                resample(parts[a][n].numpy(), K) for a in ("rot", "pose", "trans", "keypoints")
+            )
+            value = resample(value, K)
+            if carry or join is not None:
+                r, p, t, k = self._joined(r, p, t, obj, j, motions, n, value, join)
+            kp.append(k)
+            dq.append(value - start)
+            rot.append(r)
+            pose.append(p)
+            trans.append(t)
         return motions.replace(*(np.stack(a) for a in (kp, dq, rot, pose, trans)))
 
-    def _carried(self, rot, pose, trans, obj, joint: int, motions: MotionSet, n: int, value):
-        """(rot, trans, keypoints) of one decoded motion with its wrist carried with the part."""
+    def _joined(self, rot, pose, trans, obj, joint: int, motions: MotionSet, n: int, value, join):
+        """(rot, pose, trans, keypoints) of one decoded motion (K keyframes) with its wrist
+        carried with the part (``join`` None) or joined to the real known keyframes."""
         from policies.lm.follow_part import follow_part
+        from policies.lm.join_known import KnownFrames, join_known
 
-        q = np.repeat(np.asarray(motions.start[n], dtype=np.float64)[None], len(rot), 0)
+        q0 = np.asarray(motions.start[n, : obj.num_joints], dtype=np.float64)  # zero-padded
+        q = np.repeat(q0[None], len(rot), 0)
         q[:, joint] = value
-        rot, trans = follow_part(rot, trans, obj, joint, q)
+        if join is None:
+            rot, trans = follow_part(rot, trans, obj, joint, q)
+        else:
+            known = np.ones(len(rot), dtype=bool)
+            known[scored_frames(join, len(rot), self.policy.config)] = False
+            real = KnownFrames(*motions.hand_params(n)[:3], known)
+            rot, pose, trans = join_known(rot, pose, trans, q, obj, joint, real)
         hand = self.policy.tokenizer.model.hand
         dev = next(self.policy.tokenizer.model.parameters()).device
         shape = torch.as_tensor(motions.hand_params(n)[3], dtype=torch.float32)[None]
@@ -236,14 +263,16 @@ class TokenModelRow:
             *(torch.as_tensor(a, dtype=torch.float32).to(dev) for a in (rot, pose, trans)),
             shape.expand(len(rot), 10).to(dev),
         ).keypoints
-        return rot, trans, kp.cpu().numpy()
+        return rot, pose, trans, kp.cpu().numpy()
 
     def __call__(self, task: str, motions: MotionSet, seed: int, idx=None) -> Completion:
         """Samples the task for the motions (corpus rows ``idx``, default all in order)."""
         idx = np.arange(len(motions)) if idx is None else np.asarray(idx)
         tokens = self.tokens(task, idx, seed)
         carry = self.follow and task == "generation"
-        gen = _merge_known(task, motions, self.decode(tokens, motions, carry), self.policy.config)
+        join = task if self.follow and task != "generation" and motions.has_hand else None
+        decoded = self.decode(tokens, motions, carry, join)
+        gen = _merge_known(task, motions, decoded, self.policy.config)
         t = np.concatenate([x.numpy() for x in tokens]).astype(np.int64)
         return Completion(gen, t, int(self.policy.config.codebook_size))
 

@@ -64,6 +64,35 @@ def context_tokens(tokenizer, config, context, obj, joint: int) -> torch.Tensor:
     )
 
 
+def context_frames(config, context, task: str):
+    """A completion context's known keyframes as hand parameters, or ``None`` when the context
+    is given as tokens (no frames to join to).
+
+    Args:
+        config: the language model's :class:`~policies.lm.config.LMConfig`.
+        context: the context as :func:`context_tokens` reads it.
+        task: ``"prediction"`` or ``"interpolation"`` (which keyframes are known).
+
+    Returns:
+        A :class:`~policies.lm.join_known.KnownFrames` at the context's keyframes.
+    """
+    from policies.lm.join_known import KnownFrames
+    from policies.lm.prompts import known_frames
+
+    if not isinstance(context, Mapping) or TOKENS in context:
+        return None
+    if any(k not in context for k in (HAND_ROT, HAND_POSE, HAND_TRANS)):
+        return None
+    T = np.asarray(context[HAND_ROT]).shape[0]
+    kf = keyframe_indices(T, config.frame_stride, config.max_frames)
+    known = np.zeros(len(kf), dtype=bool)
+    known[known_frames(task, len(kf), config)] = True
+    rot, pose, trans = (
+        np.asarray(context[k], np.float64)[kf] for k in (HAND_ROT, HAND_POSE, HAND_TRANS)
+    )
+    return KnownFrames(rot, pose, trans, known)
+
+
 def start_tokens(tokenizer, obj, joint: int, q0: np.ndarray) -> torch.Tensor:
     """(1, columns) tokens of one frame at the start state ``q0`` (J,): the generation prompt
     reads its <j>; the decoding rules use it as the probe frame."""

@@ -32,6 +32,7 @@ from haoi_envs.data.schema import (
 from policies.lm.config import LMConfig
 from policies.lm.context_tokens import TOKENS
 from policies.lm.errors import LMInputError
+from policies.lm.join_known import KnownFrames, join_known
 from policies.lm.sequences import upsample
 
 KEYFRAMES = "keyframes"
@@ -99,6 +100,7 @@ def decode_sequence(
     shape=None,
     follow_from: int | None = None,
     device: str | torch.device = "cpu",
+    known: KnownFrames | None = None,
 ) -> GeneratedSequence:
     """Decodes keyframe tokens into a full-rate dataset-format sequence.
 
@@ -115,6 +117,9 @@ def decode_sequence(
         follow_from: the full-rate frame from which the wrist is carried with the moved part
             (:func:`policies.lm.follow_part.follow_part`); ``None``: the wrist as decoded.
         device: where the hand model runs.
+        known: a completion's known keyframes: the output keeps them and joins its generated
+            keyframes to them (:func:`policies.lm.join_known.join_known`); ``None``: every
+            keyframe as decoded.
     """
     from haoi_envs.hand.mjcf import continuous_wrist_angles, params_to_qpos
 
@@ -128,9 +133,10 @@ def decode_sequence(
         value = np.full(len(tokens), q0[joint])
     q = np.repeat(q0[None], len(tokens), 0)
     q[:, joint] = value
-    rot, pose, trans, extra = upsample(
-        dec.rot.numpy(), dec.pose.numpy(), dec.trans.numpy(), {"q": q}, cfg.frame_stride
-    )
+    rot_k, pose_k, trans_k = dec.rot.numpy(), dec.pose.numpy(), dec.trans.numpy()
+    if known is not None:
+        rot_k, pose_k, trans_k = join_known(rot_k, pose_k, trans_k, q, obj, joint, known)
+    rot, pose, trans, extra = upsample(rot_k, pose_k, trans_k, {"q": q}, cfg.frame_stride)
     q_full = extra["q"].astype(np.float32)
     q_full[:, joint] = np.clip(q_full[:, joint], lo, hi)
     if follow_from is not None:

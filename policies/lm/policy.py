@@ -29,7 +29,7 @@ from policies.lm.checkpoint import (
 )
 from policies.lm.conditioning import conditioning, object_inputs
 from policies.lm.config import TASKS, LMConfig
-from policies.lm.context_tokens import context_tokens, start_tokens
+from policies.lm.context_tokens import context_frames, context_tokens, start_tokens
 from policies.lm.errors import LMCheckpointError, LMInputError
 from policies.lm.generate import DEFAULT_SAMPLING, SamplingConfig, generate
 from policies.lm.generated_sequence import (
@@ -39,6 +39,7 @@ from policies.lm.generated_sequence import (
     decode_sequence,
     load_sequence,
 )
+from policies.lm.join_known import KnownFrames
 from policies.lm.prompts import build_prompt, eval_split
 from policies.lm.text_encoder import SentenceEncoder
 
@@ -150,7 +151,9 @@ class TokenPolicy:
                 frames use (:func:`policies.lm.constraint.known_grasp`).
             follow: generation: carry the grasp keyframe's wrist with the moved part by the
                 decoded joint's change (:mod:`policies.lm.follow_part`; the fingers keep their
-                decoded articulation).
+                decoded articulation). Prediction and interpolation with a context of frames:
+                keep the context's known keyframes and join the generated ones to them
+                (:mod:`policies.lm.join_known`).
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
@@ -193,6 +196,7 @@ class TokenPolicy:
             known, gap = eval_split(task, K, cfg)
             prompt = build_prompt(task, ctx, vocab, known=known, gap=gap)
             known_tokens = ctx
+        joined = None if task == "generation" or not follow else context_frames(cfg, context, task)
         cond = conditioning([oi] * n, [instruction] * n, self.encoder, cfg)
         if task == "generation":
             from policies.lm.decode_rules import generate_with_rules, rules_for
@@ -224,7 +228,8 @@ class TokenPolicy:
             if len(out) < 2:
                 out = torch.cat([out, out])[:2] if len(out) else ctx[:1].repeat(2, 1)
             carry = 0 if follow and task == "generation" else None
-            result.append(self.to_sequence(out, obj, j, q0, instruction, task, shape, carry))
+            seq = self.to_sequence(out, obj, j, q0, instruction, task, shape, carry, joined)
+            result.append(seq)
         if rerank > 1:
             from policies.lm.rerank import instruction_score
 
@@ -246,6 +251,7 @@ class TokenPolicy:
         task: str,
         shape=None,
         follow_from: int | None = None,
+        known: KnownFrames | None = None,
     ) -> GeneratedSequence:
         """Decodes keyframe tokens into a full-rate dataset-format sequence
         (:func:`policies.lm.generated_sequence.decode_sequence`)."""
@@ -261,6 +267,7 @@ class TokenPolicy:
             shape,
             follow_from,
             self.device,
+            known,
         )
 
     # ------------------------------------------------------------------ environments
