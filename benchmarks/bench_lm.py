@@ -198,7 +198,9 @@ def bench_completion(policy, train, test, seqs: np.ndarray, encoder) -> dict:
                 given = np.ones(K, dtype=bool)
                 given[frames] = False
                 real_hand = KnownFrames(
-                    *(item[key][kf] for key in (HAND_ROT, HAND_POSE, HAND_TRANS)), given
+                    *(item[key][kf] for key in (HAND_ROT, HAND_POSE, HAND_TRANS)),
+                    given,
+                    item["object_q"][kf, j],
                 )
                 for name, o in outs.items():
                     full = test.sequence_tokens(i).clone()

@@ -114,7 +114,8 @@ def test_a_completion_is_joined_to_its_known_frames(task):
     d_trans = trans + rng.normal(0, 0.02, trans.shape)
     d_pose = pose + 0.1
     frames = KnownFrames(rot, pose, trans, known)
-    j_rot, j_pose, j_trans = join_known(d_rot, d_pose, d_trans, q, obj, 0, frames)
+    j_rot, j_pose, j_trans, j_value = join_known(d_rot, d_pose, d_trans, q, obj, 0, frames)
+    np.testing.assert_array_equal(j_value, q[:, 0])  # no known values: the decoded ones
     # Known keyframes are the context's; the generated ones recover the real motion, because
     # the real wrist rides the part and the decoded joint is right.
     np.testing.assert_allclose(j_trans, trans, atol=1e-5)
@@ -135,7 +136,22 @@ def test_an_interpolation_gap_meets_the_frame_after_it():
     real_trans = trans.copy()
     real_trans[8:] += np.array([0.03, 0.0, 0.0])  # the suffix is 3 cm off the part's path
     frames = KnownFrames(rot, pose, real_trans, known)
-    _, _, j_trans = join_known(rot, pose, trans, q, obj, 0, frames)
+    _, _, j_trans, _ = join_known(rot, pose, trans, q, obj, 0, frames)
     off = j_trans - trans  # the miss is blended in over the gap: 1/5, 2/5, ... of it
     np.testing.assert_allclose(off[4:8, 0], 0.03 * np.arange(1, 5) / 5, atol=1e-5)
     np.testing.assert_allclose(j_trans[8:], real_trans[8:], atol=1e-6)
+
+
+def test_the_joint_values_of_a_gap_meet_the_known_ones():
+    from policies.lm.join_known import KnownFrames, join_known
+
+    obj = make_object("laptop", 0)
+    rot, pose, trans, q = _data_like(obj, 0)
+    known = np.ones(12, dtype=bool)
+    known[4:8] = False
+    decoded = q.copy()
+    decoded[:, 0] += 0.1  # the decode reads the joint 0.1 rad high everywhere
+    frames = KnownFrames(rot, pose, trans, known, q[:, 0])
+    j_rot, _, j_trans, value = join_known(rot, pose, trans, decoded, obj, 0, frames)
+    np.testing.assert_allclose(value, q[:, 0], atol=1e-9)  # shifted back in the gap
+    np.testing.assert_allclose(j_trans, trans, atol=1e-5)  # and the wrist rides the real part

@@ -232,7 +232,7 @@ class TokenModelRow:
             )
             value = resample(value, K)
             if carry or join is not None:
-                r, p, t, k = self._joined(r, p, t, obj, j, motions, n, value, join)
+                r, p, t, k, value = self._joined(r, p, t, obj, j, motions, n, value, join)
             kp.append(k)
             dq.append(value - start)
             rot.append(r)
@@ -241,8 +241,8 @@ class TokenModelRow:
         return motions.replace(*(np.stack(a) for a in (kp, dq, rot, pose, trans)))
 
     def _joined(self, rot, pose, trans, obj, joint: int, motions: MotionSet, n: int, value, join):
-        """(rot, pose, trans, keypoints) of one decoded motion (K keyframes) with its wrist
-        carried with the part (``join`` None) or joined to the real known keyframes."""
+        """(rot, pose, trans, keypoints, joint values) of one decoded motion (K keyframes) with
+        its wrist carried with the part (``join`` None) or joined to the real known keyframes."""
         from policies.lm.follow_part import follow_part
         from policies.lm.join_known import KnownFrames, join_known
 
@@ -254,8 +254,9 @@ class TokenModelRow:
         else:
             known = np.ones(len(rot), dtype=bool)
             known[scored_frames(join, len(rot), self.policy.config)] = False
-            real = KnownFrames(*motions.hand_params(n)[:3], known)
-            rot, pose, trans = join_known(rot, pose, trans, q, obj, joint, real)
+            real_value = motions.start[n, joint] + motions.joint_delta[n]
+            real = KnownFrames(*motions.hand_params(n)[:3], known, real_value)
+            rot, pose, trans, value = join_known(rot, pose, trans, q, obj, joint, real)
         hand = self.policy.tokenizer.model.hand
         dev = next(self.policy.tokenizer.model.parameters()).device
         shape = torch.as_tensor(motions.hand_params(n)[3], dtype=torch.float32)[None]
@@ -263,7 +264,7 @@ class TokenModelRow:
             *(torch.as_tensor(a, dtype=torch.float32).to(dev) for a in (rot, pose, trans)),
             shape.expand(len(rot), 10).to(dev),
         ).keypoints
-        return rot, pose, trans, kp.cpu().numpy()
+        return rot, pose, trans, kp.cpu().numpy(), value
 
     def __call__(self, task: str, motions: MotionSet, seed: int, idx=None) -> Completion:
         """Samples the task for the motions (corpus rows ``idx``, default all in order)."""

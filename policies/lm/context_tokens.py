@@ -7,7 +7,15 @@ from collections.abc import Mapping
 import numpy as np
 import torch
 
-from haoi_envs.data.schema import HAND_POSE, HAND_ROT, HAND_SHAPE, HAND_TRANS, OBJECT_J, OBJECT_Q
+from haoi_envs.data.schema import (
+    HAND_POSE,
+    HAND_ROT,
+    HAND_SHAPE,
+    HAND_TRANS,
+    JOINT,
+    OBJECT_J,
+    OBJECT_Q,
+)
 from policies.lm.errors import LMInputError
 from policies.lm.sequences import keyframe_indices
 
@@ -90,7 +98,10 @@ def context_frames(config, context, task: str):
     rot, pose, trans = (
         np.asarray(context[k], np.float64)[kf] for k in (HAND_ROT, HAND_POSE, HAND_TRANS)
     )
-    return KnownFrames(rot, pose, trans, known)
+    value = None
+    if OBJECT_Q in context and JOINT in context:
+        value = np.asarray(context[OBJECT_Q], np.float64)[kf, int(np.asarray(context[JOINT]))]
+    return KnownFrames(rot, pose, trans, known, value)
 
 
 def start_tokens(tokenizer, obj, joint: int, q0: np.ndarray) -> torch.Tensor:

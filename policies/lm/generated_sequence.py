@@ -135,7 +135,9 @@ def decode_sequence(
     q[:, joint] = value
     rot_k, pose_k, trans_k = dec.rot.numpy(), dec.pose.numpy(), dec.trans.numpy()
     if known is not None:
-        rot_k, pose_k, trans_k = join_known(rot_k, pose_k, trans_k, q, obj, joint, known)
+        rot_k, pose_k, trans_k, q[:, joint] = join_known(
+            rot_k, pose_k, trans_k, q, obj, joint, known
+        )
     rot, pose, trans, extra = upsample(rot_k, pose_k, trans_k, {"q": q}, cfg.frame_stride)
     q_full = extra["q"].astype(np.float32)
     q_full[:, joint] = np.clip(q_full[:, joint], lo, hi)

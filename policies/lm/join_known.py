@@ -7,6 +7,8 @@ suffix begins (the tokenizer's reconstruction error, and the model's). :func:`jo
 each run of generated keyframes to the known ones around it, on the hand's parameters:
 
 * the known keyframes are the context's own;
+* the moved joint's decoded values in a run are shifted to start from the known value before
+  it, and blended to meet the known value after it (interpolation);
 * from the known keyframe before a run, the wrist is that keyframe's wrist carried with the
   moved part by the decoded joint's change (:func:`policies.lm.follow_part.follow_part`), as in
   the dataset's motions;
@@ -41,12 +43,15 @@ class KnownFrames:
         pose: (K, 45) finger articulation, axis-angle per joint, rad.
         trans: (K, 3) wrist position, m.
         known: (K,) bool, the keyframes given.
+        value: (K,) the moved joint's value at each keyframe, rad or m; ``None``: unknown
+            (the decoded values are kept).
     """
 
     rot: np.ndarray
     pose: np.ndarray
     trans: np.ndarray
     known: np.ndarray
+    value: np.ndarray | None = None
 
 
 def generated_runs(known: np.ndarray) -> list[tuple[int, int]]:
@@ -72,7 +77,7 @@ def join_known(
     obj,
     joint: int,
     frames: KnownFrames,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Decoded keyframes joined to the known ones (see the module docstring).
 
     Args:
@@ -85,9 +90,9 @@ def join_known(
         frames: the known keyframes.
 
     Returns:
-        ``rot``, ``pose``, ``trans`` (float32): the known keyframes' own values, and the
-        generated runs joined to them. A run with no known keyframe before it is kept as
-        decoded.
+        ``rot``, ``pose``, ``trans`` (float32) and the moved joint's (K,) values (float64):
+        the known keyframes' own values, and the generated runs joined to them. A run with no
+        known keyframe before it is kept as decoded.
 
     Raises:
         LMInputError: arrays of other lengths than the known frames'.
@@ -107,13 +112,22 @@ def join_known(
     out_rot[given] = np.asarray(frames.rot, dtype=np.float64)[given]
     out_pose[given] = np.asarray(frames.pose, dtype=np.float64)[given]
     out_trans[given] = np.asarray(frames.trans, dtype=np.float64)[given]
+    q = np.array(q, dtype=np.float64)
+    dec_v = q[:, joint].copy()
+    if frames.value is not None:
+        q[given, joint] = np.asarray(frames.value, dtype=np.float64)[given]
+    lo, hi = (float(v) for v in obj.joint_ranges[joint])
     for s, e in generated_runs(given):
         if s == 0:
             continue
         a = s - 1
         stop = min(e + 1, K)  # carry through the known keyframe after the run, to meet it
-        c_rot, c_trans = follow_part(out_rot[a:stop], out_trans[a:stop], obj, joint, q[a:stop])
         w = (np.arange(a, stop) - a) / max(e - a, 1)  # 0 at the anchor, 1 at the keyframe after
+        v0 = q[a, joint] - dec_v[a]
+        v1 = q[e, joint] - dec_v[e] if e < K else v0
+        run_v = np.clip(dec_v[a:stop] + (1 - w) * v0 + w * v1, lo, hi)
+        q[s:e, joint] = run_v[1 : 1 + e - s]
+        c_rot, c_trans = follow_part(out_rot[a:stop], out_trans[a:stop], obj, joint, q[a:stop])
         d0 = out_pose[a] - dec_pose[a]
         d1 = out_pose[e] - dec_pose[e] if e < K else d0
         fingers = dec_pose[a:stop] + (1 - w)[:, None] * d0 + w[:, None] * d1
@@ -126,4 +140,9 @@ def join_known(
         out_rot[run] = c_rot[1 : 1 + e - s]
         out_trans[run] = c_trans[1 : 1 + e - s]
         out_pose[run] = fingers[1 : 1 + e - s]
-    return out_rot.astype(np.float32), out_pose.astype(np.float32), out_trans.astype(np.float32)
+    return (
+        out_rot.astype(np.float32),
+        out_pose.astype(np.float32),
+        out_trans.astype(np.float32),
+        q[:, joint],
+    )
