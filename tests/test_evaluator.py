@@ -344,15 +344,21 @@ def test_report_writes_both_tables_with_every_row(ev_data, ev_run, ev_lm_run, tm
     assert video.shape[1] == 2 * 180 and video.shape[2] == 4 * 240
     again = run_report(
         replace(
-            cfg, out=str(tmp_path / "rep2"), tasks=("generation",), video_sequences=0, wrist="both"
+            cfg,
+            out=str(tmp_path / "rep2"),
+            tasks=("generation",),
+            video_sequences=0,
+            lm_variants=("default", "raw"),
         )
     )
     g2 = again["tasks"]["generation"]
-    assert g2["tiny"]["fid"] == gen["tiny"]["fid"]  # same seed
-    # The same draws with the wrist as decoded: a row of its own, with other motions.
-    assert g2["tiny, wrist as decoded"]["ade_mm"]["mean"] != g2["tiny"]["ade_mm"]["mean"]
-    with pytest.raises(HaoiError, match="carried"):
-        replace(cfg, wrist="sideways")
+    # Same seed, same draws (float sums may differ in the last digits between processes' states)
+    assert g2["tiny"]["fid"]["mean"] == pytest.approx(gen["tiny"]["fid"]["mean"], rel=1e-5)
+    assert g2["tiny"]["mmdist"]["mean"] == pytest.approx(gen["tiny"]["mmdist"]["mean"], rel=1e-5)
+    # Decoded with the grammar alone and the wrist as decoded: a row of its own.
+    assert g2["tiny, raw"]["ade_mm"]["mean"] != g2["tiny"]["ade_mm"]["mean"]
+    with pytest.raises(HaoiError, match="wrist as decoded"):
+        replace(cfg, lm_variants=("sideways",))
     with pytest.raises(EvaluatorInputError, match="R-precision pool of 1000"):
         run_report(replace(cfg, r_precision_pool=1000, out=str(tmp_path / "rep3")))
 

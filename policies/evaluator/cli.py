@@ -8,7 +8,7 @@ from dataclasses import MISSING, fields
 
 from haoi_envs.cli.outputs import add_overwrite_argument, add_quiet_argument
 from policies.evaluator.config import EvaluatorTrainConfig
-from policies.evaluator.report import TASK_NAMES, WRIST_CHOICES, ReportConfig
+from policies.evaluator.report import LM_VARIANTS, TASK_NAMES, ReportConfig
 
 
 def _defaults(cls) -> dict:
@@ -153,11 +153,14 @@ def add_eval_generation(sub) -> None:
         help=f"test sequences in samples.mp4 (0: no video; default {d['video_sequences']})",
     )
     p.add_argument(
-        "--wrist",
-        choices=WRIST_CHOICES,
-        default=d["wrist"],
-        help="generated motions' wrist: carried with the moved part as haoi generate gives it, "
-        "as decoded, or both (a second row per run)",
+        "--lm-variants",
+        nargs="+",
+        choices=tuple(LM_VARIANTS),
+        default=list(d["lm_variants"]),
+        metavar="VARIANT",
+        help="how each --lm run is decoded, a row each: default (as haoi generate: the "
+        "decoding rules, the wrist carried with the part), 'grammar only', 'wrist as decoded', "
+        "raw (default: default)",
     )
     p.add_argument("--seed", type=int, default=d["seed"])
     p.add_argument(
@@ -200,7 +203,7 @@ def run_eval_generation(args: argparse.Namespace) -> int:
         allow_other_dataset=args.allow_other_dataset,
         device=args.device,
         progress=not args.quiet,
-        wrist=args.wrist,
+        lm_variants=tuple(args.lm_variants),
     )
     run_report(cfg)
     with open(os.path.join(args.out, TABLE_FILE)) as f:

@@ -47,10 +47,15 @@ RESULTS_FILE = "results.json"
 TABLE_FILE = "table.md"
 PLOT_FILE = "comparison.png"
 VIDEO_FILE = "samples.mp4"
-WRIST_CHOICES = ("carried", "decoded", "both")
-"""The token-model rows' wrist (:attr:`ReportConfig.wrist`)."""
-DECODED_WRIST = "wrist as decoded"
-"""Suffix of the second row of a run with ``wrist="both"``."""
+LM_VARIANTS: dict[str, tuple[bool, bool]] = {
+    "default": (True, True),
+    "grammar only": (False, True),
+    "wrist as decoded": (True, False),
+    "raw": (False, False),
+}
+"""How a token-model row decodes: (the decoding rules, the wrist carried and completions joined)
+by variant name (:attr:`ReportConfig.lm_variants`). ``default`` is what
+:meth:`~policies.lm.policy.TokenPolicy.propose` gives."""
 
 
 @dataclass(frozen=True)
@@ -79,10 +84,14 @@ class ReportConfig:
         allow_other_dataset: score a dataset other than the evaluator's.
         device: ``"auto"``, ``"cpu"`` or ``"cuda"``.
         progress: show a progress bar.
-        wrist: generated motions' wrist in the token-model rows: ``"carried"`` with the moved
-            part (as :meth:`~policies.lm.policy.TokenPolicy.propose` gives it,
-            :mod:`policies.lm.follow_part`), ``"decoded"``, or ``"both"`` (a second row per run,
-            named ``"NAME, wrist as decoded"``).
+        lm_variants: how each language-model run is decoded, one row per variant
+            (:data:`LM_VARIANTS`): ``default`` (named ``NAME``) as
+            :meth:`~policies.lm.policy.TokenPolicy.propose` decodes, with the instruction's
+            decoding rules (:mod:`policies.lm.decode_rules`; a completion's <g> among its known
+            frames') and the wrist carried with the part (:mod:`policies.lm.follow_part`;
+            completions joined to their known frames, :mod:`policies.lm.join_known`);
+            ``grammar only`` without the rules, ``wrist as decoded`` without the carrying and
+            joining, ``raw`` without both (named ``NAME, <variant>``).
     """
 
     evaluator: str
@@ -103,12 +112,15 @@ class ReportConfig:
     allow_other_dataset: bool = False
     device: str = "auto"
     progress: bool = True
-    wrist: str = "carried"
+    lm_variants: tuple = ("default",)
 
     def __post_init__(self) -> None:
         from haoi_envs.errors import check_choice
 
-        check_choice("wrist", self.wrist, WRIST_CHOICES)
+        for v in self.lm_variants:
+            check_choice("LM variant", v, tuple(LM_VARIANTS))
+        if not self.lm_variants or len(set(self.lm_variants)) != len(self.lm_variants):
+            raise EvaluatorInputError("lm_variants", "name each variant once, at least one")
         for t in self.tasks:
             check_choice("task", t, TASK_NAMES)
         for name in ("replications", "mmodality_samples", "r_precision_pool"):
@@ -465,23 +477,22 @@ def _mmodality(row, test: MotionSet, sel: np.ndarray, ext, cfg: ReportConfig, se
     pick = _pick_spread(test, cfg.mmodality_texts, cfg.seed)
     rep = np.repeat(pick, cfg.mmodality_samples)
     sub = test.take(rep)
-    tokens = row.tokens("generation", sel[rep], seed)
+    tokens = row.tokens("generation", sel[rep], seed, starts=sub.start)
     f = ext.motion(row.decode(tokens, sub, carry=row.follow))
     return multimodality(f.reshape(len(pick), cfg.mmodality_samples, -1))
 
 
 def _lm_rows(cfg: ReportConfig, ec, device) -> list:
-    """(name, row, run path) of every token-model row (two per run with ``wrist="both"``)."""
+    """(name, row, run path) of every token-model row: each run in each variant."""
     from policies.evaluator.rows import TokenModelRow
 
     rows = []
     for name, run in cfg.lm_runs:
         row, path = _load_lm_row(run, cfg.data, ec, device)
-        row.follow = cfg.wrist != "decoded"
-        rows.append((name, row, path))
-        if cfg.wrist == "both":
-            free = TokenModelRow(row.policy, row.corpus, row.sampling, follow=False)
-            rows.append((f"{name}, {DECODED_WRIST}", free, path))
+        for v in cfg.lm_variants:
+            rules, follow = LM_VARIANTS[v]
+            r = TokenModelRow(row.policy, row.corpus, row.sampling, follow=follow, rules=rules)
+            rows.append((name if v == "default" else f"{name}, {v}", r, path))
     return rows
 
 

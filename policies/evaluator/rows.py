@@ -100,9 +100,14 @@ class TokenModelRow:
             joint's change; prediction and interpolation: join the generated keyframes to the
             real known ones; as :meth:`~policies.lm.policy.TokenPolicy.propose` does
             (:mod:`policies.lm.follow_part`, :mod:`policies.lm.join_known`).
+        rules: decode under the instruction's rules as
+            :meth:`~policies.lm.policy.TokenPolicy.propose` does: generation with the named
+            side, the stated amount and the grasp's reach (:mod:`policies.lm.decode_rules`), a
+            completion's <g> among its known frames' (:func:`policies.lm.constraint.known_grasp`);
+            ``False``: the grammar alone.
     """
 
-    def __init__(self, policy, corpus, sampling=None, follow: bool = True):
+    def __init__(self, policy, corpus, sampling=None, follow: bool = True, rules: bool = True):
         from policies.lm.batches import BatchMaker
         from policies.lm.generate import DEFAULT_SAMPLING
 
@@ -110,6 +115,8 @@ class TokenModelRow:
         self.corpus = corpus
         self.sampling = sampling or DEFAULT_SAMPLING
         self.follow = follow
+        self.rules = rules
+        self._row_rules: dict = {}
         self.maker = BatchMaker(corpus, policy.config, policy.encoder)
 
     def check_aligned(self, motions: MotionSet, name: str) -> None:
@@ -128,9 +135,64 @@ class TokenModelRow:
                 "test sequences in order (was it trained on another dataset?)",
             )
 
-    def tokens(self, task: str, idx: np.ndarray, seed: int, texts=None) -> list[torch.Tensor]:
-        """Full (K, columns) tokens for corpus sequences ``idx`` (known frames merged in)."""
+    def row_rules(self, i: int, text: str, start: np.ndarray, bound: int):
+        """The decoding rules of corpus sequence ``i`` under instruction ``text`` (cached).
+
+        Args:
+            i: the corpus row.
+            text: its instruction.
+            start: (J_max,) the object's joint values at the start (zero-padded).
+            bound: the output's length bound (frames).
+        """
+        from policies.lm.context_tokens import start_tokens
+        from policies.lm.decode_rules import RowRules, rules_for
+
+        key = (int(i), text)
+        if key not in self._row_rules:
+            c, tok = self.corpus, self.policy.tokenizer
+            obj = motion_object(tuple(c.object_keys[int(c.object_id[i])]))
+            j = int(c.joint[i])
+            q0 = np.asarray(start[: obj.num_joints], dtype=np.float64)
+            probe = start_tokens(tok, obj, j, q0)[0]
+            rules = rules_for(tok, self.policy.model.vocab, obj, j, q0, text, probe, bound)
+            self._row_rules[key] = RowRules(rules, obj, j, q0)
+        return self._row_rules[key]
+
+    def _draw(self, task, idx, part, prompts, texts, cond, seed, starts):
+        """One batch of outputs, under the rules when the row keeps them."""
+        from policies.lm.constraint import ColumnMask, known_grasp
+        from policies.lm.decode_rules import generate_rows_with_rules
         from policies.lm.generate import generate
+        from policies.lm.prompts import known_frames
+
+        model, cfg = self.policy.model, self.policy.config
+        batch = [prompts[n] for n in part]
+        if not self.rules:
+            return generate(model, cond, batch, self.sampling, seed=seed)
+        if task == "generation":
+            if starts is None:
+                raise EvaluatorInputError("starts", "the decoding rules need the start states")
+            bound = batch[0].length_bounds(cfg)[1]
+            rows = [self.row_rules(idx[n], texts[n], starts[n], bound) for n in part]
+            tok = self.policy.tokenizer
+            return generate_rows_with_rules(model, tok, cond, batch, self.sampling, seed, rows)
+        c = self.corpus
+        K = len(c.sequence_tokens(idx[part[0]]))
+        kept = torch.as_tensor(known_frames(task, K, cfg))
+        masks = [known_grasp(model.vocab, c.sequence_tokens(idx[n]), kept) for n in part]
+        if masks[0] is None:
+            return generate(model, cond, batch, self.sampling, seed=seed)
+        rule = ColumnMask(masks[0].column, cfg.columns, torch.stack([m.mask for m in masks]))
+        return generate(model, cond, batch, self.sampling, seed=seed, constraints=[rule])
+
+    def tokens(
+        self, task: str, idx: np.ndarray, seed: int, texts=None, starts=None
+    ) -> list[torch.Tensor]:
+        """Full (K, columns) tokens for corpus sequences ``idx`` (known frames merged in).
+
+        ``starts``: (len(idx), J_max) the objects' joint values at the start (the motions'
+        ``start``), needed by the generation rules.
+        """
         from policies.lm.prompts import eval_prompt
 
         c, cfg = self.corpus, self.policy.config
@@ -146,13 +208,7 @@ class TokenModelRow:
                 part = members[s : s + GEN_CHUNK]
                 cond = self.maker.cond(np.asarray(idx)[part], [texts[n] for n in part])
                 draw = np.random.SeedSequence([seed, len(gen), s]).generate_state(1)[0]
-                outs = generate(
-                    self.policy.model,
-                    cond,
-                    [prompts[n] for n in part],
-                    self.sampling,
-                    seed=int(draw),
-                )
+                outs = self._draw(task, idx, part, prompts, texts, cond, int(draw), starts)
                 gen.update(zip(part, outs, strict=True))
         out: list[torch.Tensor] = []
         for n, i in enumerate(idx):
@@ -269,7 +325,7 @@ class TokenModelRow:
     def __call__(self, task: str, motions: MotionSet, seed: int, idx=None) -> Completion:
         """Samples the task for the motions (corpus rows ``idx``, default all in order)."""
         idx = np.arange(len(motions)) if idx is None else np.asarray(idx)
-        tokens = self.tokens(task, idx, seed)
+        tokens = self.tokens(task, idx, seed, starts=motions.start)
         carry = self.follow and task == "generation"
         join = task if self.follow and task != "generation" and motions.has_hand else None
         decoded = self.decode(tokens, motions, carry, join)

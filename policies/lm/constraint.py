@@ -10,7 +10,9 @@ choice, it never blocks a sequence). The constraints of the project:
 - :class:`~policies.lm.amount_constraint.JointAmount`: the <j> tokens kept on the way to the
   instructed joint value, and the output closed only once there;
 - :class:`ColumnMask`: fixed ids in one column (:func:`known_grasp`: a completion's <g> among
-  its context's).
+  its context's);
+- :class:`RowConstraints`: other rules for other rows of one batch (the instructions of many
+  objects decoded together).
 """
 
 from __future__ import annotations
@@ -110,6 +112,31 @@ class ColumnMask(DecodeConstraint):
         if position % self.columns != self.column:
             return None
         return self.mask.to(allowed.device).reshape(-1, allowed.shape[1])
+
+
+class RowConstraints(DecodeConstraint):
+    """Rules that hold for some rows of a batch only (rows outside every group are free).
+
+    Args:
+        groups: ``(rows, rule)`` pairs: (M,) int64 row indices and the rule they follow; the
+            rule sees only its rows, always in this order (its state, if any, is per row).
+    """
+
+    def __init__(self, groups: list[tuple[torch.Tensor, DecodeConstraint]]):
+        self.groups = [(torch.as_tensor(r, dtype=torch.long), c) for r, c in groups]
+
+    def restrict(
+        self, position: int, output: torch.Tensor, allowed: torch.Tensor, logits: torch.Tensor
+    ) -> torch.Tensor | None:
+        out = torch.ones_like(allowed, dtype=torch.bool)
+        hit = False
+        for rows, rule in self.groups:
+            r = rows.to(allowed.device)
+            got = rule.restrict(position, output[r], allowed[r], logits[r])
+            if got is not None:
+                out[r] = got.to(allowed.device).expand(len(r), -1)
+                hit = True
+        return out if hit else None
 
 
 def known_grasp(vocab, tokens: torch.Tensor, known: torch.Tensor) -> ColumnMask | None:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from policies.lm.constraint import DecodeConstraint, entry_mask, every_entry
+from policies.lm.constraint import DecodeConstraint, RowConstraints, entry_mask, every_entry
 from policies.lm.generate import SamplingConfig, generate
 from policies.lm.model import Conditioning
 from policies.lm.prompts import Prompt
@@ -92,6 +92,23 @@ def rules_for(
     return DecodeRules(side, mask, constraints, REACH_M if keep_reach else None)
 
 
+@dataclass(frozen=True)
+class RowRules:
+    """One output row's rules and what they read (:func:`generate_rows_with_rules`).
+
+    Attributes:
+        rules: :func:`rules_for`'s rules of the row's instruction and object.
+        obj: the articulated object.
+        joint: the moved joint.
+        q0: (J,) the object's joint values at the start.
+    """
+
+    rules: DecodeRules
+    obj: object
+    joint: int
+    q0: np.ndarray
+
+
 def generate_with_rules(
     model,
     tokenizer,
@@ -121,41 +138,95 @@ def generate_with_rules(
     Returns:
         n tensors (M, columns) int64 of codebook indices.
     """
+    row = RowRules(rules, obj, joint, q0)
     n = len(cond)
-    outs = generate(
-        model,
-        cond,
-        [prompt] * n,
-        sampling,
-        seed,
-        grasp_mask=rules.grasp_mask,
-        constraints=rules.constraints,
-    )
-    if rules.side is None and rules.reach is None:
+    return generate_rows_with_rules(model, tokenizer, cond, [prompt] * n, sampling, seed, [row] * n)
+
+
+def _batch_rules(rows: list[RowRules], vocab) -> tuple[torch.Tensor | None, list]:
+    """(grasp mask (V,) or (B, V) or None, constraints) of a batch whose rows have ``rows``."""
+    if all(r is rows[0] for r in rows):  # one instruction's n samples
+        return rows[0].rules.grasp_mask, list(rows[0].rules.constraints)
+    masks = [r.rules.grasp_mask for r in rows]
+    mask = None
+    if any(m is not None for m in masks):
+        free = torch.ones(vocab.size, dtype=torch.bool)
+        mask = torch.stack([free if m is None else m for m in masks])
+    groups: dict[int, tuple[list[int], RowRules]] = {}
+    for k, r in enumerate(rows):
+        groups.setdefault(id(r), ([], r))[0].append(k)
+    per_rule = [(torch.as_tensor(ks), c) for ks, r in groups.values() for c in r.rules.constraints]
+    return mask, [RowConstraints(per_rule)] if per_rule else []
+
+
+def _misses(tokenizer, outs: list[torch.Tensor], rows: list[RowRules]) -> list[int]:
+    """:func:`first_frame_misses` of every output under its own row's rules."""
+    misses = [0] * len(outs)
+    groups: dict[int, list[int]] = {}
+    for k, r in enumerate(rows):
+        groups.setdefault(id(r), []).append(k)
+    for ks in groups.values():
+        r = rows[ks[0]]
+        got = first_frame_misses(tokenizer, r.obj, r.joint, r.q0, [outs[k] for k in ks], r.rules)
+        for k, m in zip(ks, got, strict=True):
+            misses[k] = m
+    return misses
+
+
+def generate_rows_with_rules(
+    model,
+    tokenizer,
+    cond: Conditioning,
+    prompts: list[Prompt],
+    sampling: SamplingConfig,
+    seed: int | None,
+    rows: list[RowRules],
+) -> list[torch.Tensor]:
+    """Draws one output per prompt, each under its own row's rules (the instructions of many
+    objects in one batch, or one instruction's n samples).
+
+    Args:
+        model: the language model.
+        tokenizer: the frozen tokenizer.
+        cond: the B prompts' prefix inputs.
+        prompts: B generation prompts of equal length and bounds.
+        sampling: temperature, top-k, top-p, cache.
+        seed: seed of the draws.
+        rows: B rules (rows of one instruction may share one :class:`RowRules`).
+
+    Returns:
+        B tensors (M, columns) int64 of codebook indices.
+    """
+    mask, constraints = _batch_rules(rows, model.vocab)
+    outs = generate(model, cond, prompts, sampling, seed, grasp_mask=mask, constraints=constraints)
+    if all(r.rules.side is None and r.rules.reach is None for r in rows):
         return outs
     # Further passes: outputs whose own first keyframe holds the part elsewhere, or with no
     # fingertip within reach, drawn again with <g> entries that fix it with that frame's tokens.
-    misses = first_frame_misses(tokenizer, obj, joint, q0, outs, rules)
+    misses = _misses(tokenizer, outs, rows)
     for _ in range(GRASP_PASSES):
         masks = {}
         for k, miss in enumerate(misses):
             if miss:
-                m = grasp_mask_of(tokenizer, model.vocab, obj, joint, q0, outs[k][0], rules)
+                r = rows[k]
+                m = grasp_mask_of(tokenizer, model.vocab, r.obj, r.joint, r.q0, outs[k][0], r.rules)
                 if m is not None:
                     masks[k] = m
         if not masks:
             break
         redo = sorted(masks)
+        sub = [rows[k] for k in redo]
+        _, sub_constraints = _batch_rules(sub, model.vocab)
         new = generate(
             model,
             cond.take(torch.as_tensor(redo)),
-            [prompt] * len(redo),
+            [prompts[k] for k in redo],
             sampling,
             seed,
             grasp_mask=torch.stack([masks[k] for k in redo]),
-            constraints=rules.constraints,
+            constraints=sub_constraints,
         )
-        again = first_frame_misses(tokenizer, obj, joint, q0, new, rules)
+        again = _misses(tokenizer, new, sub)
         changed = False
         for k, o, miss in zip(redo, new, again, strict=True):
             if miss < misses[k]:
