@@ -5,9 +5,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Any
 
+from haoi_envs.config import JsonConfig, check_float, check_int
 from haoi_envs.errors import InvalidArgumentError, check_choice
 
 INPUT_FRAMES: tuple[str, ...] = ("world", "camera", "wrist")
@@ -28,9 +30,33 @@ SOLVERS: tuple[str, ...] = ("daqp", "quadprog", "osqp", "proxqp", "clarabel")
 """QP solvers accepted (through qpsolvers); daqp is the default and the only one benchmarked."""
 
 
+_NON_NEGATIVE_FLOATS: tuple[str, ...] = (
+    "weight_wrist", "weight_knuckles", "weight_middle", "weight_distal", "weight_tips",
+    "orientation_weight", "posture_weight", "smoothing_weight", "smoothing_weight_translation",
+    "prediction", "robust_delta", "lm_damping", "damping", "step_tol", "collision_min_distance",
+    "collision_detection_distance", "object_detection_distance", "contact_weight",
+    "penetration_weight", "contact_distance", "contact_gap", "contact_press",
+    "object_init_lm_damping", "object_init_step_tol", "object_step_tol",
+)  # fmt: skip
+"""Fields that must be finite numbers >= 0."""
+
+_POSITIVE_INTS: tuple[str, ...] = ("max_iters", "init_iters", "fit_frames", "contact_press_ramp")
+"""Fields that must be integers >= 1."""
+
+
+def _real(v: Any) -> bool:
+    """A finite real number (numpy scalars included), not a boolean."""
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+
+
 @dataclass(frozen=True)
-class RetargetConfig:
+class RetargetConfig(JsonConfig):
     """Settings of :class:`robots.retarget.Retargeter`. All lengths in metres, angles in radians.
+
+    JSON round trip (``to_dict``/``from_dict``/``from_json``/``load``/``save``) is the shared
+    :class:`haoi_envs.config.JsonConfig`'s: unknown keys are refused with the nearest valid one
+    suggested, ``placement`` comes back as a tuple; errors are
+    :class:`~haoi_envs.errors.InvalidArgumentError`.
 
     Attributes:
         mode: ``"keypoints"`` (plain keypoint retargeting, the default) or ``"object"``
@@ -149,34 +175,22 @@ class RetargetConfig:
         check_choice("scale method", self.scale_method, SCALE_METHODS)
         check_choice("QP solver", self.solver, SOLVERS)
         check_choice("keypoint task", self.keypoint_task, KEYPOINT_TASKS)
-        placement = tuple(float(v) for v in self.placement)
-        if len(placement) != 3 or not all(math.isfinite(v) for v in placement):
+        try:
+            placement = tuple(self.placement)
+        except TypeError:  # not a sequence
+            placement = ()
+        if len(placement) != 3 or not all(_real(v) for v in placement):
             raise InvalidArgumentError(
                 f"placement must be 3 finite numbers (x, y, z in metres), got {self.placement!r}"
             )
-        object.__setattr__(self, "placement", placement)
-        if self.scale is not None and not (math.isfinite(self.scale) and self.scale > 0):
-            raise InvalidArgumentError(
-                f"scale must be a positive number or None (calibrate), got {self.scale!r}"
-            )
-        for name in (
-            "weight_wrist", "weight_knuckles", "weight_middle", "weight_distal", "weight_tips",
-            "orientation_weight", "posture_weight", "smoothing_weight",
-            "smoothing_weight_translation", "prediction", "robust_delta", "lm_damping",
-            "damping", "step_tol", "collision_min_distance", "collision_detection_distance",
-            "object_detection_distance", "contact_weight", "penetration_weight",
-            "contact_distance", "contact_gap", "contact_press", "object_init_lm_damping",
-            "object_init_step_tol", "object_step_tol",
-        ):  # fmt: skip
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise InvalidArgumentError(f"{name} must be a finite number >= 0, got {value!r}")
-        for name in ("max_iters", "init_iters", "fit_frames", "contact_press_ramp"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and value >= 1):
-                raise InvalidArgumentError(f"{name} must be an integer >= 1, got {value!r}")
-        if not 0.0 < self.limit_gain <= 1.0:
-            raise InvalidArgumentError(f"limit_gain must be in (0, 1], got {self.limit_gain!r}")
+        object.__setattr__(self, "placement", tuple(float(v) for v in placement))
+        if self.scale is not None:
+            check_float("scale (None: calibrate per sequence)", self.scale, 0.0, open_lo=True)
+        for name in _NON_NEGATIVE_FLOATS:
+            check_float(name, getattr(self, name), 0.0)
+        for name in _POSITIVE_INTS:
+            check_int(name, getattr(self, name), 1)
+        check_float("limit_gain", self.limit_gain, 0.0, 1.0, open_lo=True)
 
     @property
     def group_weights(self) -> dict[str, float]:
@@ -193,41 +207,16 @@ class RetargetConfig:
         """A copy with some fields changed (validated)."""
         return dataclasses.replace(self, **changes)
 
-    def to_dict(self) -> dict[str, Any]:
-        """The settings as a JSON-compatible dict."""
-        out = dataclasses.asdict(self)
-        out["placement"] = list(self.placement)
-        return out
-
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> RetargetConfig:
-        """Settings from :meth:`to_dict` output; unknown keys are refused.
-
-        Raises:
-            InvalidArgumentError: on an unknown key (the message lists the valid ones).
-        """
-        names = [f.name for f in dataclasses.fields(cls)]
-        unknown = sorted(set(data) - set(names))
-        if unknown:
-            raise InvalidArgumentError(
-                f"unknown RetargetConfig field(s) {unknown}; valid fields: {', '.join(names)}"
-            )
-        kwargs = dict(data)
-        if "placement" in kwargs:
-            kwargs["placement"] = tuple(kwargs["placement"])
-        return cls(**kwargs)
+    def config_error(cls, what: str, message: str) -> Exception:
+        """Errors of the JSON round trip name the class (an unknown key reads
+        ``unknown RetargetConfig field(s): unknown keys [...]; valid: [...]. Did you mean ...``)."""
+        if what == "config":
+            unknown = message.startswith("unknown keys")
+            what = "unknown RetargetConfig field(s):" if unknown else "RetargetConfig"
+        return InvalidArgumentError(f"{what} {message}")
 
     def to_json(self) -> str:
-        """The settings as JSON text."""
+        """The settings as compact JSON text (sorted keys, no indentation: the text stored in
+        every result's ``config_json`` stays the same as before the shared base)."""
         return json.dumps(self.to_dict(), sort_keys=True)
-
-    @classmethod
-    def from_json(cls, text: str) -> RetargetConfig:
-        """Settings from :meth:`to_json` output."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise InvalidArgumentError(f"RetargetConfig JSON is not valid JSON: {exc}") from exc
-        if not isinstance(data, dict):
-            raise InvalidArgumentError("RetargetConfig JSON must be an object of fields")
-        return cls.from_dict(data)
