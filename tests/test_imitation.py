@@ -192,7 +192,7 @@ def test_rollout_videos(bc_run, demos, tmp_path):
     assert (tmp_path / "vid" / f"laptop_{name}.mp4").is_file()
 
 
-def test_demo_term_decays_in_ppo(demos):
+def test_demo_term_decays_in_ppo(demos, tmp_path):
     """bc+ppo keeps the demos' BC loss in PPO's updates with a weight that decays per update."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -203,7 +203,8 @@ def test_demo_term_decays_in_ppo(demos):
     ds = load_demos(demos)
     venv = DummyVecEnv([lambda: SpecResetEnv([d.spec for d in ds])])
     model = DemoAugmentedPPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=1,
-                             policy_kwargs=policy_kwargs((16,), -1.0), device="cpu")  # fmt: skip
+                             policy_kwargs=policy_kwargs((16,), -1.0), device="cpu",
+                             tensorboard_log=str(tmp_path / "tb"))  # fmt: skip  (no /tmp/SB3-*)
     obs = np.concatenate([d.observations[:-1] for d in ds])
     acts = np.concatenate([d.actions for d in ds])
     model.set_demos(obs, acts, weight=2.0, decay=0.5, steps=3)
