@@ -1,14 +1,13 @@
 """The grasp keyframe within reach of the moved part.
 
-In the dataset the first keyframe is the grasp: on the version-2 build's test split a fingertip
-of every real first keyframe, decoded from its tokens, lies within 15.3 mm of the moved part's
-surface (35 sequences, 5 per category). Generated first keyframes often do not (12 of 35 samples
-had every fingertip more than 15 mm away; 2 of those 12 passed the physics check, against 11 of
-the other 23). The decoder reads this the way it reads the named side
-(:mod:`policies.lm.side_constraint`): an output whose own first keyframe holds no fingertip
-within :data:`REACH_M` of the part is drawn again with its <g> restricted to the entries that,
-with that keyframe's other tokens, bring one there (:func:`reach_ok`, used by
-:func:`policies.lm.decode_rules.generate_with_rules`).
+In the dataset the first keyframe is the grasp: a fingertip of a real first keyframe, decoded
+from its tokens, lies within about 15 mm of the moved part's surface, and a generated first
+keyframe whose fingertips all lie farther rarely moves the part under physics (the README's
+language-model section has the counts, from ``benchmarks/bench_lm.py``). The decoder reads this
+the way it reads the named side (:mod:`policies.lm.side_constraint`): an output whose own first
+keyframe holds no fingertip within :data:`REACH_M` of the part is drawn again with its <g>
+restricted to the entries that, with that keyframe's other tokens, bring one there
+(:func:`reach_ok`, used by :func:`policies.lm.decode_rules.generate_with_rules`).
 """
 
 from __future__ import annotations
