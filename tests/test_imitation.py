@@ -202,9 +202,10 @@ def test_demo_term_decays_in_ppo(demos, tmp_path):
 
     ds = load_demos(demos)
     venv = DummyVecEnv([lambda: SpecResetEnv([d.spec for d in ds])])
+    # Logs under tmp_path: without a folder SB3 leaves an empty /tmp/SB3-* folder per run.
     model = DemoAugmentedPPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=1,
                              policy_kwargs=policy_kwargs((16,), -1.0), device="cpu",
-                             tensorboard_log=str(tmp_path / "tb"))  # fmt: skip  (no /tmp/SB3-*)
+                             tensorboard_log=str(tmp_path / "tb"))  # fmt: skip
     obs = np.concatenate([d.observations[:-1] for d in ds])
     acts = np.concatenate([d.actions for d in ds])
     model.set_demos(obs, acts, weight=2.0, decay=0.5, steps=3)
