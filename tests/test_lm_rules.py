@@ -175,3 +175,23 @@ def test_a_completion_keeps_the_grasp_entries_of_its_known_frames():
     free = generate(m, cond, [pred] * 4, SamplingConfig(), seed=0)
     assert all((o[:, 0] == 2).all() for o in outs)
     assert not all((o[:, 0] == 2).all() for o in free)  # the untrained model alone wanders
+
+
+def test_rows_of_one_batch_keep_their_own_rules():
+    from policies.lm.constraint import RowConstraints
+
+    cfg = tiny_lm_config(min_frames=2, max_frames=5)
+    torch.manual_seed(1)
+    m = ManipulationLM(cfg)
+    cond, *_, p = _example_batch(cfg, B=6)
+    low = JointAmount(VALUES, m.vocab, 0.0, (0.4,), TOL, max_frames=5)
+    high = JointAmount(VALUES, m.vocab, 0.0, (1.2,), TOL, max_frames=5)
+    rows = RowConstraints([(torch.as_tensor([0, 2]), low), (torch.as_tensor([1, 3]), high)])
+    outs = generate(m, cond, [p] * 6, SamplingConfig(), 3, constraints=[rows])
+    for k, target in ((0, 0.4), (2, 0.4), (1, 1.2), (3, 1.2)):
+        v = VALUES[outs[k][:, 3].numpy()]
+        assert ((v >= -TOL) & (v <= target + TOL)).all() and abs(v[-1] - target) <= TOL
+    # Rows 4 and 5 follow no rule: as drawn without any, from the same seed.
+    free = generate(m, cond, [p] * 6, SamplingConfig(), 3)
+    for k in (4, 5):
+        assert torch.equal(outs[k], free[k])

@@ -176,10 +176,11 @@ class TokenModelRow:
             rows = [self.row_rules(idx[n], texts[n], starts[n], bound) for n in part]
             tok = self.policy.tokenizer
             return generate_rows_with_rules(model, tok, cond, batch, self.sampling, seed, rows)
-        c = self.corpus
-        K = len(c.sequence_tokens(idx[part[0]]))
-        kept = torch.as_tensor(known_frames(task, K, cfg))
-        masks = [known_grasp(model.vocab, c.sequence_tokens(idx[n]), kept) for n in part]
+        masks = []
+        for n in part:  # prompts of one length may hold sequences of different K
+            t = self.corpus.sequence_tokens(idx[n])
+            kept = torch.as_tensor(known_frames(task, len(t), cfg))
+            masks.append(known_grasp(model.vocab, t, kept))
         if masks[0] is None:
             return generate(model, cond, batch, self.sampling, seed=seed)
         rule = ColumnMask(masks[0].column, cfg.columns, torch.stack([m.mask for m in masks]))
