@@ -483,7 +483,8 @@ def _mmodality(row, test: MotionSet, sel: np.ndarray, ext, cfg: ReportConfig, se
 
 
 def _lm_rows(cfg: ReportConfig, ec, device) -> list:
-    """(name, row, run path) of every token-model row: each run in each variant."""
+    """(name, row, run path) of every token-model row: each run in each variant (the variants of
+    one run share its per-sequence decoding rules)."""
     from policies.evaluator.rows import TokenModelRow
 
     rows = []
@@ -491,7 +492,9 @@ def _lm_rows(cfg: ReportConfig, ec, device) -> list:
         row, path = _load_lm_row(run, cfg.data, ec, device)
         for v in cfg.lm_variants:
             rules, follow = LM_VARIANTS[v]
-            r = TokenModelRow(row.policy, row.corpus, row.sampling, follow=follow, rules=rules)
+            r = TokenModelRow(
+                row.policy, row.corpus, row.sampling, follow, rules, rules_cache=row.rules_cache
+            )
             rows.append((name if v == "default" else f"{name}, {v}", r, path))
     return rows
 

@@ -105,9 +105,19 @@ class TokenModelRow:
             side, the stated amount and the grasp's reach (:mod:`policies.lm.decode_rules`), a
             completion's <g> among its known frames' (:func:`policies.lm.constraint.known_grasp`);
             ``False``: the grammar alone.
+        rules_cache: where the rows of one run share the rules they compute per test sequence
+            (rows of the same run in other variants); ``None``: a cache of its own.
     """
 
-    def __init__(self, policy, corpus, sampling=None, follow: bool = True, rules: bool = True):
+    def __init__(
+        self,
+        policy,
+        corpus,
+        sampling=None,
+        follow: bool = True,
+        rules: bool = True,
+        rules_cache: dict | None = None,
+    ):
         from policies.lm.batches import BatchMaker
         from policies.lm.generate import DEFAULT_SAMPLING
 
@@ -116,7 +126,7 @@ class TokenModelRow:
         self.sampling = sampling or DEFAULT_SAMPLING
         self.follow = follow
         self.rules = rules
-        self._row_rules: dict = {}
+        self.rules_cache: dict = {} if rules_cache is None else rules_cache
         self.maker = BatchMaker(corpus, policy.config, policy.encoder)
 
     def check_aligned(self, motions: MotionSet, name: str) -> None:
@@ -148,15 +158,15 @@ class TokenModelRow:
         from policies.lm.decode_rules import RowRules, rules_for
 
         key = (int(i), text)
-        if key not in self._row_rules:
+        if key not in self.rules_cache:
             c, tok = self.corpus, self.policy.tokenizer
             obj = motion_object(tuple(c.object_keys[int(c.object_id[i])]))
             j = int(c.joint[i])
             q0 = np.asarray(start[: obj.num_joints], dtype=np.float64)
             probe = start_tokens(tok, obj, j, q0)[0]
             rules = rules_for(tok, self.policy.model.vocab, obj, j, q0, text, probe, bound)
-            self._row_rules[key] = RowRules(rules, obj, j, q0)
-        return self._row_rules[key]
+            self.rules_cache[key] = RowRules(rules, obj, j, q0)
+        return self.rules_cache[key]
 
     def _draw(self, task, idx, part, prompts, texts, cond, seed, starts):
         """One batch of outputs, under the rules when the row keeps them."""
@@ -303,6 +313,7 @@ class TokenModelRow:
         from policies.lm.follow_part import follow_part
         from policies.lm.join_known import KnownFrames, join_known
 
+        real_rot, real_pose, real_trans, real_shape = motions.hand_params(n)
         q0 = np.asarray(motions.start[n, : obj.num_joints], dtype=np.float64)  # zero-padded
         q = np.repeat(q0[None], len(rot), 0)
         q[:, joint] = value
@@ -312,11 +323,11 @@ class TokenModelRow:
             known = np.ones(len(rot), dtype=bool)
             known[scored_frames(join, len(rot), self.policy.config)] = False
             real_value = motions.start[n, joint] + motions.joint_delta[n]
-            real = KnownFrames(*motions.hand_params(n)[:3], known, real_value)
+            real = KnownFrames(real_rot, real_pose, real_trans, known, real_value)
             rot, pose, trans, value = join_known(rot, pose, trans, q, obj, joint, real)
         hand = self.policy.tokenizer.model.hand
         dev = next(self.policy.tokenizer.model.parameters()).device
-        shape = torch.as_tensor(motions.hand_params(n)[3], dtype=torch.float32)[None]
+        shape = torch.as_tensor(real_shape, dtype=torch.float32)[None]
         kp = hand(
             *(torch.as_tensor(a, dtype=torch.float32).to(dev) for a in (rot, pose, trans)),
             shape.expand(len(rot), 10).to(dev),

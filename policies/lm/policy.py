@@ -197,6 +197,7 @@ class TokenPolicy:
             prompt = build_prompt(task, ctx, vocab, known=known, gap=gap)
             known_tokens = ctx
         joined = None if task == "generation" or not follow else context_frames(cfg, context, task)
+        carry = 0 if follow and task == "generation" else None  # the wrist from the grasp on
         cond = conditioning([oi] * n, [instruction] * n, self.encoder, cfg)
         if task == "generation":
             from policies.lm.decode_rules import generate_with_rules, rules_for
@@ -227,7 +228,6 @@ class TokenPolicy:
                 out = full
             if len(out) < 2:
                 out = torch.cat([out, out])[:2] if len(out) else ctx[:1].repeat(2, 1)
-            carry = 0 if follow and task == "generation" else None
             seq = self.to_sequence(out, obj, j, q0, instruction, task, shape, carry, joined)
             result.append(seq)
         if rerank > 1:
