@@ -6,8 +6,10 @@ sequence whose goal is within the task tolerance of its start is refused by the 
 with a count). Each is retargeted in its object's frame at scale 1 with the object in the IK
 model (``robots.retarget.object_scene``) and tracked in ``haoi_envs/<Category>-Shadow-v0`` by the
 tracking expert exactly as the demos builder does it (``robots.demos.builder.track_sequence``:
-the first retargeted frame as the start, one reference frame per env step, ``hold_steps`` after
-the last), with the expert's ``squeeze`` each mode uses for the category
+the first retargeted frame as the start, one reference frame per env step, the hand carried on
+past the goal with the part while it lags (``DemoBuildConfig.overshoot``, rows of their own with
+``--overshoot 0 1``), ``hold_steps`` after that), with the expert's ``squeeze`` each mode uses
+for the category
 (``robots.demos.config.tracking_squeeze``). A sequence's object *followed* when the env reports
 ``success`` (the instructed joint within the task tolerance of its goal) before the steps run
 out; a sequence the retargeter or the env refuses counts as not followed, as in the builder.
@@ -21,7 +23,7 @@ included; its ratio to the baseline's in brackets) and the wall time per sequenc
 retargeting and tracking). The machine is shared: compare times within one run only.
 
 Run: ``python benchmarks/bench_transfer.py [--data /tmp/lm/data] [--per-category 30]
-[--mode keypoints object] [--json out.json]``
+[--mode keypoints object] [--overshoot 0 1] [--json out.json]``
 """
 
 from __future__ import annotations
@@ -139,6 +141,64 @@ class StepLog:
         self.wrist_target.append(u.wrist_target)
 
 
+class FilmLog(StepLog):
+    """A :class:`StepLog` that also renders the episode every ``every`` steps (``size`` px
+    square, the camera on the object at the reset and the source's grasp point), for pictures
+    of failures."""
+
+    def __init__(self, grasp_point: np.ndarray, size: int = 220, every: int = 6) -> None:
+        super().__init__()
+        self.grasp_point = np.asarray(grasp_point, dtype=np.float64)
+        self.size, self.every = int(size), int(every)
+        self.frames: list[np.ndarray] = []
+        self.steps: list[int] = []
+        self._renderer = None
+        self._camera = None
+
+    def __call__(self, env) -> None:
+        super().__call__(env)
+        t = len(self.q) - 1
+        if t % self.every:
+            return
+        from haoi_envs.render import SceneRenderer, look_at_camera
+
+        u = env.unwrapped
+        if self._renderer is None:
+            self._renderer = SceneRenderer(u.model, self.size, self.size)
+            lo, hi = u.obj.bounds(u.scene.object_q(u.data))  # the object and the grasp
+            lo = np.minimum(np.asarray(lo), self.grasp_point - 0.06)
+            hi = np.maximum(np.asarray(hi), self.grasp_point + 0.06)
+            self._camera = look_at_camera(np.stack([lo, hi]), azimuth=145.0, elevation=-35.0,
+                                          zoom=1.3)  # fmt: skip
+        self.frames.append(self._renderer.render(u.data, self._camera))
+        self.steps.append(t)
+
+    def strip(self, title: str, subtitle: str, count: int = 5) -> np.ndarray:
+        """(H, count W, 3) uint8: ``count`` frames evenly over the episode side by side, each
+        labelled with its step and the moved joint's value, the title and subtitle below."""
+        from PIL import Image, ImageDraw
+
+        from haoi_envs.data.replay import draw_caption
+
+        pick = np.unique(np.linspace(0, len(self.frames) - 1, count).round().astype(int))
+        tiles = []
+        for k in pick:
+            img = Image.fromarray(self.frames[k])
+            step = self.steps[k]
+            ImageDraw.Draw(img).text(
+                (4, 4), f"step {step}  q {self.q[step]:.2f}", fill=(200, 30, 30)
+            )
+            tiles.append(np.asarray(img))
+        strip = np.concatenate(tiles, axis=1)[None]
+        return draw_caption(strip, title, subtitle, font_fraction=0.018)[0]
+
+    def close(self) -> None:
+        """Frees the renderer."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
 def cause_of(log: StepLog, reference: np.ndarray, wrist_step: np.ndarray, start: float,
              goal: float, tolerance: float) -> str:  # fmt: skip
     """Why a tracked sequence did not follow: the first of :data:`CAUSES` that holds.
@@ -182,6 +242,27 @@ def cause_of(log: StepLog, reference: np.ndarray, wrist_step: np.ndarray, start:
     return CAUSES[7]
 
 
+def _save_picture(
+    folder: str, category: str, label: str, cause: str, index: int, log: FilmLog, text: str
+) -> None:
+    """Writes one failure's strip (atomically) as ``<category>_<row>_<cause>.png``."""
+    import io
+
+    from PIL import Image
+
+    from haoi_envs.atomic import atomic_write_bytes
+
+    def slug(text: str) -> str:
+        return "_".join("".join(ch if ch.isalnum() else " " for ch in text).split())
+
+    buf = io.BytesIO()
+    title = f"{category} #{index}, {label}: {cause}"
+    Image.fromarray(log.strip(title, text)).save(buf, format="PNG")
+    os.makedirs(folder, exist_ok=True)
+    name = f"{category}_{slug(label)}_{slug(cause.split('(')[0])}.png"
+    atomic_write_bytes(os.path.join(folder, name), buf.getvalue())
+
+
 def trackable(record: dict) -> bool:
     """Whether the env accepts the sequence's task: its goal farther than the task tolerance
     from its start (``ManipulationTask`` refuses the others; the builder rejects them)."""
@@ -199,6 +280,21 @@ def trackable(record: dict) -> bool:
 _JOINT_TYPES: dict[tuple[str, int, str], str] = {}
 
 
+def row_settings(modes: list[str], overshoots: list[float]) -> list[tuple[str, str, float]]:
+    """(row label, retargeting mode, expert overshoot) of every row: each mode with each
+    overshoot (``DemoBuildConfig.overshoot``), labelled by the mode alone at the default
+    overshoot and ``"<mode>, overshoot <x>"`` otherwise; in the order given (the first row is
+    the baseline)."""
+    from robots.demos.config import DemoBuildConfig
+
+    default = DemoBuildConfig.__dataclass_fields__["overshoot"].default
+    return [
+        (m if o == default else f"{m}, overshoot {o:g}", m, float(o))
+        for m in modes
+        for o in overshoots
+    ]
+
+
 def run(
     data: str,
     split: str,
@@ -207,6 +303,8 @@ def run(
     modes: list[str],
     progress: bool = True,
     causes: bool = False,
+    overshoots: list[float] | None = None,
+    pictures: str | None = None,
 ) -> list[Outcome]:
     """Retargets and tracks the sequences of every category in every mode.
 
@@ -216,6 +314,11 @@ def run(
         categories: object categories.
         per_category: sequences per category (evenly spaced).
         modes: retargeting modes (``robots.retarget.config.MODES``), all on the same sequences.
+        overshoots: the expert's overshoots (``DemoBuildConfig.overshoot``), each with each
+            mode (:func:`row_settings`; None: the default); an outcome's ``mode`` is its row's
+            label.
+        pictures: with ``causes``, a directory where the first failure of each category, row
+            and cause is written as a PNG strip (``<category>_<row>_<cause>.png``).
         progress: print one line per category and mode.
         causes: log every episode's steps and name the cause of each failure (slower).
 
@@ -231,6 +334,9 @@ def run(
 
     out: list[Outcome] = []
     retargeters = ObjectRetargeters()
+    default = DemoBuildConfig.__dataclass_fields__["overshoot"].default
+    settings = row_settings(modes, [default] if overshoots is None else overshoots)
+    pictured: set[tuple[str, str, str]] = set()
     for c in categories:
         ds = HaoiLangDataset(data, split, categories=[c], verify=False)
         eligible = [i for i in range(len(ds)) if trackable(ds.raw(i))]
@@ -242,16 +348,20 @@ def run(
                 "is within the task tolerance of their start (the env refuses them)"
             )
         ds.close()
-        for mode in modes:
-            config = DemoBuildConfig(data=data, out=os.devnull, categories=(c,), split=split)
+        for label, mode, overshoot in settings:
+            config = DemoBuildConfig(
+                data=data, out=os.devnull, categories=(c,), split=split, overshoot=overshoot
+            )
             config = retargeters.demo_config(config, c, mode)
             t_cat = time.perf_counter()
             for i, rec in zip(idx, records, strict=True):
                 rt = retargeters.get(c, int(rec["instance"]), str(rec["variant"]), mode)
                 seq = {"category": c, "index": i, "instance": int(rec["instance"]),
-                       "variant": str(rec["variant"]), "mode": mode}  # fmt: skip
+                       "variant": str(rec["variant"]), "mode": label}  # fmt: skip
                 t0 = time.perf_counter()
-                log = StepLog() if causes else None
+                log: StepLog | None = None
+                if causes:
+                    log = FilmLog(rec["grasp_point"]) if pictures else StepLog()
                 try:
                     ep = track_sequence(
                         rec, i, split, config, retargeter=BoundRetargeter.for_record(rt, rec),
@@ -275,6 +385,11 @@ def run(
                         float(rec["start"][j]), float(rec["goal"][j]),
                         SUCCESS_TOLERANCE[rt.obj.joint_type if rt.obj else "revolute"],
                     )  # fmt: skip
+                    if isinstance(log, FilmLog) and (c, label, cause) not in pictured:
+                        pictured.add((c, label, cause))
+                        _save_picture(pictures, c, label, cause, i, log, str(rec["instruction"]))
+                if isinstance(log, FilmLog):
+                    log.close()
                 out.append(
                     Outcome(
                         **seq,
@@ -288,10 +403,10 @@ def run(
                     )
                 )
             if progress:
-                rows = [o for o in out if o.category == c and o.mode == mode]
+                rows = [o for o in out if o.category == c and o.mode == label]
                 k = sum(o.followed for o in rows)
                 print(
-                    f"  {c:<11} {mode:<10} {k:>3}/{len(rows):<3} followed "
+                    f"  {c:<11} {label:<10} {k:>3}/{len(rows):<3} followed "
                     f"({time.perf_counter() - t_cat:.1f} s)",
                     flush=True,
                 )
@@ -370,6 +485,22 @@ def main() -> None:
         choices=MODES,
         help="retargeting modes, all on the same sequences; the first is the baseline row",
     )
+    parser.add_argument(
+        "--overshoot",
+        nargs="+",
+        type=float,
+        default=None,
+        help="the tracking expert's overshoot past the goal (fraction of the task's motion; "
+        "DemoBuildConfig.overshoot), each with each mode, in the order given (default: the "
+        "builder's)",
+    )
+    parser.add_argument(
+        "--pictures",
+        default=None,
+        metavar="DIR",
+        help="with --causes: write the first failure of each category, row and cause as a PNG "
+        "strip here",
+    )
     parser.add_argument("--json", default=None, help="write the outcomes and summary here")
     parser.add_argument(
         "--causes",
@@ -377,15 +508,25 @@ def main() -> None:
         help="instrument every episode and print the failures' breakdown by cause (slower)",
     )
     args = parser.parse_args()
-    modes = list(dict.fromkeys(args.mode))
+    if args.pictures and not args.causes:
+        parser.error("--pictures needs --causes (the pictures are of the failures' causes)")
+    overshoots = None if args.overshoot is None else list(dict.fromkeys(args.overshoot))
+    if overshoots is not None and min(overshoots) < 0:
+        parser.error(f"--overshoot takes values >= 0, got {min(overshoots)}")
+    retarget_modes = list(dict.fromkeys(args.mode))
+    from robots.demos.config import DemoBuildConfig
+
+    default = DemoBuildConfig.__dataclass_fields__["overshoot"].default
+    modes = [r[0] for r in row_settings(retarget_modes, overshoots or [default])]
     print(
         f"bench_transfer: {args.per_category} {args.split} sequences per category of "
-        f"{args.data}, modes {modes} (baseline {modes[0]}), one process"
+        f"{args.data}, rows {modes} (baseline {modes[0]}), one process"
     )
     t0 = time.perf_counter()
     outcomes = run(
-        args.data, args.split, args.categories, args.per_category, modes, causes=args.causes
-    )
+        args.data, args.split, args.categories, args.per_category, retarget_modes,
+        causes=args.causes, overshoots=overshoots, pictures=args.pictures,
+    )  # fmt: skip
     table = summarise(outcomes, modes)
     print()
     print(format_table(table, modes))

@@ -10,13 +10,18 @@ Layout of a demos root ``DEMOS``::
     DEMOS/parts/<split>/<category>/<index>.npz  one file per processed sequence (resume state)
     DEMOS/<split>/build_config.json          the build settings (robots.demos.DemoBuildConfig)
 
-Each Minari episode is one kept demonstration of ``T`` steps: ``observations`` (T + 1, D) float64,
-``actions`` (T, A) float32 in [-1, 1], ``rewards``, ``terminations``, ``truncations`` (T,). Its
+Each Minari episode is one kept demonstration of ``T`` steps: ``observations`` (T + 1, D) float64
+(the env's ``obs_mode="state"``; with ``obs_mode="state+points"`` a dict of ``state`` (T + 1, D)
+float64, ``points`` (T + 1, N, 3) and ``point_labels`` (T + 1, N, 2) float32, the env's Dict
+observation space), ``actions`` (T, A) float32 in [-1, 1], ``rewards``, ``terminations``,
+``truncations`` (T,). Its
 episode metadata (HDF5 attributes) holds the :class:`EpisodeSpec` fields (``spec_json``) and
 ``reference`` (R, nu) float64: the expert's per-step actuator targets (m, rad), so a learner can
 relabel any state at step t with ``env.tracking_action(reference[min(t, R - 1)])`` (DAgger)
 without the retargeter. The dataset metadata carries :data:`FORMAT_KEY` = :data:`FORMAT_NAME`,
-:data:`VERSION_KEY` = :data:`FORMAT_VERSION`, the env id, split, category and observation size.
+:data:`VERSION_KEY` = :data:`FORMAT_VERSION`, the env id, split, category, the state's size D
+(:data:`OBS_SIZE_KEY`), the observation mode (:data:`OBS_MODE_KEY`) and its points N
+(:data:`NUM_POINTS_KEY`, 0 for ``"state"``; datasets without it are ``"state"`` ones).
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ CATEGORY_KEY = "haoi_category"
 OBS_SIZE_KEY = "haoi_obs_size"
 ACTION_SIZE_KEY = "haoi_action_size"
 OBS_MODE_KEY = "haoi_obs_mode"
+NUM_POINTS_KEY = "haoi_num_points"
 SPEC_KEY = "spec_json"
 """Episode metadata key: the :class:`EpisodeSpec` as JSON."""
 REFERENCE_KEY = "reference"
@@ -202,3 +208,10 @@ def check_metadata(metadata: dict, where: str) -> None:
             f"{where} has haoi demos format version {version!r}; this haoi reads version "
             f"{FORMAT_VERSION} only: rebuild it with `haoi demos build`"
         )
+
+
+def metadata_obs_mode(metadata: dict) -> tuple[str, int]:
+    """The observation mode of a haoi demos dataset's metadata and its points N (0 for
+    ``"state"``; datasets written before the mode was recorded are ``"state"`` ones)."""
+    mode = str(metadata.get(OBS_MODE_KEY, "state"))
+    return mode, int(metadata.get(NUM_POINTS_KEY, 0)) if mode == "state+points" else 0

@@ -28,3 +28,20 @@ def tiny_demos(tmp_path_factory) -> tuple[Path, Path]:
         build_demos(DemoBuildConfig(data=str(data), out=str(demos), limit=2), progress=False)
         _CACHE["data"], _CACHE["demos"] = data, demos
     return _CACHE["data"], _CACHE["demos"]
+
+
+def tiny_point_demos(tmp_path_factory) -> Path:
+    """The demos root of the same first two sequences built with ``obs_mode="state+points"``
+    and 32 points (dict observations)."""
+    if "point_demos" not in _CACHE:
+        from robots.demos import DemoBuildConfig, build_demos
+
+        data, _ = tiny_demos(tmp_path_factory)
+        demos = tmp_path_factory.mktemp("imitation_points") / "demos"
+        build_demos(
+            DemoBuildConfig(data=str(data), out=str(demos), limit=2, obs_mode="state+points",
+                            num_points=32),
+            progress=False,
+        )  # fmt: skip
+        _CACHE["point_demos"] = demos
+    return _CACHE["point_demos"]

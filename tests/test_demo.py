@@ -9,6 +9,7 @@ import pytest
 
 from haoi_envs.cli.main import main
 from haoi_envs.demo_stages import STAGES, StageResult, compose_panels, load_stage, timeline
+from haoi_envs.errors import HaoiError
 
 
 @pytest.fixture(scope="module")
@@ -90,6 +91,42 @@ def test_instructions_resolve_to_a_held_out_object_a_joint_and_a_goal(tmp_path):
         DemoRequest("Open it to 40 degrees.", str(tmp_path), category="box", instance=3)
     )
     assert (obj.category, obj.instance) == ("box", 3)
+
+
+def test_openings_start_ajar_where_the_dataset_starts_them(tmp_path):
+    """Every laptop grasp is a hook, which the synthesis never starts from fully closed: the
+    demo opens from the same room, so the shipped models see a start their data holds."""
+    from haoi_envs.data.grasps import HOOK_MIN_START
+    from haoi_envs.data.synthesis import ROOM_STRATEGIES, room_fraction
+    from haoi_envs.demo_stages import DemoRequest
+    from haoi_envs.objects import make_object
+    from policies.lm.demo_stage import resolve
+
+    laptop = make_object("laptop", 0)
+    assert room_fraction(laptop, "screen", "open") == HOOK_MIN_START
+    assert room_fraction(laptop, "screen", "close") == 0.0  # closing pushes: no room
+    assert room_fraction(make_object("stapler", 0), "arm", "open") == 0.0  # "top" wraps
+    glasses = make_object("eyeglasses", 0)
+    assert room_fraction(glasses, "temple_left", "open") == ROOM_STRATEGIES["pinch"]
+    assert room_fraction(glasses, "frame", "open") == 0.0  # a part without regions
+    with pytest.raises(HaoiError, match="task"):
+        room_fraction(laptop, "screen", "lift")
+
+    obj, j, start, goal, task, _ = resolve(
+        DemoRequest("Open the laptop's screen to 90 degrees", str(tmp_path))
+    )
+    lo, hi = obj.joint_ranges[j]
+    assert task == "open" and start[j] == pytest.approx(lo + HOOK_MIN_START * (hi - lo))
+    assert start[j] > 0.2 and goal[j] == pytest.approx(np.pi / 2)
+    assert room_fraction(glasses, "temple_left", "open", strategies=("hook",)) == 0.0
+    obj, j, start, goal, _, _ = resolve(  # pinches grip a closed part from beside it
+        DemoRequest("Open the right temple of the eyeglasses by 30 degrees.", str(tmp_path))
+    )
+    assert start[j] == pytest.approx(obj.joint_ranges[j][0])
+    with pytest.raises(HaoiError, match="hook"):
+        room_fraction(laptop, "screen", "open", strategies=("hooks",))
+    obj, j, start, _, _, _ = resolve(DemoRequest("Open the cabinet door.", str(tmp_path)))
+    assert start[j] == pytest.approx(obj.joint_ranges[j][0])  # a handle needs no room
 
 
 def test_the_part_named_picks_the_variant_and_units_must_fit_it(tmp_path):

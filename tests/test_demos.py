@@ -20,7 +20,7 @@ from haoi_envs.data.dataset import HaoiLangDataset
 from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
 from robots.demos import DemoBuildConfig, build_demos, track_sequence
 from robots.demos.builder import part_path
-from robots.demos.expert import resample
+from robots.demos.expert import OVERSHOOT_STEPS, resample
 
 
 @pytest.fixture(scope="module")
@@ -119,6 +119,18 @@ def test_a_demo_is_kept_only_when_the_object_followed(built):
     assert not bad["spec"].kept and bad["reason"] == "goal_not_reached"
     assert bad["truncations"][-1] and not bad["terminations"].any()
     assert len(bad["actions"]) == bad["spec"].max_steps
+    # The expert's overshoot carries the hand on with the lid after the last frame, by at most
+    # half the task's motion by default: it can finish a motion, not make one.
+    held = track_sequence(
+        rec, 0, "train", dataclasses.replace(cfg, overshoot=0.0), retargeter=Frozen()
+    )
+    assert len(bad["reference"]) == len(held["reference"]) + OVERSHOOT_STEPS
+    np.testing.assert_array_equal(bad["reference"][: len(held["reference"])], held["reference"])
+    assert not held["spec"].kept
+    whole = track_sequence(
+        rec, 0, "train", dataclasses.replace(cfg, overshoot=1.2), retargeter=Frozen()
+    )
+    assert whole["spec"].kept  # a tail longer than the task's motion does the task by itself
 
 
 def test_cli_prints_rate_and_kept_fraction(built, tmp_path, capsys):

@@ -348,7 +348,7 @@ def test_report_writes_both_tables_with_every_row(ev_data, ev_run, ev_lm_run, tm
             out=str(tmp_path / "rep2"),
             tasks=("generation",),
             video_sequences=0,
-            lm_variants=("default", "raw"),
+            lm_variants=("default", "raw", "greedy"),
         )
     )
     g2 = again["tasks"]["generation"]
@@ -357,6 +357,9 @@ def test_report_writes_both_tables_with_every_row(ev_data, ev_run, ev_lm_run, tm
     assert g2["tiny"]["mmdist"]["mean"] == pytest.approx(gen["tiny"]["mmdist"]["mean"], rel=1e-5)
     # Decoded with the grammar alone and the wrist as decoded: a row of its own.
     assert g2["tiny, raw"]["ade_mm"]["mean"] != g2["tiny"]["ade_mm"]["mean"]
+    # Greedy ids are the same in every replication and for every sample of one instruction.
+    assert g2["tiny, greedy"]["mmodality"]["mean"] == pytest.approx(0.0, abs=1e-9)
+    assert g2["tiny, greedy"]["fid"]["mean"] != g2["tiny"]["fid"]["mean"]
     with pytest.raises(HaoiError, match="wrist as decoded"):
         replace(cfg, lm_variants=("sideways",))
     with pytest.raises(EvaluatorInputError, match="R-precision pool of 1000"):

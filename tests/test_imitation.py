@@ -251,3 +251,117 @@ def test_replay_films_the_policy_on_a_dataset_sequence(bc_run, tmp_path_factory,
     ):  # fmt: skip
         assert main(extra) == 2
         assert message in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def point_demos(tmp_path_factory):
+    from imitation_data import tiny_point_demos
+
+    return tiny_point_demos(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def point_bc_run(point_demos, tmp_path_factory):
+    out = tmp_path_factory.mktemp("bc_points")
+    cfg = ImitationConfig(demos=str(point_demos), out=str(out), epochs=5, max_steps=4,
+                          batch_size=32, net_arch=(16,), point_net_arch=(16, 16))  # fmt: skip
+    return out, train(cfg, progress=False)
+
+
+def test_state_points_demos_store_dict_observations(point_demos, tmp_path_factory, capsys):
+    import minari
+
+    ds = load_demos(point_demos)
+    assert len(ds) == 2
+    for d in ds:
+        obs, t = d.observations, len(d.actions)
+        assert isinstance(obs, dict) and d.spec.env_kwargs["num_points"] == 32
+        assert obs["state"].shape == (t + 1, 141) and obs["state"].dtype == np.float64
+        assert obs["points"].shape == (t + 1, 32, 3) and obs["points"].dtype == np.float32
+        assert obs["point_labels"].shape == (t + 1, 32, 2)
+        assert set(np.unique(obs["point_labels"])) <= {0.0, 1.0}
+    meta = minari.MinariDataset(fmt.dataset_dir(point_demos, "train", "laptop")).storage.metadata
+    assert fmt.metadata_obs_mode(meta) == ("state+points", 32) and meta[fmt.OBS_SIZE_KEY] == 141
+    # The first observation is the restarted episode's (the dict the env gives).
+    env = fmt.make_env(ds[0].spec)
+    first, _ = fmt.reset_to(env, ds[0].spec)
+    env.close()
+    assert np.allclose(first["points"], ds[0].observations["points"][0])
+    # `demos build --obs-mode` on a root built in the other mode: a one-line error.
+    data = tiny_demos(tmp_path_factory)[0]
+    argv = ["demos", "build", "--data", str(data), "--out", str(point_demos), "--limit", "2"]
+    assert main([*argv, "--obs-mode", "state", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "'state+points' (32 points), not 'state'" in err and "\n" not in err
+
+
+def test_bc_on_state_points_demos(point_bc_run, point_demos):
+    from stable_baselines3.common.policies import MultiInputActorCriticPolicy
+
+    out, summary = point_bc_run
+    assert summary.gradient_steps == 4
+    policy, meta = load_policy(out)  # safetensors + JSON, no pickle
+    assert isinstance(policy, MultiInputActorCriticPolicy)
+    assert (meta["obs_mode"], meta["num_points"], meta["obs_size"]) == ("state+points", 32, 141)
+    assert meta["point_net_arch"] == [16, 16]
+    ppo = PPO.load(out / "model.zip", device="cpu")
+    d = load_demos(point_demos)[0]
+    for t in (0, len(d.actions) // 2):
+        obs = {k: v[t] for k, v in d.observations.items()}
+        a_ppo, _ = ppo.predict(obs, deterministic=True)
+        assert np.allclose(np.clip(a_ppo, -1, 1), policy_action(policy, obs), atol=1e-5)
+    assert not torch.allclose(policy.features_extractor.point_std, torch.ones(3))
+    (r,) = evaluate(policy, point_demos, "train", ["laptop"], episodes=1)
+    assert r.episodes == 1 and r.env_steps > 0
+
+
+def test_dagger_on_state_points_demos(point_demos, tmp_path):
+    cfg = ImitationConfig(demos=str(point_demos), out=str(tmp_path), algo="dagger", epochs=1,
+                          max_steps=2, dagger_rounds=1, dagger_episodes=1, net_arch=(16,),
+                          point_net_arch=(16,))  # fmt: skip
+    s = train(cfg, progress=False)
+    n_demo = sum(len(d.actions) for d in load_demos(point_demos))
+    assert s.rounds == 1 and s.samples == n_demo + s.env_steps
+    state = torch.load(tmp_path / RESUME_FILE, weights_only=True)
+    assert state["obs"]["points"].shape == (s.samples, 32, 3)
+    assert train(cfg, progress=False).resumed_from == 1  # the dict observations resume
+
+
+@pytest.mark.parametrize("algo", ["bc+ppo", "ppo"])
+def test_ppo_variants_on_state_points_demos(point_demos, tmp_path, algo):
+    cfg = ImitationConfig(demos=str(point_demos), out=str(tmp_path), algo=algo, epochs=1,
+                          max_steps=2, ppo_timesteps=64, n_envs=2, vec_env="dummy",
+                          ppo_n_steps=32, net_arch=(16,), point_net_arch=(16,))  # fmt: skip
+    assert train(cfg, progress=False).env_steps == 64
+    _, meta = load_policy(tmp_path)
+    assert meta["algo"] == algo and meta["obs_mode"] == "state+points"
+
+
+def test_obs_mode_mismatch_is_one_line_error(bc_run, point_bc_run, demos, point_demos, capsys):
+    from policies.imitation.replay_entry import run_policy_episode
+
+    point_policy, _ = load_policy(point_bc_run[0])
+    with pytest.raises(ImitationError, match=r"'state\+points' \(32 points\) .* 'state' ones"):
+        evaluate(point_policy, demos, "train", ["laptop"], episodes=1)
+    state_policy, _ = load_policy(bc_run[0])
+    with pytest.raises(ImitationError, match=r"reads 'state' .* 'state\+points' \(32 points\)"):
+        run_episode(state_policy, load_demos(point_demos)[0].spec)
+    argv = ["eval-policy", "--run", str(point_bc_run[0]), "--demos", str(demos), "--split",
+            "train", "--episodes", "1", "--quiet"]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "'state+points' (32 points)" in err and "'state'" in err and "\n" not in err
+    # replay --policy runs the policy in its run's mode, whatever the episode's spec says.
+    r = run_policy_episode(point_bc_run[0], load_demos(demos)[0].spec)
+    assert r["algo"] == "bc" and r["steps"] > 0
+
+
+def test_imitate_cli_takes_the_mode_from_the_demos(point_demos, tmp_path, capsys):
+    run = tmp_path / "r"
+    assert main(["imitate", "--demos", str(point_demos), "--out", str(run), "--epochs", "1",
+                 "--net-arch", "16", "--point-net-arch", "8", "--quiet"]) == 0  # fmt: skip
+    _, meta = load_policy(run)
+    assert meta["obs_mode"] == "state+points" and meta["point_net_arch"] == [8]
+    assert main(["eval-policy", "--run", str(run), "--split", "train", "--episodes", "1",
+                 "--quiet"]) == 0  # fmt: skip
+    assert "/1;" in capsys.readouterr().out

@@ -210,6 +210,14 @@ def test_wilson_interval_of_the_benchmark():
     lo, hi = bench.wilson(15, 30)
     assert lo == pytest.approx(1 - hi) and 0.3 < lo < 0.5
     assert bench.sequence_indices(10, 3) == [0, 4, 9]
+    rows = bench.row_settings(["keypoints", "object"], [0.0, 0.5])  # 0.5: the builder's default
+    assert [r[0] for r in rows] == [
+        "keypoints, overshoot 0",
+        "keypoints",
+        "object, overshoot 0",
+        "object",
+    ]
+    assert rows[2][1:] == ("object", 0.0)
 
 
 def test_cli_retargets_and_replays_a_dataset_sequence_with_its_object(scissors, tmp_path, capsys):
@@ -250,3 +258,66 @@ def test_cli_retargets_and_replays_a_dataset_sequence_with_its_object(scissors, 
         run("replay", str(out), str(tmp_path / "s.gif"), "--data", str(data), "--category",
             "scissors")  # fmt: skip
     assert math.isfinite(result.keypoint_error[~result.held].mean())
+
+
+def test_wrist_pose_is_the_models_and_round_trips():
+    import gymnasium as gym
+
+    from robots.shadow.wrist_pose import carry_wrist, wrist_pose, wrist_values
+
+    env = gym.make("haoi_envs/Laptop-Shadow-v0")
+    env.reset(seed=0)
+    u = env.unwrapped
+    m, d = u.model, u.data
+    body = m.jnt_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "shadow/wrist_rz")]
+    rng = np.random.default_rng(0)
+    for w in [rng.uniform([-0.3] * 3 + [-3.0] * 3, [0.3] * 3 + [3.0] * 3) for _ in range(5)]:
+        d.qpos[u.scene.hand_qpos_adr[:6]] = w
+        mujoco.mj_kinematics(m, d)
+        pose = wrist_pose(w)
+        np.testing.assert_allclose(pose[:3, :3], d.xmat[body].reshape(3, 3), atol=1e-9)
+        np.testing.assert_allclose(pose[:3, 3], d.xpos[body], atol=1e-9)
+        np.testing.assert_allclose(wrist_values(pose, w), w, atol=1e-9)  # the branch near w
+        np.testing.assert_allclose(carry_wrist(w, np.eye(4)), w, atol=1e-9)
+    env.close()
+
+
+def test_overshoot_tail_carries_the_hand_with_the_part_past_the_goal():
+    import gymnasium as gym
+
+    from robots.demos.config import DemoBuildConfig
+    from robots.demos.expert import overshoot_tail
+    from robots.shadow.wrist_pose import wrist_pose
+
+    env = gym.make("haoi_envs/Laptop-Shadow-v0")
+    u = env.unwrapped
+    obj, part = u.obj, u.obj.part_index(u.obj.joints[0].part)
+    lo, hi = obj.joint_ranges[0]
+    ref = np.zeros((7, len(u.scene.actuator_ids)))
+    ref[:, :6] = [0.05, 0.0, 0.15, 0.1, -0.2, 0.3]
+    ref[:, 8] = 0.4  # a finger target, held through the tail
+    start, goal = 0.4, 1.0
+    out = overshoot_tail(u, ref, 0, start, goal, span=0.5, steps=10)
+    assert out.shape == (17, ref.shape[1])
+    np.testing.assert_array_equal(out[:7], ref)
+    np.testing.assert_array_equal(out[7:, 6:], np.repeat(ref[-1:, 6:], 10, axis=0))
+    for k, row in enumerate(out[7:]):  # the hand keeps its pose relative to the moved part
+        q = np.array([goal + (goal - start) * 0.5 * (k + 1) / 10])
+        rel = np.linalg.inv(obj.part_pose(part, q)) @ wrist_pose(row[:6])
+        rel0 = np.linalg.inv(obj.part_pose(part, np.array([goal]))) @ wrist_pose(ref[-1, :6])
+        np.testing.assert_allclose(rel, rel0, atol=1e-9)
+    assert np.linalg.norm(out[-1, :3] - ref[-1, :3]) > 0.01  # it moved on by 0.3 rad
+    # Closing onto the lower limit: the hand presses on past the stop (the part stays there).
+    shut = overshoot_tail(u, ref, 0, 1.0, float(lo), span=0.2, steps=5)
+    q = np.array([float(lo) - 0.2])
+    rel = np.linalg.inv(obj.part_pose(part, q)) @ wrist_pose(shut[-1, :6])
+    rel0 = np.linalg.inv(obj.part_pose(part, np.array([lo]))) @ wrist_pose(ref[-1, :6])
+    np.testing.assert_allclose(rel, rel0, atol=1e-9)
+    assert np.linalg.norm(shut[-1, :3] - ref[-1, :3]) > 0.005
+    np.testing.assert_array_equal(overshoot_tail(u, ref, 0, start, goal, span=0.0), ref)
+    with pytest.raises(InvalidArgumentError, match="span"):
+        overshoot_tail(u, ref, 0, start, goal, span=-1.0)
+    with pytest.raises(InvalidArgumentError, match="overshoot"):
+        DemoBuildConfig(data="d", out="o", overshoot=-0.5)
+    assert hi > goal
+    env.close()

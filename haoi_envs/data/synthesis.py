@@ -463,6 +463,33 @@ def sampled_task_settings(seed: int, count: int) -> list[tuple[str, float, float
     return out
 
 
+def room_fraction(
+    obj, part: str, task: str, strategies: tuple[str, ...] = tuple(ROOM_STRATEGIES)
+) -> float:
+    """How far open (fraction of the joint range) the synthesis keeps a part for a task.
+
+    The grasps whose fingers go round or beside the part (:data:`ROOM_STRATEGIES`) start an
+    opening (or end a closing) at least that far open, so a dataset, and every model trained on
+    it, holds no opening of such a part from fully closed. A part with a grasp region that needs
+    no room gives 0.
+
+    Args:
+        obj: the articulated object.
+        part: the moved part's name.
+        task: ``"open"`` or ``"close"``.
+        strategies: the strategies whose room counts (the others count as needing none).
+
+    Returns:
+        The least room over the part's grasp regions' strategies, in [0, 1) (0 without regions).
+    """
+    check_choice("task", task, ("open", "close"))
+    for name in strategies:
+        check_choice("strategy", name, tuple(ROOM_STRATEGIES))
+    kinds = [strategy_for(r.label, task) for r in obj.grasp_regions if r.part == part]
+    rooms = [ROOM_STRATEGIES[k] if k in strategies else 0.0 for k in kinds]
+    return float(min(rooms)) if rooms else 0.0
+
+
 def part_noun(obj, part: str) -> str:
     """The caption noun of a part, with its side when the object has two parts of that noun."""
     p = obj.parts[obj.part_index(part)]

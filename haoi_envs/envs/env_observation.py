@@ -46,6 +46,21 @@ def observation_space(obs_mode: str, state_size: int, num_points: int) -> spaces
     )
 
 
+def space_obs_mode(space: spaces.Space) -> tuple[str, int]:
+    """The observation mode of an observation space made by :func:`observation_space` and its
+    points N (0 for ``"state"``)."""
+    if isinstance(space, spaces.Dict):
+        points = space["points"].shape
+        assert points is not None, "the points of a state+points space are a Box"
+        return "state+points", int(points[0])
+    return "state", 0
+
+
+def describe_obs_mode(obs_mode: str, num_points: int) -> str:
+    """A mode for messages: ``'state'`` or ``'state+points' (N points)``."""
+    return repr(obs_mode) + (f" ({num_points} points)" if obs_mode == "state+points" else "")
+
+
 class ObjectPoints:
     """An object's surface points in their part frames, placed by a simulation's part poses.
 

@@ -159,8 +159,8 @@ def add_eval_generation(sub) -> None:
         default=list(d["lm_variants"]),
         metavar="VARIANT",
         help="how each --lm run is decoded, a row each: default (as haoi generate: the "
-        "decoding rules, the wrist carried with the part), 'grammar only', 'wrist as decoded', "
-        "raw (default: default)",
+        "decoding rules, the wrist carried with the part), greedy (the same at temperature 0), "
+        "'grammar only', 'wrist as decoded', raw (default: default)",
     )
     p.add_argument("--seed", type=int, default=d["seed"])
     p.add_argument(

@@ -47,15 +47,18 @@ RESULTS_FILE = "results.json"
 TABLE_FILE = "table.md"
 PLOT_FILE = "comparison.png"
 VIDEO_FILE = "samples.mp4"
-LM_VARIANTS: dict[str, tuple[bool, bool]] = {
-    "default": (True, True),
-    "grammar only": (False, True),
-    "wrist as decoded": (True, False),
-    "raw": (False, False),
+LM_VARIANTS: dict[str, tuple[bool, bool, bool]] = {
+    "default": (True, True, False),
+    "greedy": (True, True, True),
+    "grammar only": (False, True, False),
+    "wrist as decoded": (True, False, False),
+    "raw": (False, False, False),
 }
-"""How a token-model row decodes: (the decoding rules, the wrist carried and completions joined)
-by variant name (:attr:`ReportConfig.lm_variants`). ``default`` is what
-:meth:`~policies.lm.policy.TokenPolicy.propose` gives."""
+"""How a token-model row decodes: (the decoding rules, the wrist carried and completions joined,
+greedy ids instead of sampled ones) by variant name (:attr:`ReportConfig.lm_variants`).
+``default`` is what :meth:`~policies.lm.policy.TokenPolicy.propose` gives; ``greedy`` is the
+same at temperature 0 (``propose(sampling=SamplingConfig(temperature=0))``: every replication
+draws the same ids, so its MModality is 0 and its interval has width 0)."""
 
 
 @dataclass(frozen=True)
@@ -91,7 +94,8 @@ class ReportConfig:
             frames') and the wrist carried with the part (:mod:`policies.lm.follow_part`;
             completions joined to their known frames, :mod:`policies.lm.join_known`);
             ``grammar only`` without the rules, ``wrist as decoded`` without the carrying and
-            joining, ``raw`` without both (named ``NAME, <variant>``).
+            joining, ``raw`` without both, ``greedy`` as ``default`` at temperature 0 (named
+            ``NAME, <variant>``).
     """
 
     evaluator: str
@@ -486,14 +490,17 @@ def _lm_rows(cfg: ReportConfig, ec, device) -> list:
     """(name, row, run path) of every token-model row: each run in each variant (the variants of
     one run share its per-sequence decoding rules)."""
     from policies.evaluator.rows import TokenModelRow
+    from policies.lm.generate import SamplingConfig
 
+    greedy_sampling = SamplingConfig(temperature=0.0)
     rows = []
     for name, run in cfg.lm_runs:
         row, path = _load_lm_row(run, cfg.data, ec, device)
         for v in cfg.lm_variants:
-            rules, follow = LM_VARIANTS[v]
+            rules, follow, greedy = LM_VARIANTS[v]
+            sampling = greedy_sampling if greedy else row.sampling
             r = TokenModelRow(
-                row.policy, row.corpus, row.sampling, follow, rules, rules_cache=row.rules_cache
+                row.policy, row.corpus, sampling, follow, rules, rules_cache=row.rules_cache
             )
             rows.append((name if v == "default" else f"{name}, {v}", r, path))
     return rows

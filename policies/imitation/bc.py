@@ -8,15 +8,18 @@ import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from policies.imitation import observations as ob
+from policies.imitation.observations import Observations, TensorObservations
+
 
 def bc_loss(
-    policy: ActorCriticPolicy, obs: torch.Tensor, acts: torch.Tensor, ent_weight: float
+    policy: ActorCriticPolicy, obs: TensorObservations, acts: torch.Tensor, ent_weight: float
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Negative log-likelihood of the expert's actions minus an entropy bonus.
 
     Args:
         policy: the policy.
-        obs: (B, D) observations.
+        obs: (B, D) observations, or a dict of (B, ...) per key (``state+points``).
         acts: (B, A) expert actions.
         ent_weight: weight of the entropy bonus.
 
@@ -35,7 +38,7 @@ def bc_loss(
 
 def fit(
     policy: ActorCriticPolicy,
-    obs: np.ndarray,
+    obs: Observations,
     acts: np.ndarray,
     *,
     epochs: int,
@@ -49,7 +52,7 @@ def fit(
 
     Args:
         policy: the policy (trained in place).
-        obs: (N, D) observations.
+        obs: (N, D) observations, or a dict of (N, ...) arrays per key (``state+points``).
         acts: (N, A) expert actions.
         epochs: passes over the data.
         batch_size: samples per step.
@@ -61,9 +64,9 @@ def fit(
     Returns:
         The last step's loss parts (and ``steps``).
     """
-    x = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
+    x = ob.to_tensor(obs)
     y = torch.as_tensor(np.asarray(acts), dtype=torch.float32)
-    n = len(x)
+    n = len(y)
     policy.set_training_mode(True)
     step = 0
     last: dict[str, float] = {}
@@ -71,7 +74,7 @@ def fit(
         order = rng.permutation(n)
         for i in range(0, n, batch_size):
             b = order[i : i + batch_size]
-            loss, last = bc_loss(policy, x[b], y[b], ent_weight)
+            loss, last = bc_loss(policy, ob.take(x, b), y[b], ent_weight)
             policy.optimizer.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(policy.parameters(), 1.0)

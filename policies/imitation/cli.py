@@ -35,6 +35,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--batch-size", type=int, default=d("batch_size"))
     p.add_argument("--lr", type=float, default=d("learning_rate"), help="Adam learning rate")
     p.add_argument("--net-arch", type=int, nargs="+", default=list(d("net_arch")))
+    p.add_argument("--point-net-arch", type=int, nargs="+", default=list(d("point_net_arch")),
+                   help="state+points demos: widths of the MLP shared by the points before "
+                   "their max-pool")  # fmt: skip
     p.add_argument("--dagger-rounds", type=int, default=d("dagger_rounds"))
     p.add_argument("--dagger-episodes", type=int, default=d("dagger_episodes"),
                    help="rollouts per round")  # fmt: skip
@@ -55,7 +58,8 @@ def run_imitate(args: argparse.Namespace) -> int:
     config = ImitationConfig(
         demos=args.demos, out=args.out, algo=args.algo, categories=tuple(args.categories),
         seed=args.seed, epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr,
-        net_arch=tuple(args.net_arch), dagger_rounds=args.dagger_rounds,
+        net_arch=tuple(args.net_arch), point_net_arch=tuple(args.point_net_arch),
+        dagger_rounds=args.dagger_rounds,
         dagger_episodes=args.dagger_episodes, dagger_beta=args.dagger_beta,
         ppo_timesteps=args.ppo_timesteps, n_envs=args.n_envs, vec_env=args.vec_env,
     )  # fmt: skip

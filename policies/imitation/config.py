@@ -13,6 +13,9 @@ ALGOS = ("bc", "dagger", "bc+ppo", "ppo")
 """Learners of ``haoi imitate``: behaviour cloning, DAgger, PPO fine-tuning of the BC policy, PPO
 from scratch (the control, at the same env-step budget)."""
 VEC_ENVS = ("subproc", "dummy")
+POINT_NET_ARCH = (64, 64)
+"""Default widths of the shared per-point MLP of ``state+points`` policies
+(:class:`~policies.imitation.point_features.StatePointsExtractor`)."""
 CONFIG_FILE = "config.json"
 
 
@@ -30,6 +33,9 @@ class ImitationConfig(JsonConfig):
         batch_size: samples per gradient step.
         learning_rate: Adam's step size.
         net_arch: hidden layer widths of the policy and value networks.
+        point_net_arch: demos of ``obs_mode="state+points"``: widths of the MLP shared by the
+            object's points before their max-pool (the last: the size of the cloud's code
+            beside the state); unused on ``"state"`` demos (the mode is the demos').
         log_std_init: initial log standard deviation of the Gaussian policy.
         ent_weight: weight of the entropy bonus in the BC loss.
         dagger_rounds: DAgger rounds after the BC round (each rolls out, relabels, refits).
@@ -57,6 +63,7 @@ class ImitationConfig(JsonConfig):
     batch_size: int = 256
     learning_rate: float = 1e-3
     net_arch: tuple[int, ...] = (256, 256)
+    point_net_arch: tuple[int, ...] = POINT_NET_ARCH
     log_std_init: float = -1.5
     ent_weight: float = 1e-3
     dagger_rounds: int = 4
@@ -86,6 +93,10 @@ class ImitationConfig(JsonConfig):
             raise InvalidArgumentError("net_arch must be positive widths, got ()")
         for w in self.net_arch:
             check_int("net_arch width", w, 1)
+        if not self.point_net_arch:
+            raise InvalidArgumentError("point_net_arch must be positive widths, got ()")
+        for w in self.point_net_arch:
+            check_int("point_net_arch width", w, 1)
 
     def replace_demos(self, demos: str, out: str) -> ImitationConfig:
         """The same settings on another demos set and run directory."""

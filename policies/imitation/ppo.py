@@ -4,7 +4,9 @@ the objective, DAPG-like: :class:`DemoAugmentedPPO`), or from scratch.
 The envs restart the train demos' episodes (:class:`~policies.imitation.spec_env.SpecResetEnv`)
 on ``SubprocVecEnv`` or ``DummyVecEnv`` with ``n_envs`` envs; the reward is the env's dense one.
 A checkpoint (``RUN/ppo_checkpoint.zip``) is written after every rollout, so a killed run
-resumes with the env steps it had left. TensorBoard logs go to ``RUN/tb``.
+resumes with the env steps it had left. TensorBoard logs go to ``RUN/tb``. Demos of
+``obs_mode="state+points"`` give envs of dict observations and a ``"MultiInputPolicy"``
+(:func:`~policies.imitation.checkpoint.policy_kwargs`).
 """
 
 from __future__ import annotations
@@ -12,7 +14,6 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
-from typing import cast
 
 import torch
 from stable_baselines3 import PPO
@@ -20,9 +21,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
 from haoi_envs.atomic import atomic_write
-from policies.imitation.checkpoint import policy_kwargs
+from policies.imitation import observations as ob
+from policies.imitation.checkpoint import policy_kwargs, sb3_policy_name, set_statistics
 from policies.imitation.config import ImitationConfig
-from policies.imitation.features import StandardizedFlatten
+from policies.imitation.observations import TensorObservations
 from policies.imitation.spec_env import SpecResetEnv
 
 CHECKPOINT_FILE = "ppo_checkpoint.zip"
@@ -38,7 +40,7 @@ class DemoAugmentedPPO(PPO):
     are set with :meth:`set_demos` (they are not saved in the zip).
     """
 
-    demo_obs: torch.Tensor | None = None
+    demo_obs: TensorObservations | None = None
     demo_acts: torch.Tensor | None = None
     demo_weight = 0.0
     demo_decay = 0.95
@@ -46,11 +48,10 @@ class DemoAugmentedPPO(PPO):
     demo_batch = 256
 
     def set_demos(self, obs, acts, weight: float, decay: float, steps: int = 10) -> None:
-        """Sets the (N, D) observations and (N, A) actions of the demos and the term's weight
-        (``weight`` now, times ``decay`` per update)."""
-        import torch
-
-        self.demo_obs = torch.as_tensor(obs, dtype=torch.float32)
+        """Sets the (N, D) observations (or their dict of ``state+points`` arrays) and (N, A)
+        actions of the demos and the term's weight (``weight`` now, times ``decay`` per
+        update)."""
+        self.demo_obs = ob.to_tensor(obs)
         self.demo_acts = torch.as_tensor(acts, dtype=torch.float32)
         self.demo_weight, self.demo_decay, self.demo_steps = float(weight), float(decay), steps
 
@@ -64,10 +65,10 @@ class DemoAugmentedPPO(PPO):
             return
         from policies.imitation.bc import bc_loss
 
-        n = len(obs)
+        n = len(acts)
         for _ in range(self.demo_steps):
             b = torch.randint(0, n, (min(self.demo_batch, n),))
-            loss, _ = bc_loss(self.policy, obs[b], acts[b], 0.0)
+            loss, _ = bc_loss(self.policy, ob.take(obs, b), acts[b], 0.0)
             self.policy.optimizer.zero_grad()
             (self.demo_weight * loss).backward()
             torch.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
@@ -113,8 +114,9 @@ def run_ppo(
         config: the run's settings.
         specs: the episodes to train on (the train demos' specs).
         init_policy: a policy whose weights start PPO (BC's); ``None``: fresh weights.
-        statistics: (N, D) observations whose mean and std standardise a fresh policy's input
-            (the demos', so both PPO variants see the same inputs).
+        statistics: (N, D) observations (or their dict of ``state+points`` arrays) whose mean
+            and std standardise a fresh policy's input (the demos', so both PPO variants see
+            the same inputs).
         progress: a tqdm bar over env steps.
         demos: (observations, actions) kept in the objective (``config.demo_weight``), or None.
 
@@ -135,19 +137,19 @@ def run_ppo(
             model = DemoAugmentedPPO.load(ckpt, env=venv, device="cpu")
         else:
             log_std = config.log_std_init if init_policy is not None else config.ppo_log_std_init
+            space = venv.observation_space
+            kw = policy_kwargs(config.net_arch, log_std, space, config.point_net_arch)
             model = DemoAugmentedPPO(
-                "MlpPolicy", venv, learning_rate=config.ppo_learning_rate,
+                sb3_policy_name(space), venv, learning_rate=config.ppo_learning_rate,
                 n_steps=config.ppo_n_steps, batch_size=min(256, config.ppo_n_steps * config.n_envs),
                 n_epochs=5, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0,
-                policy_kwargs=policy_kwargs(config.net_arch, log_std), seed=config.seed,
+                policy_kwargs=kw, seed=config.seed,
                 device="cpu", tensorboard_log=os.fspath(run / "tb"),
             )  # fmt: skip
             if init_policy is not None:
                 model.policy.load_state_dict(init_policy.state_dict())
             elif statistics is not None:
-                # policy_kwargs() gives every policy a StandardizedFlatten
-                extractor = cast(StandardizedFlatten, model.policy.features_extractor)
-                extractor.set_statistics(statistics)
+                set_statistics(model.policy, statistics)
         if demos is not None and config.demo_weight > 0:
             updates = model.num_timesteps // (config.ppo_n_steps * config.n_envs)
             w = config.demo_weight * config.demo_decay**updates

@@ -9,7 +9,9 @@ import torch
 
 from haoi_envs import demo_format as fmt
 from haoi_envs.demo_format import EpisodeSpec
+from policies.imitation import observations as ob
 from policies.imitation.expert import ReferenceExpert
+from policies.imitation.observations import Observations
 
 
 @dataclass(frozen=True)
@@ -19,22 +21,24 @@ class Rollout:
     Attributes:
         success: the env reported ``success`` (the instructed joint target reached).
         steps: env steps taken.
-        observations: (steps, D) the states the actions were chosen in.
+        observations: (steps, D) the states the actions were chosen in (for a ``state+points``
+            env a dict of (steps, ...) arrays per key).
         expert_actions: (steps, A) the expert's labels of those states (empty without expert).
         joint_error: final distance of the moved joint to its goal, rad or m.
     """
 
     success: bool
     steps: int
-    observations: np.ndarray
+    observations: Observations
     expert_actions: np.ndarray
     joint_error: float
 
 
-def policy_action(policy, obs: np.ndarray) -> np.ndarray:
-    """The deterministic (mean) action of an SB3 policy for one observation, clipped."""
+def policy_action(policy, obs) -> np.ndarray:
+    """The deterministic (mean) action of an SB3 policy for one observation (D,) (or the dict
+    of a ``state+points`` env), clipped."""
     with torch.no_grad():
-        x = torch.as_tensor(obs, dtype=torch.float32).reshape(1, -1)
+        x = ob.single(obs)
         a = policy.get_distribution(x).distribution.mean.numpy()[0]
     return np.clip(a, -1.0, 1.0).astype(np.float32)
 
@@ -65,11 +69,16 @@ def run_episode(
 
     Returns:
         The rollout.
+
+    Raises:
+        ImitationError: a policy of another observation mode than the spec's env.
     """
     own = env is None
     env = fmt.make_env(spec) if own else env
     rng = rng or np.random.default_rng(seed)
     try:
+        if policy is not None:
+            ob.check_same_mode(policy.observation_space, env.observation_space, spec.env_id)
         u = env.unwrapped
         expert = ReferenceExpert(u, reference) if reference is not None else None
         obs, _ = fmt.reset_to(env, spec, seed=seed)
@@ -96,12 +105,11 @@ def run_episode(
     finally:
         if own:
             env.close()
-    D = int(np.prod(env.observation_space.shape))
     A = int(np.prod(env.action_space.shape))
     return Rollout(
         success=success,
         steps=t,
-        observations=np.asarray(seen, np.float64).reshape(-1, D),
+        observations=ob.stack(seen, env.observation_space),
         expert_actions=np.asarray(labels, np.float32).reshape(-1, A),
         joint_error=float(info["joint_error"]),
     )

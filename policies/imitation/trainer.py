@@ -7,6 +7,10 @@ executed instead with probability beta, halving each round), the stored-referenc
 every visited state (:class:`~policies.imitation.expert.ReferenceExpert`), the labels join the
 data and the policy is refitted. After every round the state is saved (``RUN/resume.pt``): a
 killed run resumes from its last finished round.
+
+The observation mode is the demos': ``obs_mode="state"`` demos train an ``ActorCriticPolicy`` on
+the flat observation, ``obs_mode="state+points"`` ones a ``MultiInputActorCriticPolicy`` on the
+env's dict observation (:mod:`policies.imitation.checkpoint`), recorded in ``policy.json``.
 """
 
 from __future__ import annotations
@@ -16,18 +20,17 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import cast
 
 import numpy as np
 import torch
 
 from haoi_envs.atomic import atomic_write, atomic_write_json
 from policies.imitation import bc
-from policies.imitation.checkpoint import make_policy, save_policy
+from policies.imitation import observations as ob
+from policies.imitation.checkpoint import make_policy_for, save_policy, set_statistics
 from policies.imitation.config import CONFIG_FILE, ImitationConfig
 from policies.imitation.demos import load_demos
 from policies.imitation.errors import ImitationError
-from policies.imitation.features import StandardizedFlatten
 from policies.imitation.rollout import run_episode
 from policies.tokenizer.scalar_log import ScalarLog
 
@@ -93,7 +96,7 @@ def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
     ``policy.json`` in ``config.out``.
 
     Raises:
-        ImitationError: a run directory of another algorithm or demos set.
+        ImitationError: a run directory of another algorithm, demos set or observation mode.
         DemoFormatError: demos that are missing, not ours, or of another env version.
     """
     from tqdm import tqdm
@@ -104,24 +107,32 @@ def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
     demos = load_demos(config.demos, "train", config.categories)
     run.mkdir(parents=True, exist_ok=True)
     _write_json(run / CONFIG_FILE, json.loads(config.to_json()))
-    obs = np.concatenate([d.observations[:-1] for d in demos])
+    obs = ob.concat([ob.head(d.observations) for d in demos])
     acts = np.concatenate([d.actions for d in demos])
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    policy = make_policy(
-        obs.shape[1], acts.shape[1], config.net_arch, config.log_std_init, config.learning_rate
-    )
-    # make_policy() gives every policy a StandardizedFlatten
-    cast(StandardizedFlatten, policy.features_extractor).set_statistics(obs)
+    space = ob.space_of(obs)  # the demos' mode: a flat Box or the state+points Dict
+    policy = make_policy_for(
+        space, acts.shape[1], config.net_arch, config.log_std_init, config.learning_rate,
+        point_net_arch=config.point_net_arch,
+    )  # fmt: skip
+    set_statistics(policy, obs)
     summary = TrainSummary(demos=len(demos))
     done = -1
     state_path = run / RESUME_FILE
     resumed_steps = None
     if resume and state_path.is_file():
         state = torch.load(state_path, weights_only=True)  # tensors and numbers: no code runs
+        if isinstance(state["obs"], dict) != isinstance(obs, dict):
+            saved = "'state+points'" if isinstance(state["obs"], dict) else "'state'"
+            raise ImitationError(
+                f"{config.out!r} holds a run on {saved} observations, not "
+                f"{ob.describe(space)} ones (the demos were rebuilt in another mode): give "
+                "another --out"
+            )
         policy.load_state_dict(state["policy"])
         policy.optimizer.load_state_dict(state["optimizer"])
-        obs, acts = state["obs"].numpy(), state["acts"].numpy()
+        obs, acts = ob.from_torch(state["obs"]), state["acts"].numpy()
         done = int(state["round"])
         rng = np.random.default_rng(state["rng_seed"])
         summary.rollout_success = list(state["rollout_success"])
@@ -142,11 +153,11 @@ def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
             "rng_seed": int(rng.integers(2**31)), "rollout_success": summary.rollout_success,
             "gradient_steps": base + summary.gradient_steps,
         }  # fmt: skip
-        state["obs"], state["acts"] = torch.from_numpy(obs), torch.from_numpy(acts)
+        state["obs"], state["acts"] = ob.to_torch(obs), torch.from_numpy(acts)
         atomic_write(state_path, lambda tmp: torch.save(state, tmp))
 
     def fit(desc: str) -> None:
-        n_steps = config.epochs * -(-len(obs) // config.batch_size)
+        n_steps = config.epochs * -(-ob.length(obs) // config.batch_size)
         if config.max_steps is not None:
             n_steps = min(n_steps, config.max_steps)
         with tqdm(total=n_steps, desc=desc, unit="step", disable=not progress) as bar:
@@ -182,7 +193,7 @@ def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
             summary.env_steps += roll.steps
         summary.rollout_success.append(ok / len(picks))
         log.add(base + summary.gradient_steps, {"dagger/rollout_success": ok / len(picks)})
-        obs = np.concatenate([obs, *new_obs])
+        obs = ob.concat([obs, *new_obs])
         acts = np.concatenate([acts, *new_acts])
         fit(f"dagger {r}/{rounds} fit")
         save_state(r)
@@ -198,7 +209,7 @@ def train(config: ImitationConfig, progress: bool = True) -> TrainSummary:
         )  # fmt: skip
         summary.env_steps += steps
     summary.rounds = max(done, 0) if config.algo == "dagger" else 0
-    summary.samples = len(obs)
+    summary.samples = ob.length(obs)
     env_ids = sorted({d.spec.env_id for d in demos})
     save_policy(
         run, policy,

@@ -8,6 +8,7 @@ from pathlib import Path
 from haoi_envs import demo_format as fmt
 from haoi_envs.demo_format import EpisodeSpec
 from haoi_envs.video import write_video
+from policies.imitation.observations import check_same_mode
 from policies.imitation.rollout import policy_action
 
 
@@ -21,6 +22,7 @@ def record_episode(
     """
     env = fmt.make_env(spec, render_mode="rgb_array", width=size, height=size)
     try:
+        check_same_mode(policy.observation_space, env.observation_space, spec.env_id)
         obs, _ = fmt.reset_to(env, spec)
         frames, success = [env.render()], False
         while True:

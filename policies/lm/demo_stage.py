@@ -32,6 +32,7 @@ def resolve(request: DemoRequest):
         LMInputError: no category in the words and none given, or no amount or direction that
             says where the joint should go.
     """
+    from haoi_envs.data.synthesis import room_fraction
     from haoi_envs.objects import make_object
     from policies.defaults import read_manifest
     from policies.lm.instruction import parse_instruction
@@ -84,6 +85,9 @@ def resolve(request: DemoRequest):
     start = np.asarray(obj.joint_ranges)[:, 0].astype(np.float64)
     if closing:
         start[joint] = hi
+    else:  # a shut lid leaves a hook no room under its edge: ajar, as the dataset's hooks start
+        room = room_fraction(obj, obj.joints[joint].part, "open", strategies=("hook",))
+        start[joint] = lo + room * (hi - lo)
     delta = facts.delta(float(start[joint]), lo, hi)
     if delta is None and facts.amount is None and facts.direction is not None:
         delta = (lo if closing else hi) - float(start[joint])  # "Close the door.": all the way

@@ -32,7 +32,7 @@ from haoi_envs.cli.outputs import make_dirs
 from haoi_envs.envs.registration import env_id as make_env_id
 from haoi_envs.errors import HaoiError
 from robots.demos.config import DemoBuildConfig
-from robots.demos.expert import reference_targets
+from robots.demos.expert import overshoot_tail, reference_targets
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,15 @@ def part_path(root: str | os.PathLike, split: str, category: str, index: int) ->
     return Path(root) / fmt.PARTS_DIR / split / category / f"{index:06d}.npz"
 
 
+_OBS_PREFIX = "observations."
+"""Part-file member prefix of each key of dict (``"state+points"``) observations."""
+
+
 def _save_npz_atomic(path: Path, **arrays) -> None:
+    obs = arrays.get("observations")
+    if isinstance(obs, dict):  # one member per key: observations.state, observations.points ...
+        arrays = {k: v for k, v in arrays.items() if k != "observations"}
+        arrays.update({_OBS_PREFIX + k: v for k, v in obs.items()})
     make_dirs(path.parent)
     atomic_savez(path, arrays)
 
@@ -104,8 +112,19 @@ def _save_npz_atomic(path: Path, **arrays) -> None:
 def _load_part(path: Path) -> dict:
     with np.load(path, allow_pickle=False) as z:
         d = {k: z[k] for k in z.files}
+    keys = [k for k in d if k.startswith(_OBS_PREFIX)]
+    if keys:
+        d["observations"] = {k[len(_OBS_PREFIX) :]: d.pop(k) for k in keys}
     d["spec"] = fmt.EpisodeSpec.from_json(str(d.pop("spec_json")))
     return d
+
+
+def stack_observations(observations: list) -> np.ndarray | dict[str, np.ndarray]:
+    """An episode's observations stacked: (T + 1, D) float64, or for dict observations
+    (``obs_mode="state+points"``) a dict of (T + 1, ...) arrays per key, each of its dtype."""
+    if observations and isinstance(observations[0], dict):
+        return {k: np.stack([o[k] for o in observations]) for k in observations[0]}
+    return np.asarray(observations, np.float64)
 
 
 _RETARGETERS = None  # robots.retarget.object_scene.ObjectRetargeters, made on first use
@@ -125,7 +144,7 @@ def episode_spec(
     goal = np.asarray(record["goal"], np.float64)
     kwargs = {
         "instance": instance, "variant": str(record["variant"]), "task": str(record["task"]),
-        "target": float(goal[joint]), "joint": joint, "obs_mode": config.obs_mode,
+        "target": float(goal[joint]), "joint": joint, **config.env_obs_kwargs(),
         "terminate_on_success": True,
     }  # fmt: skip
     return fmt.EpisodeSpec(
@@ -134,6 +153,28 @@ def episode_spec(
         instruction=str(record["instruction"]), source_index=int(index), split=split,
         category=category, max_steps=_NO_LIMIT,
     )  # fmt: skip
+
+
+def expert_reference(
+    env, qpos: np.ndarray, timestep: float, spec: fmt.EpisodeSpec, config: DemoBuildConfig
+) -> np.ndarray:
+    """The tracking expert's per-step actuator targets for an episode's retargeted frames:
+    :func:`~robots.demos.expert.reference_targets` with ``config.squeeze``, then the
+    :func:`~robots.demos.expert.overshoot_tail` of ``config.overshoot`` for the episode's task.
+
+    Args:
+        env: the unwrapped ShadowHand env of ``spec``.
+        qpos: (T, nh) retargeted frames, m and rad.
+        timestep: seconds between frames.
+        spec: the episode (its joint, start and goal).
+        config: build settings.
+
+    Returns:
+        (R, nu) targets, m and rad.
+    """
+    ref = reference_targets(env, qpos, timestep, config.squeeze)
+    j = int(spec.env_kwargs.get("joint", 0))
+    return overshoot_tail(env, ref, j, float(spec.start[j]), float(spec.goal[j]), config.overshoot)
 
 
 def track_sequence(
@@ -163,7 +204,8 @@ def track_sequence(
 
     Returns:
         ``spec`` (:class:`~haoi_envs.demo_format.EpisodeSpec`, ``kept`` set) and, always,
-        ``observations`` (T + 1, D), ``actions`` (T, A), ``rewards``, ``terminations``,
+        ``observations`` (T + 1, D) (``obs_mode="state+points"``: a dict of arrays,
+        :func:`stack_observations`), ``actions`` (T, A), ``rewards``, ``terminations``,
         ``truncations`` (T,), ``reference`` (R, nu), ``reason`` (``""`` when kept) and the
         retargeting ``result``.
     """
@@ -190,7 +232,7 @@ def track_sequence(
     )  # the step budget (known once the reference is) is counted here
     try:
         u = env.unwrapped
-        ref = reference_targets(u, result.qpos, float(record["timestep"]), config.squeeze)
+        ref = expert_reference(u, result.qpos, float(record["timestep"]), spec, config)
         spec = spec.replace(max_steps=len(ref) + config.hold_steps)
         obs, _ = fmt.reset_to(env, spec, seed=0)
         if on_step is not None:
@@ -221,7 +263,7 @@ def track_sequence(
         extra["source_file"] = str(record["source_file"])
     return {
         "spec": spec.replace(kept=success, extra=extra),
-        "observations": np.asarray(observations, np.float64),
+        "observations": stack_observations(observations),
         "actions": np.asarray(actions, np.float32),
         "rewards": np.asarray(rewards, np.float64),
         "terminations": np.asarray(terms, bool),
@@ -315,6 +357,34 @@ def _run(jobs: list[tuple], workers: int) -> Iterator[tuple[str, int, bool]]:
         yield from pool.imap_unordered(_work, jobs, chunksize=1)
 
 
+def _obs_mode(config: dict) -> tuple[str, int]:
+    """(mode, points N; 0 for ``"state"``) of a build config's JSON dict."""
+    mode = str(config.get("obs_mode", "state"))
+    return mode, int(config.get("num_points", 0)) if mode == "state+points" else 0
+
+
+def _check_root_mode(config: DemoBuildConfig, path: Path) -> None:
+    """Refuses resuming a split of a demos root whose sequences were tracked in another
+    observation mode (its ``build_config.json``).
+
+    Raises:
+        DemoFormatError: the modes differ (both named).
+    """
+    import json
+
+    from haoi_envs.envs.env_observation import describe_obs_mode
+
+    if not path.is_file():
+        return
+    have, want = _obs_mode(json.loads(path.read_text())), _obs_mode(config.to_dict())
+    if have != want:
+        raise fmt.DemoFormatError(
+            f"the {config.split!r} demos in {config.out!r} were built with obs_mode "
+            f"{describe_obs_mode(*have)}, not {describe_obs_mode(*want)}: build with the same "
+            "--obs-mode and --num-points or give another --out"
+        )
+
+
 def assemble(config: DemoBuildConfig, category: str, indices: list[int]) -> tuple[int, int, str]:
     """Writes the episodes file and the Minari dataset of a category from its part files.
 
@@ -339,7 +409,7 @@ def assemble(config: DemoBuildConfig, category: str, indices: list[int]) -> tupl
     make_dirs(path.parent)
     atomic_write_text(path, "".join(s.to_json() + "\n" for s in specs))
     eid = make_env_id(category, "Shadow")
-    env = gym.make(eid, obs_mode=config.obs_mode)
+    env = gym.make(eid, **config.env_obs_kwargs())
     try:
         ds = write_minari(
             config.out, config.split, category, eid, episodes, env.observation_space,
@@ -359,11 +429,15 @@ def build_demos(config: DemoBuildConfig, progress: bool = True) -> BuildSummary:
 
     Returns:
         The summary (rates of this run, kept fractions of all runs).
+
+    Raises:
+        DemoFormatError: ``config.out``'s split was built in another observation mode.
     """
     from tqdm import tqdm
 
     make_dirs(config.out)
     cfg_path = Path(config.out) / config.split / "build_config.json"
+    _check_root_mode(config, cfg_path)
     make_dirs(cfg_path.parent)
     atomic_write_text(cfg_path, config.to_json())
     t0 = time.perf_counter()

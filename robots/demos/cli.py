@@ -9,7 +9,7 @@ from haoi_envs.cli.outputs import add_quiet_argument
 from haoi_envs.config import field_default
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.data.schema import SPLITS
-from robots.demos.config import DemoBuildConfig
+from robots.demos.config import OBS_MODES, DemoBuildConfig
 from robots.retarget.config import MODES
 
 
@@ -51,6 +51,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="extra finger flexion on the targets, rad")  # fmt: skip
     b.add_argument("--hold-steps", type=int, default=d("hold_steps"),
                    help="steps the last frame is held")  # fmt: skip
+    b.add_argument("--overshoot", type=float, default=d("overshoot"),
+                   help="after the last frame the hand goes on with the part past the goal by "
+                   "this fraction of the task's motion while the part lags (0: hold)")  # fmt: skip
+    b.add_argument("--obs-mode", choices=OBS_MODES, default=d("obs_mode"),
+                   help="the env's observation mode stored in the demos: state (a flat vector) "
+                   "or state+points (a dict: the state and the object's labelled point "
+                   "cloud)")  # fmt: skip
+    b.add_argument("--num-points", type=int, default=d("num_points"),
+                   help="points of the point cloud with --obs-mode state+points")  # fmt: skip
     b.add_argument("--retarget-mode", choices=MODES, default=d("retarget_mode"),
                    help="retargeting mode: object (default; the object posed per frame, "
                    "contact targets) or keypoints (keypoints alone)")  # fmt: skip
@@ -70,7 +79,8 @@ def run_build(args: argparse.Namespace) -> int:
     config = DemoBuildConfig(
         data=args.data or "", out=args.out, categories=tuple(args.categories), split=args.split,
         limit=args.limit, workers=args.workers, squeeze=args.squeeze, hold_steps=args.hold_steps,
-        generated=args.generated, retarget_mode=args.retarget_mode,
+        generated=args.generated, retarget_mode=args.retarget_mode, overshoot=args.overshoot,
+        obs_mode=args.obs_mode, num_points=args.num_points,
     )  # fmt: skip
     summary = build_demos(config, progress=not args.quiet)
     print("\n".join(summary.lines()))

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
-from haoi_envs.config import JsonConfig, check_int
+from haoi_envs.config import JsonConfig, check_float, check_int
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.data.schema import SPLITS
 from haoi_envs.errors import InvalidArgumentError, check_choice
+from robots.demos.expert import OVERSHOOT_SPAN
 
+OBS_MODES = ("state", "state+points")
+"""The env observation modes a build can store (``haoi_envs.envs.env_observation.OBS_MODES``)."""
 OBJECT_MODE_SQUEEZE: dict[str, float] = {"stapler": 0.0, "scissors": 0.0, "eyeglasses": 0.0}
 """The expert's ``squeeze`` (rad) for the categories whose sequences the ``"object"`` retargeting
 mode (``robots.retarget``) tracks better without it: their grasps are pinches, whose grip the
@@ -47,7 +51,9 @@ class DemoBuildConfig(JsonConfig):
         squeeze: extra flexion (rad) added to the finger flexion targets so fingers retargeted
             onto the surface press on it (as ``robots.replay.physics_replay``).
         hold_steps: env steps after the reference's last frame during which it is held.
-        obs_mode: the env's observation mode (``"state"`` or ``"state+points"``).
+        obs_mode: the env's observation mode (``"state"`` or ``"state+points"``: the demos then
+            store the env's Dict observations, the state and the object's labelled points).
+        num_points: points N of the point cloud of ``"state+points"`` observations.
         generated: a directory of generated sequences to use instead of the dataset's
             (:mod:`robots.demos.generated`); their demos are labelled with ``split``.
         retarget_mode: how the source sequences are retargeted (``robots.retarget.config.MODES``):
@@ -56,6 +62,10 @@ class DemoBuildConfig(JsonConfig):
             ``"keypoints"`` by keypoints alone (the baseline of ``benchmarks/bench_transfer.py``,
             which keeps fewer sequences). The expert's squeeze follows the mode
             (:func:`tracking_squeeze`).
+        overshoot: after the reference's last frame the expert carries the hand on with the part
+            as if the joint went on past the goal by this fraction of the task's motion
+            (``robots.demos.expert.overshoot_tail``; 0: the last frame is held). The episode
+            ends on success, so this only plays where the part lags behind the hand.
     """
 
     data: str
@@ -67,8 +77,10 @@ class DemoBuildConfig(JsonConfig):
     squeeze: float = 0.2
     hold_steps: int = 40
     obs_mode: str = "state"
+    num_points: int = 512
     generated: str | None = None
     retarget_mode: str = "object"
+    overshoot: float = OVERSHOOT_SPAN
 
     def __post_init__(self) -> None:
         from robots.retarget.config import MODES
@@ -79,8 +91,17 @@ class DemoBuildConfig(JsonConfig):
         for c in self.categories:
             check_choice("category", c, CATEGORIES)
         check_choice("split", self.split, SPLITS)
-        check_choice("obs_mode", self.obs_mode, ("state", "state+points"))
+        check_choice("obs_mode", self.obs_mode, OBS_MODES)
         if self.limit is not None:
             check_int("limit", self.limit, 1)
         check_int("workers", self.workers, 1)
         check_int("hold_steps", self.hold_steps, 0)
+        check_int("num_points", self.num_points, 1)
+        check_float("overshoot", self.overshoot, 0.0)
+
+    def env_obs_kwargs(self) -> dict[str, Any]:
+        """The ``gymnasium.make`` arguments of the observation mode: ``obs_mode``, and
+        ``num_points`` with ``"state+points"``."""
+        if self.obs_mode == "state+points":
+            return {"obs_mode": self.obs_mode, "num_points": self.num_points}
+        return {"obs_mode": self.obs_mode}

@@ -2,7 +2,8 @@
 
 The frames are resampled to the env's control rate, converted to actuator targets, slowed down
 where the wrist would have to move faster than the env's action allows (:func:`retime`), and the
-four fingers' flexion targets are squeezed a little so that fingers on the surface press on it.
+four fingers' flexion targets are squeezed a little so that fingers on the surface press on it;
+:func:`overshoot_tail` carries the hand on past the end, with the part, for a part that lags.
 """
 
 from __future__ import annotations
@@ -16,6 +17,12 @@ FLEX_SUFFIXES = tuple(f"{f}J{k}" for f in ("FF", "MF", "RF", "LF") for k in (1, 
 """Suffixes (after ``A_``) of the ShadowHand's finger flexion actuators: ``J2`` (MCP flexion)
 and ``J1`` (the PIP/DIP tendon). ``J3`` is the knuckle's abduction in this model (a +0.2 rad
 "squeeze" there slid every fingertip 2 cm toward the thumb), so it is not squeezed."""
+OVERSHOOT_STEPS = 20
+"""Env steps over which :func:`overshoot_tail` ramps the hand past the reference's end."""
+OVERSHOOT_SPAN = 0.5
+"""How far past the goal :func:`overshoot_tail` carries the hand by default, as a fraction of the
+task's motion: enough to finish a motion that stalled, too little to make one the reference did
+not (a hand that never moved the part is not kept)."""
 WRIST_SPEED_FRACTION = 0.8
 """The retimed reference moves the wrist by at most this fraction of the env's per-step wrist
 limit (``env.wrist_step``: 0.01 m, 0.05 rad), leaving the tracking action some slack."""
@@ -119,3 +126,57 @@ def reference_targets(
         lo, hi = env.scene.ctrl_range[flex].T
         targets[:, flex] = np.clip(targets[:, flex] + squeeze, lo, hi)
     return targets
+
+
+def overshoot_tail(
+    env,
+    targets: np.ndarray,
+    joint: int,
+    start: float,
+    goal: float,
+    span: float = OVERSHOOT_SPAN,
+    steps: int = OVERSHOOT_STEPS,
+) -> np.ndarray:
+    """Appends steps that carry the hand on past the reference's end, with the part.
+
+    The ShadowHand's fingers and palm are thicker than the human's, so a part it pushes or pulls
+    can end a few degrees behind the hand, stalled short of the goal (a laptop lid pushed shut
+    from far open, an eyeglasses temple). After the last reference row, the hand's wrist is moved
+    rigidly with the moved part as if its joint went on from ``goal`` by up to ``span`` times the
+    task's motion in the task's direction (ramped in over ``steps`` steps), the fingers held as in
+    the last row. The env ends an episode on success, so the tail only plays where the part has
+    not yet reached the goal; it then pushes on instead of holding. It is not clipped to the
+    joint's range: a lid stalled short of shut is pressed on against its stop.
+
+    Args:
+        env: the unwrapped ShadowHand env (its ``obj``).
+        targets: (R, nu) the expert's per-step actuator targets (the first 6: the wrist's, m
+            and rad).
+        joint: the moved joint.
+        start: the task's start value of the joint, rad or m.
+        goal: its goal value.
+        span: how far past the goal, as a fraction of ``|goal - start|`` (0: no tail).
+        steps: tail length, env steps.
+
+    Returns:
+        (R + steps, nu) targets (``targets`` itself if ``span`` or ``steps`` is 0).
+    """
+    from robots.shadow.wrist_pose import carry_wrist
+
+    t = np.asarray(targets, dtype=np.float64)
+    if span < 0 or steps < 0:
+        raise InvalidArgumentError(f"span and steps must be >= 0, got {span} and {steps}")
+    if span == 0 or steps == 0 or len(t) == 0:
+        return t
+    obj = env.obj
+    part = obj.part_index(obj.joints[joint].part)
+    q0 = np.zeros(obj.num_joints)
+    q0[joint] = goal
+    inv0 = np.linalg.inv(obj.part_pose(part, q0))
+    last = t[-1]
+    tail = np.repeat(last[None], steps, axis=0)
+    for k in range(steps):
+        q = q0.copy()
+        q[joint] = goal + (goal - start) * span * (k + 1) / steps
+        tail[k, :6] = carry_wrist(last[:6], obj.part_pose(part, q) @ inv0)
+    return np.concatenate([t, tail])

@@ -13,6 +13,8 @@ import numpy as np
 
 from haoi_envs import demo_format as fmt
 from haoi_envs.cli.outputs import make_dirs
+from haoi_envs.envs.env_observation import space_obs_mode
+from haoi_envs.errors import InvalidArgumentError
 
 
 def _replace_dir(tmp: Path, final: Path) -> None:
@@ -24,6 +26,37 @@ def _replace_dir(tmp: Path, final: Path) -> None:
     os.replace(tmp, final)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+
+
+def episode_observations(observations, observation_space: gym.Space):
+    """An episode's observations as Minari stores them under ``observation_space``.
+
+    Args:
+        observations: (T + 1, D) values (a Box space), or a dict of (T + 1, ...) arrays per key
+            of a Dict space (``state``, ``points``, ``point_labels``).
+        observation_space: the env's observation space.
+
+    Returns:
+        (T + 1, D) float64, or a dict of arrays of each key's dtype (Minari writes a Dict
+        space's keys as their own HDF5 datasets).
+
+    Raises:
+        InvalidArgumentError: a dict for a Box space, or an array or other keys for a Dict one.
+    """
+    if not isinstance(observation_space, gym.spaces.Dict):
+        if isinstance(observations, dict):
+            raise InvalidArgumentError(
+                f"observations of keys {sorted(observations)} for the Box observation space "
+                "of an obs_mode='state' env"
+            )
+        return np.asarray(observations, dtype=np.float64)
+    keys = sorted(observation_space.spaces)
+    if not isinstance(observations, dict) or sorted(observations) != keys:
+        got = sorted(observations) if isinstance(observations, dict) else "one array"
+        raise InvalidArgumentError(
+            f"observations of a Dict observation space need the keys {keys}, got {got}"
+        )
+    return {k: np.asarray(observations[k], dtype=observation_space[k].dtype) for k in keys}
 
 
 def write_minari(
@@ -43,7 +76,8 @@ def write_minari(
         split: dataset split.
         category: object category.
         env_id: the episodes' Gymnasium id.
-        episodes: dicts with ``observations`` (T + 1, D), ``actions`` (T, A), ``rewards``,
+        episodes: dicts with ``observations`` (T + 1, D) (or, for a Dict observation space, a
+            dict of arrays: :func:`episode_observations`), ``actions`` (T, A), ``rewards``,
             ``terminations``, ``truncations`` (T,), ``reference`` (R, nu) and ``spec``
             (:class:`~haoi_envs.demo_format.EpisodeSpec`).
         observation_space: the env's observation space.
@@ -58,6 +92,12 @@ def write_minari(
     from minari.data_collector import EpisodeBuffer
     from minari.dataset.minari_storage import MinariStorage
 
+    obs_mode, num_points = space_obs_mode(observation_space)
+    state_space = (
+        observation_space["state"]
+        if isinstance(observation_space, gym.spaces.Dict)
+        else observation_space
+    )
     final = fmt.dataset_dir(root, split, category)
     make_dirs(final.parent)
     tmp = Path(tempfile.mkdtemp(prefix=f".{category}.tmp-", dir=final.parent))
@@ -81,16 +121,17 @@ def write_minari(
                 fmt.ENV_ID_KEY: env_id,
                 fmt.SPLIT_KEY: split,
                 fmt.CATEGORY_KEY: category,
-                fmt.OBS_SIZE_KEY: int(np.prod(observation_space.shape or (0,))),
+                fmt.OBS_SIZE_KEY: int(np.prod(state_space.shape or (0,))),
                 fmt.ACTION_SIZE_KEY: int(np.prod(action_space.shape or (0,))),
-                fmt.OBS_MODE_KEY: "state",
+                fmt.OBS_MODE_KEY: obs_mode,
+                fmt.NUM_POINTS_KEY: num_points,
                 "haoi_build_config": config_json,
             }
         )
         buffers = [
             EpisodeBuffer(
                 id=k,
-                observations=np.asarray(e["observations"], dtype=np.float64),
+                observations=episode_observations(e["observations"], observation_space),
                 actions=np.asarray(e["actions"], dtype=np.float32),
                 rewards=list(np.asarray(e["rewards"], dtype=np.float64)),
                 terminations=list(np.asarray(e["terminations"], dtype=bool)),

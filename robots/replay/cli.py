@@ -221,9 +221,8 @@ def _run_policy(args: argparse.Namespace, result) -> str:
     from haoi_envs import demo_format as fmt
     from haoi_envs.errors import HaoiError
     from haoi_envs.video import write_video
-    from robots.demos.builder import episode_spec
+    from robots.demos.builder import episode_spec, expert_reference
     from robots.demos.config import DemoBuildConfig
-    from robots.demos.expert import reference_targets
 
     runners = {e.name: e for e in entry_points(group="haoi.policy_runners")}
     if "imitation" not in runners:
@@ -238,7 +237,7 @@ def _run_policy(args: argparse.Namespace, result) -> str:
     env = fmt.make_env(spec)
     try:
         dt = float(args.record["timestep"])
-        ref = reference_targets(env.unwrapped, result.qpos, dt, config.squeeze)
+        ref = expert_reference(env.unwrapped, result.qpos, dt, spec, config)
     finally:
         env.close()
     spec = spec.replace(max_steps=len(ref) + config.hold_steps)

@@ -1,0 +1,68 @@
+"""The floating ShadowHand's wrist pose from its six wrist joints, and back.
+
+The wrapper body carries slides ``wrist_tx/ty/tz`` along the world axes, then hinges
+``wrist_rx/ry/rz`` about x, y and z in that order (:mod:`robots.shadow.hand_xml`), so the hand's
+pose (at the hinge pivot, the wrist keypoint) is ``T = [Rx(rx) Ry(ry) Rz(rz), (tx, ty, tz)]``:
+intrinsic XYZ Euler angles. The same six values are the wrist servos' targets, so these functions
+work on joint values and on actuator targets alike.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+EULER_SEQUENCE = "XYZ"
+"""scipy's name of the hinges' order: intrinsic rotations about x, then y, then z."""
+
+
+def wrist_pose(wrist: np.ndarray) -> np.ndarray:
+    """The hand's pose from its wrist values.
+
+    Args:
+        wrist: (6,) ``(tx, ty, tz, rx, ry, rz)``, m and rad.
+
+    Returns:
+        (4, 4) the pose of the hinge pivot in the world, m.
+    """
+    w = np.asarray(wrist, dtype=np.float64)
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_euler(EULER_SEQUENCE, w[3:6]).as_matrix()
+    out[:3, 3] = w[:3]
+    return out
+
+
+def wrist_values(pose: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """The wrist values of a pose, the hinge angles nearest to ``near``'s.
+
+    Args:
+        pose: (4, 4) the pose of the hinge pivot in the world, m.
+        near: (6,) wrist values whose angles the result stays close to: of the two Euler
+            triples of the rotation, each angle moved by whole turns to within pi of ``near``'s,
+            the one nearer to it; m and rad.
+
+    Returns:
+        (6,) ``(tx, ty, tz, rx, ry, rz)``, m and rad.
+    """
+    ref = np.asarray(near, dtype=np.float64)[3:6]
+    a, b, c = Rotation.from_matrix(np.asarray(pose)[:3, :3]).as_euler(EULER_SEQUENCE)
+    best = None
+    for euler in (np.array([a, b, c]), np.array([a + np.pi, np.pi - b, c + np.pi])):  # same R
+        euler = ref + (euler - ref + np.pi) % (2 * np.pi) - np.pi
+        if best is None or np.abs(euler - ref).sum() < np.abs(best - ref).sum():
+            best = euler
+    return np.concatenate([np.asarray(pose, dtype=np.float64)[:3, 3], best])
+
+
+def carry_wrist(wrist: np.ndarray, motion: np.ndarray) -> np.ndarray:
+    """Moves the hand rigidly by a world motion.
+
+    Args:
+        wrist: (6,) wrist values, m and rad.
+        motion: (4, 4) the rigid motion applied in the world frame (e.g. a part's pose after a
+            joint change times the inverse of its pose before).
+
+    Returns:
+        (6,) the wrist values of ``motion @ wrist_pose(wrist)``, angles near ``wrist``'s.
+    """
+    return wrist_values(np.asarray(motion) @ wrist_pose(wrist), wrist)
