@@ -210,7 +210,7 @@ def test_wilson_interval_of_the_benchmark():
     lo, hi = bench.wilson(15, 30)
     assert lo == pytest.approx(1 - hi) and 0.3 < lo < 0.5
     assert bench.sequence_indices(10, 3) == [0, 4, 9]
-    rows = bench.row_settings(["keypoints", "object"], [0.0, 0.5])  # 0.5: the builder's default
+    rows = bench.row_settings(["keypoints", "object"], [0.0, 0.75])  # 0.75: the builder's default
     assert [r[0] for r in rows] == [
         "keypoints, overshoot 0",
         "keypoints",

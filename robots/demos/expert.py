@@ -19,7 +19,7 @@ and ``J1`` (the PIP/DIP tendon). ``J3`` is the knuckle's abduction in this model
 "squeeze" there slid every fingertip 2 cm toward the thumb), so it is not squeezed."""
 OVERSHOOT_STEPS = 20
 """Env steps over which :func:`overshoot_tail` ramps the hand past the reference's end."""
-OVERSHOOT_SPAN = 0.5
+OVERSHOOT_SPAN = 0.75
 """How far past the goal :func:`overshoot_tail` carries the hand by default, as a fraction of the
 task's motion: enough to finish a motion that stalled, too little to make one the reference did
 not (a hand that never moved the part is not kept)."""
