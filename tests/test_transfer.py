@@ -321,3 +321,17 @@ def test_overshoot_tail_carries_the_hand_with_the_part_past_the_goal():
         DemoBuildConfig(data="d", out="o", overshoot=-0.5)
     assert hi > goal
     env.close()
+
+
+def test_wrist_values_at_gimbal_lock_keep_the_reference_rz():
+    import warnings
+
+    from robots.shadow.wrist_pose import wrist_pose, wrist_values
+
+    for ry in (np.pi / 2, -np.pi / 2):
+        w = np.array([0.1, 0.0, 0.2, 0.4, ry, -0.7])
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # no scipy gimbal-lock warning reaches the user
+            out = wrist_values(wrist_pose(w), w)
+        np.testing.assert_allclose(out, w, atol=1e-6)
+        np.testing.assert_allclose(wrist_pose(out), wrist_pose(w), atol=1e-9)

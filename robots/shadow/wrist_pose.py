@@ -9,11 +9,16 @@ work on joint values and on actuator targets alike.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 EULER_SEQUENCE = "XYZ"
 """scipy's name of the hinges' order: intrinsic rotations about x, then y, then z."""
+GIMBAL_COS = 1e-6
+"""Below this |cos(ry)| the x and z hinges are coaxial (gimbal lock): only rx + rz or rx - rz
+is determined, and :func:`wrist_values` keeps the reference's rz."""
 
 
 def wrist_pose(wrist: np.ndarray) -> np.ndarray:
@@ -38,16 +43,25 @@ def wrist_values(pose: np.ndarray, near: np.ndarray) -> np.ndarray:
     Args:
         pose: (4, 4) the pose of the hinge pivot in the world, m.
         near: (6,) wrist values whose angles the result stays close to: of the two Euler
-            triples of the rotation, each angle moved by whole turns to within pi of ``near``'s,
-            the one nearer to it; m and rad.
+            triples of the rotation (at gimbal lock, also the one with ``near``'s rz), each angle
+            moved by whole turns to within pi of ``near``'s, the one nearer to it; m and rad.
 
     Returns:
         (6,) ``(tx, ty, tz, rx, ry, rz)``, m and rad.
     """
     ref = np.asarray(near, dtype=np.float64)[3:6]
-    a, b, c = Rotation.from_matrix(np.asarray(pose)[:3, :3]).as_euler(EULER_SEQUENCE)
+    rot = np.asarray(pose, dtype=np.float64)[:3, :3]
+    with warnings.catch_warnings():  # gimbal lock is handled below
+        warnings.simplefilter("ignore", UserWarning)
+        a, b, c = Rotation.from_matrix(rot).as_euler(EULER_SEQUENCE)
+    triples = [np.array([a, b, c]), np.array([a + np.pi, np.pi - b, c + np.pi])]  # same R
+    if abs(np.cos(b)) < GIMBAL_COS:  # rx and rz share an axis: keep rz, give rx the rest
+        for sign in (1.0, -1.0):
+            t = np.array([a + sign * (c - ref[2]), b, ref[2]])
+            if np.allclose(Rotation.from_euler(EULER_SEQUENCE, t).as_matrix(), rot, atol=1e-6):
+                triples.append(t)
     best = None
-    for euler in (np.array([a, b, c]), np.array([a + np.pi, np.pi - b, c + np.pi])):  # same R
+    for euler in triples:
         euler = ref + (euler - ref + np.pi) % (2 * np.pi) - np.pi
         if best is None or np.abs(euler - ref).sum() < np.abs(best - ref).sum():
             best = euler
