@@ -2,6 +2,7 @@
 
     python benchmarks/bench_imitation.py --data DIR --out OUT [--categories laptop]
         [--train-limit 100] [--test-limit 50] [--episodes 50] [--algos bc dagger] [--workers 2]
+        [--lm RUN [--gen-decoding greedy sampled]]
 
 Prints, per category:
 
@@ -70,6 +71,11 @@ def main() -> None:
         help="a `haoi train lm` run: also learn from its sequences generated for the same train "
         "tasks (instruction, object, start) and compare with learning from the real ones",
     )  # fmt: skip
+    p.add_argument(
+        "--gen-decoding", nargs="+", default=["greedy"], choices=["greedy", "sampled"],
+        help="how --lm decodes its sequences: greedy (the plans a controller executes) and/or "
+        "sampled (the default sampling, one seed per task); each its own demos and rows",
+    )  # fmt: skip
     args = p.parse_args()
 
     demos = os.path.join(args.out, "demos")
@@ -83,29 +89,36 @@ def main() -> None:
         print(f"-- {split}")
         print("\n".join(s.lines()))
 
-    gen_demos = os.path.join(args.out, "demos_generated")
+    gen_demos: dict[str, str] = {}
     if args.lm:
         from tqdm import tqdm
 
         from policies.imitation.generated import write_generated
+        from policies.lm.generate import DEFAULT_SAMPLING
         from robots.demos.builder import sequence_indices
 
-        gen_dir = os.path.join(args.out, "generated")
-        print(f"\n== generated sequences ({args.lm}, greedy, one per real train task)")
-        for c in args.categories:
-            real_cfg = DemoBuildConfig(data=args.data, out=demos, categories=(c,),
-                                       limit=args.train_limit)  # fmt: skip
-            idx = sequence_indices(real_cfg, c)
-            t0 = time.perf_counter()
-            with tqdm(total=len(idx), desc=f"generate {c}", disable=True) as bar:
-                write_generated(args.lm, args.data, "train", c, idx, gen_dir, bar.update)
-            print(f"{c}: {len(idx)} sequences in {time.perf_counter() - t0:.1f} s")
-        cfg = DemoBuildConfig(
-            data=args.data, out=gen_demos, categories=tuple(args.categories), split="train",
-            workers=args.workers, generated=gen_dir,
-        )  # fmt: skip
-        s = build_demos(cfg, progress=False)
-        print("\n".join(s.lines()))
+        for decoding in args.gen_decoding:
+            # the greedy set keeps its first name, so earlier runs resume
+            tag = "" if decoding == "greedy" else f"_{decoding}"
+            gen_dir = os.path.join(args.out, "generated" + tag)
+            sampling = None if decoding == "greedy" else DEFAULT_SAMPLING
+            print(f"\n== generated sequences ({args.lm}, {decoding}, one per real train task)")
+            for c in args.categories:
+                real_cfg = DemoBuildConfig(data=args.data, out=demos, categories=(c,),
+                                           limit=args.train_limit)  # fmt: skip
+                idx = sequence_indices(real_cfg, c)
+                t0 = time.perf_counter()
+                with tqdm(total=len(idx), desc=f"generate {c}", disable=True) as bar:
+                    write_generated(args.lm, args.data, "train", c, idx, gen_dir, bar.update,
+                                    sampling=sampling)  # fmt: skip
+                print(f"{c}: {len(idx)} sequences in {time.perf_counter() - t0:.1f} s")
+            gen_demos[decoding] = os.path.join(args.out, "demos_generated" + tag)
+            cfg = DemoBuildConfig(
+                data=args.data, out=gen_demos[decoding], categories=tuple(args.categories),
+                split="train", workers=args.workers, generated=gen_dir,
+            )  # fmt: skip
+            s = build_demos(cfg, progress=False)
+            print("\n".join(s.lines()))
 
     rates = []
     for c in args.categories:
@@ -144,20 +157,21 @@ def main() -> None:
             (r,) = evaluate(policy, demos, "test", [c], args.episodes)
             print(f"       test: {r.line()} [{time.perf_counter() - t0:.1f} s]")
             rates.append((c, algo, r.rate))
-            if args.lm and algo in ("bc", "dagger"):
-                run_g = os.path.join(args.out, "runs", f"{c}-{algo}-generated")
+            for decoding, gdemos in gen_demos.items() if algo in ("bc", "dagger") else ():
+                tag = "" if decoding == "greedy" else f"-{decoding}"
+                run_g = os.path.join(args.out, "runs", f"{c}-{algo}-generated{tag}")
                 t0 = time.perf_counter()
-                sg = train(cfg.replace_demos(gen_demos, run_g), progress=False)
+                sg = train(cfg.replace_demos(gdemos, run_g), progress=False)
                 wall = time.perf_counter() - t0
                 pol_g, _ = load_policy(run_g)
                 (rg,) = evaluate(pol_g, demos, "test", [c], args.episodes)
                 ratio = rg.rate / r.rate if r.rate else float("nan")
                 print(
-                    f"{algo + ' gen':<10} train {wall:6.1f} s ({sg.demos} generated demos, "
-                    f"{sg.samples} samples)\n       test: {rg.line()}\n       generated / "
+                    f"{algo + ' gen ' + decoding:<10} train {wall:6.1f} s ({sg.demos} generated "
+                    f"demos, {sg.samples} samples)\n       test: {rg.line()}\n       generated / "
                     f"real = {ratio:.2f} (target >= 0.90)"
                 )
-                rates.append((c, algo + "-gen", rg.rate))
+                rates.append((c, f"{algo}-gen{tag or '-greedy'}", rg.rate))
     print("\n== summary (test split, unseen instances)")
     for algo in sorted({a for _, a, _ in rates}, key=[a for _, a, _ in rates].index):
         got = [x for c, a, x in rates if a == algo]

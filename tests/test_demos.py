@@ -99,6 +99,22 @@ def test_resume_skips_sequences_already_done(built):
     assert DemoBuildConfig.from_dict(saved).limit == 2
 
 
+def test_workers_after_torch_ran_give_the_same_demos(built, tmp_path):
+    """Two workers after this process ran torch's threaded kernels (as the language model does
+    before ``demos build --generated``) finish, with the single worker's demos (spawned
+    workers: a forked child entering OpenMP hangs)."""
+    import torch
+
+    torch.sin(torch.rand(1 << 16))  # starts the OpenMP thread pool in this process
+    data, demos = built
+    s = build_demos(DemoBuildConfig(data=str(data), out=str(tmp_path / "d"), limit=2, workers=2),
+                    progress=False)  # fmt: skip
+    assert s.processed == {"laptop": 2}
+    one = fmt.read_episode_specs(demos, "train", "laptop")
+    two = fmt.read_episode_specs(tmp_path / "d", "train", "laptop")
+    assert [x.to_json() for x in two] == [x.to_json() for x in one]
+
+
 def test_a_demo_is_kept_only_when_the_object_followed(built):
     data, _ = built
     ds = HaoiLangDataset(data, split="train", categories=["laptop"])

@@ -640,3 +640,30 @@ def test_generated_wrist_is_carried_with_the_part(lm_data, lm_run):
         # Keypoints and the simulator's joints follow the carried wrist.
         np.testing.assert_allclose(a.arrays["keypoints"][:, 0], a.arrays["hand_trans"], atol=1e-5)
         np.testing.assert_allclose(a.arrays["hand_qpos"][:, :3], a.arrays["hand_trans"], atol=1e-4)
+
+
+def test_generated_demo_sources_greedy_and_sampled(lm_data, lm_run, tmp_path):
+    """``write_generated``: one file per source with the demo keys; sampled decoding is seeded
+    by the source index, so a second run writes the same sequences."""
+    from policies.imitation.generated import write_generated
+    from policies.lm.generate import DEFAULT_SAMPLING
+    from robots.demos.generated import REQUIRED, GeneratedSource
+
+    ds = HaoiLangDataset(lm_data, "train", categories=["laptop"])
+    idx = [0, 1]
+    greedy = write_generated(lm_run[0], lm_data, "train", "laptop", idx, str(tmp_path / "g"))
+    a = write_generated(lm_run[0], lm_data, "train", "laptop", idx, str(tmp_path / "a"),
+                        sampling=DEFAULT_SAMPLING)  # fmt: skip
+    b = write_generated(lm_run[0], lm_data, "train", "laptop", idx, str(tmp_path / "b"),
+                        sampling=DEFAULT_SAMPLING)  # fmt: skip
+    assert [f.name for f in greedy] == ["laptop_000000.npz", "laptop_000001.npz"]
+    src = GeneratedSource(tmp_path / "g", "laptop")
+    assert len(src) == 2
+    for i in idx:
+        r, g = ds.raw(i), src.raw(i)
+        assert set(REQUIRED) <= set(g)
+        assert g["task"] == str(r["task"]) and g["instruction"] == str(r["instruction"])
+        np.testing.assert_allclose(g["goal"], np.atleast_1d(r["goal"]))
+        with np.load(a[i]) as za, np.load(b[i]) as zb:
+            np.testing.assert_array_equal(za["hand_pose"], zb["hand_pose"])
+    ds.close()

@@ -1,7 +1,8 @@
 """Generated sequences for demonstrations: the language model's proposals for dataset tasks.
 
 For each chosen sequence of a split, the token policy proposes one sequence from the same
-instruction, object and start joint state (greedy decoding, the plans a controller executes),
+instruction, object and start joint state (greedy decoding by default, the plans a controller
+executes; a sampling configuration gives varied sequences, one seed per source index),
 written as ``<out>/<category>_<index>.npz`` in the format ``haoi demos build --generated`` reads
 (:mod:`robots.demos.generated`: the dataset-format arrays and meta, plus ``task``, ``start`` and
 ``goal`` of the source, the instructed target).
@@ -17,7 +18,14 @@ from haoi_envs.atomic import atomic_savez
 
 
 def write_generated(
-    run: str, data: str, split: str, category: str, indices: list[int], out: str, progress=None
+    run: str,
+    data: str,
+    split: str,
+    category: str,
+    indices: list[int],
+    out: str,
+    progress=None,
+    sampling=None,
 ) -> list[Path]:
     """Proposes one sequence per source index and writes it (existing files are kept).
 
@@ -29,6 +37,8 @@ def write_generated(
         indices: indices in ``HaoiLangDataset(data, split, categories=[category])``.
         out: output directory.
         progress: called after each sequence (a progress bar's ``update``), or None.
+        sampling: a :class:`policies.lm.generate.SamplingConfig`; None: greedy
+            (:data:`policies.lm.policy.PLAN_SAMPLING`). The seed of index i is i.
 
     Returns:
         The files, one per index.
@@ -53,7 +63,7 @@ def write_generated(
         (seq,) = policy.propose(
             str(r["instruction"]), obj, "generation", n=1, seed=int(i),
             joint=int(r["joint"]), q_start=np.asarray(r["start"], np.float64),
-            sampling=PLAN_SAMPLING,
+            sampling=PLAN_SAMPLING if sampling is None else sampling,
         )  # fmt: skip
         meta = {k: np.asarray(v) for k, v in seq.meta.items()}
         facts = {

@@ -353,7 +353,9 @@ def _run(jobs: list[tuple], workers: int) -> Iterator[tuple[str, int, bool]]:
         return
     import multiprocessing as mp
 
-    with mp.get_context("fork").Pool(workers) as pool:
+    # spawn, not fork: a parent that has run torch (the language model generating the sequences,
+    # say) holds an OpenMP thread pool, and a forked child that enters OpenMP hangs.
+    with mp.get_context("spawn").Pool(workers) as pool:
         yield from pool.imap_unordered(_work, jobs, chunksize=1)
 
 
