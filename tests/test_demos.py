@@ -101,8 +101,8 @@ def test_resume_skips_sequences_already_done(built):
 
 def test_workers_after_torch_ran_give_the_same_demos(built, tmp_path):
     """Two workers after this process ran torch's threaded kernels (as the language model does
-    before ``demos build --generated``) finish, with the single worker's demos (spawned
-    workers: a forked child entering OpenMP hangs)."""
+    before ``demos build --generated``) finish, with the single worker's demos (forked workers
+    on one thread each: a forked child entering OpenMP with the parent's pool would hang)."""
     import torch
 
     torch.sin(torch.rand(1 << 16))  # starts the OpenMP thread pool in this process

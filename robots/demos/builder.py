@@ -346,6 +346,13 @@ def _jobs(config: DemoBuildConfig) -> tuple[list[tuple], dict[str, int], dict[st
     return jobs, skipped, counts
 
 
+def _one_thread() -> None:
+    """A worker's initializer: torch (and its OpenMP and MKL) on one thread."""
+    import torch
+
+    torch.set_num_threads(1)
+
+
 def _run(jobs: list[tuple], workers: int) -> Iterator[tuple[str, int, bool]]:
     if workers == 1 or len(jobs) <= 1:
         for j in jobs:
@@ -353,9 +360,10 @@ def _run(jobs: list[tuple], workers: int) -> Iterator[tuple[str, int, bool]]:
         return
     import multiprocessing as mp
 
-    # spawn, not fork: a parent that has run torch (the language model generating the sequences,
-    # say) holds an OpenMP thread pool, and a forked child that enters OpenMP hangs.
-    with mp.get_context("spawn").Pool(workers) as pool:
+    # A parent that has run torch (the language model generating the sequences, say) holds an
+    # OpenMP thread pool that a forked child inherits without its threads: a child entering a
+    # parallel region would hang, so each child computes on one thread.
+    with mp.get_context("fork").Pool(workers, initializer=_one_thread) as pool:
         yield from pool.imap_unordered(_work, jobs, chunksize=1)
 
 
