@@ -12,8 +12,9 @@ from haoi_envs.mjcf import OBJECT_CONAFFINITY, OBJECT_CONTYPE, MjcfFragment
 from robots.retarget import RetargetConfig, Retargeter, RetargetInputError
 from robots.retarget.frames import CAMERA_TO_WORLD, to_world
 from robots.retarget.scale import bone_lengths, calibrate_scale
-from robots.retarget.wrist_frame import euler_xyz, rotation_xyz, wrist_frame
+from robots.retarget.wrist_frame import wrist_frame
 from robots.shadow.model import build_shadow_scene
+from robots.shadow.wrist_pose import euler_xyz, rotation_xyz
 
 
 @pytest.fixture(scope="module")

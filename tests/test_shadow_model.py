@@ -20,9 +20,9 @@ from haoi_envs.mjcf import (
     OBJECT_CONTYPE,
     MjcfFragment,
 )
-from robots.retarget.wrist_frame import rotation_xyz
 from robots.shadow.keypoints import KEYPOINT_BODIES, KEYPOINT_SITES
 from robots.shadow.model import build_shadow_model, build_shadow_scene, build_shadow_spec
+from robots.shadow.wrist_pose import rotation_xyz
 
 BOX = MjcfFragment(
     worldbody=(

@@ -51,9 +51,10 @@ from robots.retarget.hand_index import HandIndex
 from robots.retarget.ik_problem import IKProblem
 from robots.retarget.object_mode import ObjectJoints
 from robots.retarget.solve_loop import PENETRATION_TOLERANCE, PUSH_OUT_STEPS, SolveLoop
-from robots.retarget.wrist_frame import euler_xyz, wrist_frame
+from robots.retarget.wrist_frame import wrist_frame
 from robots.shadow.model import DEFAULT_PREFIX, build_shadow_model, shadow_names
 from robots.shadow.names import ShadowNames
+from robots.shadow.wrist_pose import euler_xyz
 
 if TYPE_CHECKING:
     from haoi_envs.objects import ArticulatedObject

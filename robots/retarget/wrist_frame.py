@@ -1,4 +1,4 @@
-"""The wrist frame built from hand keypoints, and the Euler angles of the wrist base."""
+"""The wrist frame built from hand keypoints (its hinge angles: :mod:`robots.shadow.wrist_pose`)."""
 
 from __future__ import annotations
 
@@ -34,32 +34,3 @@ def wrist_frame(keypoints: np.ndarray) -> np.ndarray:
     bad = ~np.isfinite(frame).all(axis=(-2, -1))
     frame[bad] = np.nan
     return frame
-
-
-def euler_xyz(rotation: np.ndarray) -> np.ndarray:
-    """Angles ``(a, b, c)`` with ``rotation = Rx(a) @ Ry(b) @ Rz(c)``, b in [-pi/2, pi/2].
-
-    These are the wrist hinge angles (``wrist_rx``, ``wrist_ry``, ``wrist_rz``) that give the
-    ShadowHand wrapper body a world orientation ``rotation``.
-
-    Args:
-        rotation: (3, 3) rotation matrix.
-
-    Returns:
-        (3,) angles, radians.
-    """
-    r = np.asarray(rotation, dtype=np.float64)
-    b = np.arcsin(np.clip(r[0, 2], -1.0, 1.0))
-    a = np.arctan2(-r[1, 2], r[2, 2])
-    c = np.arctan2(-r[0, 1], r[0, 0])
-    return np.array([a, b, c])
-
-
-def rotation_xyz(angles: np.ndarray) -> np.ndarray:
-    """``Rx(a) @ Ry(b) @ Rz(c)`` for angles ``(a, b, c)`` in radians; (3, 3)."""
-    a, b, c = np.asarray(angles, dtype=np.float64)
-    ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
-    rx = np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
-    ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
-    rz = np.array([[cc, -sc, 0], [sc, cc, 0], [0, 0, 1]])
-    return rx @ ry @ rz

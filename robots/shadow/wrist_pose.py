@@ -21,6 +21,35 @@ GIMBAL_COS = 1e-6
 is determined, and :func:`wrist_values` keeps the reference's rz."""
 
 
+def euler_xyz(rotation: np.ndarray) -> np.ndarray:
+    """Angles ``(a, b, c)`` with ``rotation = Rx(a) @ Ry(b) @ Rz(c)``, b in [-pi/2, pi/2].
+
+    These are the wrist hinge angles (``wrist_rx``, ``wrist_ry``, ``wrist_rz``) that give the
+    ShadowHand wrapper body a world orientation ``rotation``.
+
+    Args:
+        rotation: (3, 3) rotation matrix.
+
+    Returns:
+        (3,) angles, radians.
+    """
+    r = np.asarray(rotation, dtype=np.float64)
+    b = np.arcsin(np.clip(r[0, 2], -1.0, 1.0))
+    a = np.arctan2(-r[1, 2], r[2, 2])
+    c = np.arctan2(-r[0, 1], r[0, 0])
+    return np.array([a, b, c])
+
+
+def rotation_xyz(angles: np.ndarray) -> np.ndarray:
+    """``Rx(a) @ Ry(b) @ Rz(c)`` for angles ``(a, b, c)`` in radians; (3, 3)."""
+    a, b, c = np.asarray(angles, dtype=np.float64)
+    ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
+    rx = np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
+    ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
+    rz = np.array([[cc, -sc, 0], [sc, cc, 0], [0, 0, 1]])
+    return rx @ ry @ rz
+
+
 def wrist_pose(wrist: np.ndarray) -> np.ndarray:
     """The hand's pose from its wrist values.
 
@@ -32,7 +61,7 @@ def wrist_pose(wrist: np.ndarray) -> np.ndarray:
     """
     w = np.asarray(wrist, dtype=np.float64)
     out = np.eye(4)
-    out[:3, :3] = Rotation.from_euler(EULER_SEQUENCE, w[3:6]).as_matrix()
+    out[:3, :3] = rotation_xyz(w[3:6])
     out[:3, 3] = w[:3]
     return out
 
@@ -51,6 +80,7 @@ def wrist_values(pose: np.ndarray, near: np.ndarray) -> np.ndarray:
     """
     ref = np.asarray(near, dtype=np.float64)[3:6]
     rot = np.asarray(pose, dtype=np.float64)[:3, :3]
+    # scipy, not euler_xyz: at gimbal lock it still returns a triple that gives the rotation
     with warnings.catch_warnings():  # gimbal lock is handled below
         warnings.simplefilter("ignore", UserWarning)
         a, b, c = Rotation.from_matrix(rot).as_euler(EULER_SEQUENCE)
@@ -58,7 +88,7 @@ def wrist_values(pose: np.ndarray, near: np.ndarray) -> np.ndarray:
     if abs(np.cos(b)) < GIMBAL_COS:  # rx and rz share an axis: keep rz, give rx the rest
         for sign in (1.0, -1.0):
             t = np.array([a + sign * (c - ref[2]), b, ref[2]])
-            if np.allclose(Rotation.from_euler(EULER_SEQUENCE, t).as_matrix(), rot, atol=1e-6):
+            if np.allclose(rotation_xyz(t), rot, atol=1e-6):
                 triples.append(t)
     best = None
     for euler in triples:
