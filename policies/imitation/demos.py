@@ -15,7 +15,7 @@ import numpy as np
 
 from haoi_envs import demo_format as fmt
 from haoi_envs.demo_format import DemoFormatError, EpisodeSpec
-from haoi_envs.envs.env_observation import describe_obs_mode
+from haoi_envs.envs.env_observation import OBS_MODES, describe_obs_mode
 from policies.imitation.observations import Observations
 
 
@@ -117,10 +117,10 @@ def load_category(root: str | os.PathLike, split: str, category: str) -> list[De
             f"{act_size}: the demos are of another env version; rebuild them"
         )
     obs_mode, _ = fmt.metadata_obs_mode(meta)
-    if obs_mode not in ("state", "state+points"):
+    if obs_mode not in OBS_MODES:
         raise DemoFormatError(
-            f"{os.fspath(path)!r} has obs_mode {obs_mode!r}; this haoi reads 'state' and "
-            "'state+points' demos"
+            f"{os.fspath(path)!r} has obs_mode {obs_mode!r}; this haoi reads "
+            f"{' and '.join(map(repr, OBS_MODES))} demos"
         )
     out = []
     metas = list(ds.storage.get_episode_metadata(range(ds.total_episodes)))

@@ -8,11 +8,10 @@ from typing import Any
 from haoi_envs.config import JsonConfig, check_float, check_int
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.data.schema import SPLITS
+from haoi_envs.envs.env_observation import OBS_MODES
 from haoi_envs.errors import InvalidArgumentError, check_choice
 from robots.demos.expert import OVERSHOOT_SPAN
 
-OBS_MODES = ("state", "state+points")
-"""The env observation modes a build can store (``haoi_envs.envs.env_observation.OBS_MODES``)."""
 OBJECT_MODE_SQUEEZE: dict[str, float] = {"stapler": 0.0, "scissors": 0.0, "eyeglasses": 0.0}
 """The expert's ``squeeze`` (rad) for the categories whose sequences the ``"object"`` retargeting
 mode (``robots.retarget``) tracks better without it: their grasps are pinches, whose grip the
