@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import mink
+import mujoco
 import numpy as np
+import pytest
 
 from haoi_envs.mjcf import OBJECT_CONAFFINITY, OBJECT_CONTYPE, MjcfFragment
 from robots.retarget import RetargetConfig
@@ -50,3 +52,57 @@ def test_the_loop_stops_at_once_on_reached_targets():
     assert solver.loop.iterate(10) == (1, True)  # the first step moves no site
     np.testing.assert_allclose(solver.configuration.data.qpos, q0, atol=1e-9)
     assert not solver.loop.check_penetration() and not solver._penetrating  # no push-out task
+
+
+def _hand_near(model, names, wrist_tz: float):
+    """The hand at rest, lifted ``wrist_tz`` metres; its collision limit (2 cm detection)."""
+    from robots.retarget.object_terms import MarginCollisionLimit
+
+    data = mujoco.MjData(model)
+    data.qpos[model.joint(names.wrist_joint_names[2]).qposadr[0]] = wrist_tz
+    mujoco.mj_forward(model, data)
+    hand = np.array([model.geom(n).id for n in names.collision_geom_names])
+    return data, MarginCollisionLimit(model, hand, detection=0.02, min_distance=0.001)
+
+
+def _contacts(limit, data) -> list[tuple[tuple[int, int], np.ndarray, float]]:
+    """(geom pair, point, signed distance) of each contact within the limit's detection."""
+    idx = limit._contacts(data)
+    con = data.contact
+    return [
+        (tuple(int(g) for g in con.geom[k]), con.pos[k].copy(), float(con.dist[k])) for k in idx
+    ]
+
+
+@pytest.mark.parametrize("wrist_tz", [0.03, 0.17])  # fingers near the floor / on the box
+def test_contact_gradients_are_the_distances_derivatives(wrist_tz):
+    """``contact_gradients`` (the collision limit's and the push-out task's rows) against finite
+    differences of the contacts' signed distances; the world body's side contributes nothing."""
+    from robots.retarget.object_terms import contact_gradients
+
+    model, names = build_shadow_scene([BOX])
+    data, limit = _hand_near(model, names, wrist_tz)
+    idx = limit._contacts(data)
+    assert len(idx) >= 10
+    grad = contact_gradients(model, data, idx)
+    assert grad.shape == (len(idx), model.nv) and np.isfinite(grad).all()
+    G = limit.compute_qp_inequalities(mink.Configuration(model, data.qpos.copy()), 0.01).G
+    np.testing.assert_allclose(G, -grad, atol=1e-12)  # the limit's rows are these, negated
+    world = (model.geom_bodyid[data.contact.geom[idx]] == 0).any(axis=1)
+    assert world.any() == (wrist_tz < 0.1)  # the floor's contacts are in the first case only
+    before = _contacts(limit, data)
+    rng = np.random.default_rng(0)
+    dq = 1e-5 * rng.standard_normal(model.nv)
+    mujoco.mj_integratePos(model, data.qpos, dq, 1.0)
+    mujoco.mj_forward(model, data)
+    after = _contacts(limit, data)
+    pred, actual = [], []
+    for r, (pair, x, dist) in enumerate(before):  # the same pair's contact nearest to x
+        near = [(np.linalg.norm(y - x), e) for q, y, e in after if q == pair]
+        if near and min(near)[0] < 1e-4:
+            pred.append(grad[r] @ dq)
+            actual.append(min(near)[1] - dist)
+    assert len(pred) >= 10
+    pred, actual = np.array(pred), np.array(actual)
+    assert np.abs(actual).max() > 1e-7  # the step moved the hand
+    np.testing.assert_allclose(pred, actual, atol=1e-3 * np.abs(actual).max())

@@ -335,3 +335,27 @@ def test_wrist_values_at_gimbal_lock_keep_the_reference_rz():
             out = wrist_values(wrist_pose(w), w)
         np.testing.assert_allclose(out, w, atol=1e-6)
         np.testing.assert_allclose(wrist_pose(out), wrist_pose(w), atol=1e-9)
+
+
+def test_press_offsets_press_each_contact_by_the_depth_with_its_own_finger(scissors):
+    """``press_offsets``: each contacting finger's own joints move the contact point ``depth``
+    into the surface along the normal (first order); nothing else moves."""
+    _, rec = scissors
+    rt = ObjectRetargeters().get("scissors", int(rec["instance"]), str(rec["variant"]), "object")
+    terms = rt.object_terms
+    names = [s[0] for s in SEGMENTS]
+    segments = np.array([names.index("thumb_distal"), names.index("index_distal")])
+    nv = terms._finger_mask.shape[1]
+    rng = np.random.default_rng(0)
+    jac = rng.standard_normal((3 * len(segments), nv))  # wrist columns too: not moved
+    for i, s in enumerate(segments):  # a point of a finger moves with that finger only
+        others = np.setdiff1d(np.arange(6, nv), terms.finger_dofs[s])
+        jac[3 * i : 3 * i + 3, others] = 0.0
+    normals = rng.standard_normal((len(segments), 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    dq = terms.press_offsets(jac, normals, segments, 0.004)
+    moved = np.flatnonzero(dq)
+    assert set(moved) == set(np.concatenate([terms.finger_dofs[s] for s in segments]))
+    for i in range(len(segments)):
+        assert normals[i] @ jac[3 * i : 3 * i + 3] @ dq == pytest.approx(-0.004)
+    assert not terms.press_offsets(jac[:0], normals[:0], segments[:0], 0.004).any()

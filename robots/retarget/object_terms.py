@@ -155,6 +155,9 @@ class ObjectTerms:
                 a = int(model.body_parentid[a])
             chains.append(np.array(sorted(dofs), dtype=np.int64))
         self.finger_dofs = chains  # per segment: (k,) dof indices
+        self._finger_mask = np.zeros((len(chains), model.nv))  # (S, nv) 1 on the finger's dofs
+        for i, dofs in enumerate(chains):
+            self._finger_mask[i, dofs] = 1.0
         self.robot_body = np.array(body)  # (S,)
         self.robot_p0 = np.array(p0)  # (S, 3) capsule axis ends in the body frame, m
         self.robot_p1 = np.array(p1)
@@ -310,14 +313,11 @@ class ObjectTerms:
         Returns:
             (nv,) dof offsets, rad (zero outside the contacting fingers).
         """
-        out = np.zeros(jac.shape[1])
-        for i, (n, s) in enumerate(zip(normals, segments, strict=True)):
-            dofs = self.finger_dofs[s]
-            g = n @ jac[3 * i : 3 * i + 3, dofs]
-            gg = float(g @ g)
-            if gg > 1e-10:
-                out[dofs] -= depth * g / gg
-        return out
+        nv = jac.shape[1]
+        g = np.einsum("ci,cin->cn", normals, jac.reshape(-1, 3, nv)) * self._finger_mask[segments]
+        gg = np.einsum("cn,cn->c", g, g)
+        ok = gg > 1e-10
+        return -depth * (g[ok] / gg[ok, None]).sum(axis=0)
 
 
 class ContactTask(mink.Task):
@@ -456,13 +456,18 @@ class PenetrationTask(mink.Task):
         self._hand = np.zeros(model.ngeom, dtype=bool)
         self._hand[np.asarray(hand_geoms, dtype=np.int64)] = True
         self._base = float(cost)
-        self._jac1 = np.zeros((3, model.nv))
-        self._jac2 = np.zeros((3, model.nv))
 
-    def overlaps(self, configuration: mink.Configuration) -> tuple[np.ndarray, np.ndarray]:
+    def overlaps(
+        self, configuration: mink.Configuration, gradients: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Signed distances (C,) m and their gradients (C, nv) of the overlapping pairs that
         involve a hand geom (``mj_collision`` at the configuration; its kinematics must be
-        current)."""
+        current).
+
+        Args:
+            configuration: the configuration.
+            gradients: False skips the gradients (a (0, nv) array comes back), for a check.
+        """
         m, d = configuration.model, configuration.data
         mujoco.mj_collision(m, d)
         nc = d.ncon
@@ -472,13 +477,7 @@ class PenetrationTask(mink.Task):
         geom = con.geom[:nc]
         dist = con.dist[:nc]
         sel = np.flatnonzero((self._hand[geom[:, 0]] | self._hand[geom[:, 1]]) & (dist < 0.0))
-        rows = np.zeros((len(sel), m.nv))
-        j1, j2, body = self._jac1, self._jac2, m.geom_bodyid
-        for r, k in enumerate(sel):
-            p, n = con.pos[k], con.frame[k, :3]
-            mujoco.mj_jac(m, d, j1, None, p, int(body[geom[k, 0]]))
-            mujoco.mj_jac(m, d, j2, None, p, int(body[geom[k, 1]]))
-            rows[r] = n @ (j2 - j1)
+        rows = contact_gradients(m, d, sel) if gradients else np.zeros((0, m.nv))
         return dist[sel].copy(), rows
 
     def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
@@ -532,8 +531,6 @@ class MarginCollisionLimit(mink.Limit):
         self.min_distance = float(min_distance)
         self.gain = float(gain)
         self._collide = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
-        self._jac1 = np.zeros((3, model.nv))
-        self._jac2 = np.zeros((3, model.nv))
 
     def _contacts(self, data: mujoco.MjData) -> np.ndarray:
         m = self.model
@@ -556,16 +553,29 @@ class MarginCollisionLimit(mink.Limit):
     ) -> mink.Constraint:
         m, d = configuration.model, configuration.data
         idx = self._contacts(d)
-        g = np.zeros((len(idx), m.nv))
-        h = np.zeros(len(idx))
-        con, body = d.contact, m.geom_bodyid
-        j1, j2 = self._jac1, self._jac2
-        for r, k in enumerate(idx):
-            g1, g2 = con.geom[k]
-            p, n = con.pos[k], con.frame[k, :3]
-            mujoco.mj_jac(m, d, j1, None, p, int(body[g1]))
-            mujoco.mj_jac(m, d, j2, None, p, int(body[g2]))
-            g[r] = -(n @ (j2 - j1))  # -d dist / d q
-            dist = float(con.dist[k])
-            h[r] = self.gain * (dist - self.min_distance) / dt if dist > self.min_distance else 0.0
+        g = -contact_gradients(m, d, idx)  # -d dist / d q
+        dist = d.contact.dist[idx]
+        h = np.where(dist > self.min_distance, self.gain * (dist - self.min_distance) / dt, 0.0)
         return mink.Constraint(G=g, h=h)
+
+
+def contact_gradients(model: mujoco.MjModel, data: mujoco.MjData, idx: np.ndarray) -> np.ndarray:
+    """Gradients of the signed distances of ``data``'s contacts ``idx`` (of the last
+    ``mj_collision``): ``d d / d q = n^T (J_2(p) - J_1(p))`` at each contact point ``p`` along its
+    normal ``n`` (geom 1 to geom 2), ``J_k`` the point Jacobian of geom k's body (zero for the
+    world body, which is skipped).
+
+    Returns:
+        (len(idx), nv) gradients, m per dof unit.
+    """
+    if len(idx) == 0:
+        return np.zeros((0, model.nv))
+    con = data.contact
+    bodies = model.geom_bodyid[con.geom[idx]]  # (C, 2)
+    pos = con.pos[idx]
+    jac = np.zeros((len(idx), 2, 3, model.nv))
+    for r, p in enumerate(pos):
+        for k in (0, 1):
+            if b := int(bodies[r, k]):
+                mujoco.mj_jac(model, data, jac[r, k], None, p, b)
+    return np.einsum("ci,cin->cn", con.frame[idx, :3], jac[:, 1] - jac[:, 0])

@@ -133,6 +133,6 @@ class SolveLoop:
         pen = self.problem.penetration_task
         if pen is None:
             return False
-        dist, _ = pen.overlaps(self.configuration)
+        dist, _ = pen.overlaps(self.configuration, gradients=False)
         self.penetrating = bool(len(dist) and dist.min() < -PENETRATION_TOLERANCE)
         return self.penetrating
