@@ -156,8 +156,8 @@ class ObjectTerms:
             chains.append(np.array(sorted(dofs), dtype=np.int64))
         self.finger_dofs = chains  # per segment: (k,) dof indices
         self._finger_mask = np.zeros((len(chains), model.nv))  # (S, nv) 1 on the finger's dofs
-        for i, dofs in enumerate(chains):
-            self._finger_mask[i, dofs] = 1.0
+        for i, chain in enumerate(chains):
+            self._finger_mask[i, chain] = 1.0
         self.robot_body = np.array(body)  # (S,)
         self.robot_p0 = np.array(p0)  # (S, 3) capsule axis ends in the body frame, m
         self.robot_p1 = np.array(p1)
