@@ -155,3 +155,61 @@ def test_the_joint_values_of_a_gap_meet_the_known_ones():
     j_rot, _, j_trans, value = join_known(rot, pose, trans, decoded, obj, 0, frames)
     np.testing.assert_allclose(value, q[:, 0], atol=1e-9)  # shifted back in the gap
     np.testing.assert_allclose(j_trans, trans, atol=1e-5)  # and the wrist rides the real part
+
+
+@pytest.mark.parametrize(("category", "instance"), [("laptop", 0), ("dishwasher", 1)])
+def test_a_wrist_decoded_at_another_joint_value_is_moved_to_the_part(category, instance):
+    """``q_ref``: the start frame's wrist was placed against the part at ``q_ref``; carried,
+    it keeps that place on the part at the frames' own joint values, the start frame included."""
+    obj = make_object(category, instance)
+    j = 0
+    rot, trans, q = _motion(obj, j)
+    part = obj.joints[j].part
+    q_ref = float(q[0, j]) + 0.05
+    at_ref = q[0].copy()
+    at_ref[j] = q_ref
+    w = np.eye(4)
+    w[:3, :3], w[:3, 3] = Rotation.from_rotvec(rot[0]).as_matrix(), trans[0]
+    placed = np.linalg.inv(obj.part_pose(part, at_ref)) @ w  # the decoded place on the part
+    new_rot, new_trans = follow_part(rot, trans, obj, j, q, 0, q_ref=q_ref)
+    rel = _wrist_in_part(new_rot.astype(np.float64), new_trans, obj, part, q)
+    np.testing.assert_allclose(rel, np.repeat(placed[None], len(q), 0), atol=1e-5)
+    assert np.abs(new_trans[0] - trans[0]).max() > 1e-3  # the start frame moved with the part
+
+
+def test_a_decoded_joint_is_anchored_to_the_start_and_keeps_its_end():
+    from policies.lm.generated_sequence import anchored_joint
+
+    decoded = np.array([0.40, 0.40, 0.45, 0.60, 0.80, 0.80])
+    out = anchored_joint(decoded, 0.30)
+    assert out.dtype == np.float32
+    np.testing.assert_allclose(out[[0, 1]], 0.30, atol=1e-7)  # at rest: at the start
+    np.testing.assert_allclose(out[-2:], 0.80, atol=1e-7)  # the decoded end (the amount)
+    assert (np.diff(out) >= -1e-7).all()  # still monotonic
+    np.testing.assert_allclose(anchored_joint(np.full(4, 0.5), 0.2), 0.2, atol=1e-7)  # shifted
+
+
+def test_generated_motions_start_where_the_object_is():
+    """A proposal's first ``object_q`` row is the start it was asked from, not the decoded
+    codebook value, and its wrist is carried to the part there."""
+    from policies.lm.policy import TokenPolicy
+
+    policy = TokenPolicy.load("policies/defaults/models/lm")
+    obj = make_object("scissors", 12)
+    q0 = np.array([0.3])
+    (seq,) = policy.propose("Open the scissors by 20 degrees.", obj, q_start=q0, seed=0,
+                            sampling=policy_greedy())  # fmt: skip
+    d = seq.as_dict()
+    np.testing.assert_allclose(d["object_q"][0], q0, atol=1e-6)
+    (free,) = policy.propose("Open the scissors by 20 degrees.", obj, q_start=q0, seed=0,
+                             sampling=policy_greedy(), follow=False)  # fmt: skip
+    f = free.as_dict()
+    assert abs(f["object_q"][0, 0] - q0[0]) > 0.005  # as decoded: the codebook's value
+    # the same tokens: the end (the amount) is the decoded one either way
+    np.testing.assert_allclose(d["object_q"][-1], f["object_q"][-1], atol=1e-6)
+
+
+def policy_greedy():
+    from policies.lm.generate import SamplingConfig
+
+    return SamplingConfig(temperature=0.0)

@@ -30,6 +30,7 @@ def follow_part(
     joint: int,
     q: np.ndarray,
     start: int = 0,
+    q_ref: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The wrist carried with the moved part from frame ``start`` on.
 
@@ -43,6 +44,10 @@ def follow_part(
         joint: the moved joint.
         q: (T, J) the object's joint values at each frame (only ``joint`` may change).
         start: the frame whose wrist pose is carried; frames before it are kept.
+        q_ref: the moved joint's value the start frame's wrist was placed at (default
+            ``q[start, joint]``): given, the start frame itself is carried too, by
+            ``q[start, joint] - q_ref`` (a hand decoded against the part at one joint value,
+            moved to where the part is).
 
     Returns:
         ``rot`` (T, 3) and ``trans`` (T, 3), float32, equal to the inputs up to ``start``.
@@ -65,7 +70,8 @@ def follow_part(
     spec = obj.joints[int(joint)]
     axis = obj.joint_axis_world(int(joint), q[start])
     axis = axis / np.linalg.norm(axis)
-    change = q[start:, int(joint)] - q[start, int(joint)]  # (T - start,)
+    ref = q[start, int(joint)] if q_ref is None else float(q_ref)
+    change = q[start:, int(joint)] - ref  # (T - start,)
     new_rot, new_trans = rot.copy(), trans.copy()
     if spec.type == "revolute":
         origin = obj.joint_origin_world(int(joint), q[start])

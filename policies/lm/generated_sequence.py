@@ -88,6 +88,31 @@ def load_sequence(path: str | os.PathLike) -> dict:
         ) from None
 
 
+def anchored_joint(values: np.ndarray, start: float) -> np.ndarray:
+    """A decoded joint trajectory moved to begin at the object's start state.
+
+    The offset ``start - values[0]`` is added in full while the joint has not moved and fades
+    out with its progress towards the decoded end, ``values[t] + (start - values[0]) (1 - p_t)``
+    with ``p_t = clip((values[t] - values[0]) / (values[-1] - values[0]), 0, 1)``: the part
+    stays where it is until the hand moves it, and the decoded end (the amount) is kept. A
+    trajectory that does not move is shifted whole.
+
+    Args:
+        values: (T,) decoded joint values, rad or m.
+        start: the object's joint value at the start.
+
+    Returns:
+        (T,) the anchored values, float32.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    span = v[-1] - v[0]
+    if abs(span) < 1e-9:
+        progress = np.zeros_like(v)
+    else:
+        progress = np.clip((v - v[0]) / span, 0.0, 1.0)
+    return (v + (start - v[0]) * (1.0 - progress)).astype(np.float32)
+
+
 def decode_sequence(
     tokenizer,
     cfg: LMConfig,
@@ -116,6 +141,10 @@ def decode_sequence(
         shape: (10,) hand shape (default: the mean hand).
         follow_from: the full-rate frame from which the wrist is carried with the moved part
             (:func:`policies.lm.follow_part.follow_part`); ``None``: the wrist as decoded.
+            Given, the moved joint also starts where the object is: the decoded values (a
+            codebook's, up to 0.2 rad off the start on scissors) are anchored to ``q0``
+            (:func:`anchored_joint`) and the carried wrist follows the part from its decoded
+            pose at ``follow_from`` to the anchored one.
         device: where the hand model runs.
         known: a completion's known keyframes: the output keeps them and joins its generated
             keyframes to them (:func:`policies.lm.join_known.join_known`); ``None``: every
@@ -144,7 +173,9 @@ def decode_sequence(
     if follow_from is not None:
         from policies.lm.follow_part import follow_part
 
-        rot, trans = follow_part(rot, trans, obj, joint, q_full, follow_from)
+        decoded = float(q_full[follow_from, joint])
+        q_full[:, joint] = np.clip(anchored_joint(q_full[:, joint], float(q0[joint])), lo, hi)
+        rot, trans = follow_part(rot, trans, obj, joint, q_full, follow_from, q_ref=decoded)
     hand = tokenizer.model.hand
     sh = (
         None
