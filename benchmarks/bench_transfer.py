@@ -20,7 +20,8 @@ followed count and rate with a 95% Wilson score interval, the mean keypoint erro
 keypoint sites to the scale-1 human keypoints, over every solved frame and keypoint), the
 retargeting time per frame (ms: the solve loop, the object mode's per-sequence preparation
 included; its ratio to the baseline's in brackets) and the wall time per sequence (s,
-retargeting and tracking). The machine is shared: compare times within one run only.
+retargeting and tracking). Every row runs on a sequence before the next sequence, so the times
+are paired (a shared machine's speed drifts over minutes); compare times within one run only.
 
 Run: ``python benchmarks/bench_transfer.py [--data /tmp/lm/data] [--per-category 30]
 [--mode keypoints object] [--overshoot 0 1] [--json out.json]``
@@ -348,13 +349,18 @@ def run(
                 "is within the task tolerance of their start (the env refuses them)"
             )
         ds.close()
+        configs = {}
         for label, mode, overshoot in settings:
             config = DemoBuildConfig(
                 data=data, out=os.devnull, categories=(c,), split=split, overshoot=overshoot
             )
-            config = retargeters.demo_config(config, c, mode)
-            t_cat = time.perf_counter()
-            for i, rec in zip(idx, records, strict=True):
+            configs[label] = retargeters.demo_config(config, c, mode)
+        seconds_of = dict.fromkeys(configs, 0.0)
+        # Every row on a sequence before the next sequence: the rows' times are paired, so a
+        # machine whose speed drifts over minutes (a shared one) biases no row.
+        for i, rec in zip(idx, records, strict=True):
+            for label, mode, _ in settings:
+                config = configs[label]
                 rt = retargeters.get(c, int(rec["instance"]), str(rec["variant"]), mode)
                 seq = {"category": c, "index": i, "instance": int(rec["instance"]),
                        "variant": str(rec["variant"]), "mode": label}  # fmt: skip
@@ -374,8 +380,10 @@ def run(
                         keypoint_mm=nan, ms_per_frame=nan, seconds=time.perf_counter() - t0,
                     )  # fmt: skip
                     out.append(failed)
+                    seconds_of[label] += failed.seconds
                     continue
                 seconds = time.perf_counter() - t0
+                seconds_of[label] += seconds
                 result = ep["result"]
                 cause = ""
                 if log is not None and not ep["spec"].kept:
@@ -402,12 +410,13 @@ def run(
                         cause=cause,
                     )
                 )
-            if progress:
+        if progress:
+            for label in configs:
                 rows = [o for o in out if o.category == c and o.mode == label]
                 k = sum(o.followed for o in rows)
                 print(
                     f"  {c:<11} {label:<10} {k:>3}/{len(rows):<3} followed "
-                    f"({time.perf_counter() - t_cat:.1f} s)",
+                    f"({seconds_of[label]:.1f} s)",
                     flush=True,
                 )
     return out
