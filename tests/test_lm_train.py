@@ -619,24 +619,34 @@ def test_outputs_out_of_reach_are_drawn_again_with_entries_that_reach(lm_data, l
 def test_generated_wrist_is_carried_with_the_part(lm_data, lm_run):
     from scipy.spatial.transform import Rotation
 
+    from policies.lm.generated_sequence import anchored_joint
+
     policy, obj, j, q0, _ = _grasp_setup(lm_data, lm_run)
     text = "Open it by 40 degrees."
     kept = policy.propose(text, obj, n=2, seed=3, joint=j)
     free = policy.propose(text, obj, n=2, seed=3, joint=j, follow=False)
     part = obj.joints[j].part
+
+    def in_part(r, t, qq):  # the wrist's pose in the part's frame
+        w = np.eye(4)
+        w[:3, :3], w[:3, 3] = Rotation.from_rotvec(r).as_matrix(), t
+        return np.linalg.inv(obj.part_pose(part, qq)) @ w
+
     for a, b in zip(kept, free, strict=True):
-        # The same draw: tokens, joint values and fingers; only the wrist differs.
+        # The same draw: tokens and fingers; the joint anchored to the start, the wrist carried.
         assert torch.equal(a.tokens, b.tokens)
-        np.testing.assert_array_equal(a.arrays["object_q"], b.arrays["object_q"])
         np.testing.assert_array_equal(a.arrays["hand_pose"], b.arrays["hand_pose"])
-        np.testing.assert_allclose(a.arrays["hand_trans"][0], b.arrays["hand_trans"][0], atol=1e-6)
-        q = a.arrays["object_q"].astype(np.float64)
-        rel = []
-        for r, t, qq in zip(a.arrays["hand_rot"], a.arrays["hand_trans"], q, strict=True):
-            w = np.eye(4)
-            w[:3, :3], w[:3, 3] = Rotation.from_rotvec(r).as_matrix(), t
-            rel.append(np.linalg.inv(obj.part_pose(part, qq)) @ w)
+        kq, fq = a.arrays["object_q"].astype(np.float64), b.arrays["object_q"].astype(np.float64)
+        lo, hi = obj.joint_ranges[j]
+        anchored = np.clip(anchored_joint(fq[:, j], kq[0, j]), lo, hi)
+        np.testing.assert_allclose(kq[:, j], anchored, atol=1e-6)
+        np.testing.assert_allclose(kq[-1], fq[-1], atol=1e-6)  # the decoded end: the amount
+        frames = zip(a.arrays["hand_rot"], a.arrays["hand_trans"], kq, strict=True)
+        rel = [in_part(r, t, qq) for r, t, qq in frames]
         np.testing.assert_allclose(np.stack(rel), np.repeat(rel[:1], len(rel), 0), atol=1e-4)
+        # the place on the part is the decoded first frame's, at its decoded joint value
+        decoded = in_part(b.arrays["hand_rot"][0], b.arrays["hand_trans"][0], fq[0])
+        np.testing.assert_allclose(rel[0], decoded, atol=1e-4)
         # Keypoints and the simulator's joints follow the carried wrist.
         np.testing.assert_allclose(a.arrays["keypoints"][:, 0], a.arrays["hand_trans"], atol=1e-5)
         np.testing.assert_allclose(a.arrays["hand_qpos"][:, :3], a.arrays["hand_trans"], atol=1e-4)
