@@ -142,7 +142,7 @@ def decode_sequence(
         follow_from: the full-rate frame from which the wrist is carried with the moved part
             (:func:`policies.lm.follow_part.follow_part`); ``None``: the wrist as decoded.
             Given, the moved joint also starts where the object is: the decoded values (a
-            codebook's, up to 0.2 rad off the start on scissors) are anchored to ``q0``
+            codebook's, up to 0.23 rad off the start on scissors) are anchored to ``q0``
             (:func:`anchored_joint`) and the carried wrist follows the part from its decoded
             pose at ``follow_from`` to the anchored one.
         device: where the hand model runs.
