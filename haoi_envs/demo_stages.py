@@ -67,7 +67,9 @@ class DemoRequest:
             models' training build).
         variant: the object variant (``None``: the instance's).
         seed: seed of the proposals.
-        proposals: sequences proposed before giving up on the physics check.
+        proposals: sequences proposed before giving up on the physics check (16: on the
+            held-out laptop every seed of 0-7 then has one that passes; 8 left seeds 2 and 6
+            without).
         size: panel width and height, pixels.
         models: a models folder other than the shipped one (``None``: shipped).
     """
@@ -78,7 +80,7 @@ class DemoRequest:
     instance: int | None = None
     variant: str | None = None
     seed: int = 0
-    proposals: int = 8
+    proposals: int = 16
     size: int = 320
     models: str | None = None
 

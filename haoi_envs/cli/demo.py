@@ -69,8 +69,9 @@ def register(subparsers) -> None:
     p.add_argument(
         "--proposals",
         type=int,
-        default=8,
-        help="sequences proposed before giving up on the physics check (default 8)",
+        default=DemoRequest.proposals,
+        help="sequences proposed before giving up on the physics check "
+        f"(default {DemoRequest.proposals})",
     )
     p.add_argument("--size", type=int, default=320, help="panel width and height, pixels")
     p.add_argument("--fps", type=float, default=25.0, help="video frames per second")
