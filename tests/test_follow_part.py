@@ -213,3 +213,16 @@ def policy_greedy():
     from policies.lm.generate import SamplingConfig
 
     return SamplingConfig(temperature=0.0)
+
+
+def test_anchoring_per_joint_keeps_or_shifts_a_still_joint():
+    from haoi_envs.objects.start_anchor import anchored_to_start
+
+    q = np.stack([np.linspace(0.2, 1.0, 5), np.full(5, 0.4)], axis=1)  # (T, J): one still joint
+    start = np.array([0.1, 0.0])
+    kept = anchored_to_start(q, start)  # the retargeter's: a still joint as recorded
+    np.testing.assert_allclose(kept[:, 1], 0.4)
+    shifted = anchored_to_start(q, start, shift_still=True)
+    np.testing.assert_allclose(shifted[:, 1], 0.0)
+    for out in (kept, shifted):
+        np.testing.assert_allclose(out[[0, -1], 0], [0.1, 1.0])  # the start, the end kept

@@ -29,6 +29,7 @@ from haoi_envs.data.schema import (
     TIMESTEP,
     VARIANT,
 )
+from haoi_envs.objects.start_anchor import anchored_to_start
 from policies.lm.config import LMConfig
 from policies.lm.context_tokens import TOKENS
 from policies.lm.errors import LMInputError
@@ -89,28 +90,16 @@ def load_sequence(path: str | os.PathLike) -> dict:
 
 
 def anchored_joint(values: np.ndarray, start: float) -> np.ndarray:
-    """A decoded joint trajectory moved to begin at the object's start state.
-
-    The offset ``start - values[0]`` is added in full while the joint has not moved and fades
-    out with its progress towards the decoded end, ``values[t] + (start - values[0]) (1 - p_t)``
-    with ``p_t = clip((values[t] - values[0]) / (values[-1] - values[0]), 0, 1)``: the part
-    stays where it is until the hand moves it, and the decoded end (the amount) is kept. A
-    trajectory that does not move is shifted whole.
+    """A decoded joint trajectory moved to begin at the object's start state, float32: the
+    offset fades out with the joint's progress and the decoded end (the amount) is kept; one
+    that does not move is shifted whole
+    (:func:`haoi_envs.objects.start_anchor.anchored_to_start`).
 
     Args:
         values: (T,) decoded joint values, rad or m.
         start: the object's joint value at the start.
-
-    Returns:
-        (T,) the anchored values, float32.
     """
-    v = np.asarray(values, dtype=np.float64)
-    span = v[-1] - v[0]
-    if abs(span) < 1e-9:
-        progress = np.zeros_like(v)
-    else:
-        progress = np.clip((v - v[0]) / span, 0.0, 1.0)
-    return (v + (start - v[0]) * (1.0 - progress)).astype(np.float32)
+    return anchored_to_start(values, start, shift_still=True).astype(np.float32)
 
 
 def decode_sequence(

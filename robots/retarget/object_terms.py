@@ -46,6 +46,7 @@ import mujoco
 import numpy as np
 
 from haoi_envs.mjcf import OBJECT_PREFIX
+from haoi_envs.objects.start_anchor import anchored_to_start
 from robots.retarget.errors import RetargetInputError
 
 if TYPE_CHECKING:
@@ -205,17 +206,13 @@ class ObjectTerms:
         """(T, J) joint values the env's object is expected to pass through.
 
         ``q_s(t) + (start - q_s(0)) (1 - progress(t))``, progress the fraction of the source's
-        net motion done by frame t (per joint, clipped to [0, 1]); ``q_s`` itself if ``start``
-        is None.
+        net motion done by frame t (per joint, clipped to [0, 1]; a joint that does not move is
+        kept: :func:`haoi_envs.objects.start_anchor.anchored_to_start`); ``q_s`` itself if
+        ``start`` is None.
         """
         if start is None:
             return object_q
-        start = np.asarray(start, dtype=np.float64)
-        span = object_q[-1] - object_q[0]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            progress = np.where(np.abs(span) > 1e-9, (object_q - object_q[0]) / span, 1.0)
-        progress = np.clip(progress, 0.0, 1.0)
-        return object_q + (start - object_q[0]) * (1.0 - progress)
+        return anchored_to_start(object_q, start)
 
     def carry(
         self, points: np.ndarray, source_poses: np.ndarray, target_poses: np.ndarray
