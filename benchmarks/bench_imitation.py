@@ -2,7 +2,7 @@
 
     python benchmarks/bench_imitation.py --data DIR --out OUT [--categories laptop]
         [--train-limit 100] [--test-limit 50] [--episodes 50] [--algos bc dagger] [--workers 2]
-        [--lm RUN [--gen-decoding greedy sampled]]
+        [--lm RUN [--gen-decoding greedy sampled]] [--demo-noise 0.2] [--test-data DIR2]
 
 Prints, per category:
 
@@ -16,6 +16,12 @@ Prints, per category:
    rate on the test split's episodes (unseen instances; every attempted test sequence, kept or
    not, restarted from its first retargeted frame) with a 95% Wilson interval, beside the
    tracking expert's on the same episodes.
+
+``--demo-noise N`` builds the train demos (real and generated) with DART noise of std N on the
+expert's executed actions (``haoi demos build --noise``; the test episodes are the same);
+``--test-data DIR2`` takes the test episodes from another build of the same instances (e.g.
+``haoi data build --splits test --grasps-per-instance 160``: at least 100 test episodes where
+the main build's test split holds fewer sequences).
 
 Everything is written under OUT (demos, runs); a rerun resumes the demos and finished runs.
 Targets (issue 14): >= 0.8 success on unseen laptops, >= 0.6 averaged over seven categories.
@@ -76,14 +82,29 @@ def main() -> None:
         help="how --lm decodes its sequences: greedy (the plans a controller executes) and/or "
         "sampled (the default sampling, one seed per task); each its own demos and rows",
     )  # fmt: skip
+    p.add_argument(
+        "--demo-noise", type=float, default=0.0, metavar="N",
+        help="train demos (real and generated) built with DART noise of this std on the "
+        "expert's executed actions (haoi demos build --noise); default 0",
+    )  # fmt: skip
+    p.add_argument(
+        "--test-data", default=None, metavar="DIR2",
+        help="take the test episodes from this build's test split (the same instances; e.g. "
+        "haoi data build --splits test --grasps-per-instance 160) instead of --data's",
+    )  # fmt: skip
     args = p.parse_args()
 
-    demos = os.path.join(args.out, "demos")
+    noise = f"_noise{args.demo_noise:g}" if args.demo_noise else ""
+    demos = os.path.join(args.out, "demos" + noise)  # the train demos
+    tests = os.path.join(args.out, "demos_test" if args.test_data else "demos")
     print("== demos (haoi demos build)")
-    for split, limit in (("train", args.train_limit), ("test", args.test_limit)):
+    for split, limit, root, data, dart in (
+        ("train", args.train_limit, demos, args.data, args.demo_noise),
+        ("test", args.test_limit, tests, args.test_data or args.data, 0.0),
+    ):
         cfg = DemoBuildConfig(
-            data=args.data, out=demos, categories=tuple(args.categories), split=split,
-            limit=limit, workers=args.workers,
+            data=data, out=root, categories=tuple(args.categories), split=split,
+            limit=limit, workers=args.workers, noise=dart,
         )  # fmt: skip
         s = build_demos(cfg, progress=False)
         print(f"-- {split}")
@@ -112,10 +133,10 @@ def main() -> None:
                     write_generated(args.lm, args.data, "train", c, idx, gen_dir, bar.update,
                                     sampling=sampling)  # fmt: skip
                 print(f"{c}: {len(idx)} sequences in {time.perf_counter() - t0:.1f} s")
-            gen_demos[decoding] = os.path.join(args.out, "demos_generated" + tag)
+            gen_demos[decoding] = os.path.join(args.out, "demos_generated" + tag + noise)
             cfg = DemoBuildConfig(
                 data=args.data, out=gen_demos[decoding], categories=tuple(args.categories),
-                split="train", workers=args.workers, generated=gen_dir,
+                split="train", workers=args.workers, generated=gen_dir, noise=args.demo_noise,
             )  # fmt: skip
             s = build_demos(cfg, progress=False)
             print("\n".join(s.lines()))
@@ -126,7 +147,7 @@ def main() -> None:
         raw = raw_step_rate(demos, c)
         print(f"env raw step rate (1 process, expert actions): {raw:.0f} steps/s")
         for algo in args.algos:
-            run = os.path.join(args.out, "runs", f"{c}-{algo}")
+            run = os.path.join(args.out, "runs", f"{c}-{algo}{noise.replace('_', '-')}")
             cfg = ImitationConfig(
                 demos=demos, out=run, algo=algo, categories=(c,), epochs=args.epochs,
                 dagger_rounds=args.dagger_rounds, dagger_episodes=args.dagger_episodes,
@@ -154,17 +175,19 @@ def main() -> None:
             print(line + ")")
             policy, _ = load_policy(run)
             t0 = time.perf_counter()
-            (r,) = evaluate(policy, demos, "test", [c], args.episodes)
+            (r,) = evaluate(policy, tests, "test", [c], args.episodes)
             print(f"       test: {r.line()} [{time.perf_counter() - t0:.1f} s]")
             rates.append((c, algo, r.rate))
             for decoding, gdemos in gen_demos.items() if algo in ("bc", "dagger") else ():
                 tag = "" if decoding == "greedy" else f"-{decoding}"
-                run_g = os.path.join(args.out, "runs", f"{c}-{algo}-generated{tag}")
+                run_g = os.path.join(
+                    args.out, "runs", f"{c}-{algo}-generated{tag}{noise.replace('_', '-')}"
+                )
                 t0 = time.perf_counter()
                 sg = train(cfg.replace_demos(gdemos, run_g), progress=False)
                 wall = time.perf_counter() - t0
                 pol_g, _ = load_policy(run_g)
-                (rg,) = evaluate(pol_g, demos, "test", [c], args.episodes)
+                (rg,) = evaluate(pol_g, tests, "test", [c], args.episodes)
                 ratio = rg.rate / r.rate if r.rate else float("nan")
                 print(
                     f"{algo + ' gen ' + decoding:<10} train {wall:6.1f} s ({sg.demos} generated "

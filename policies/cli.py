@@ -113,7 +113,7 @@ def run_train_tokenizer(args: argparse.Namespace) -> int:
 
 
 def register_eval(subparsers) -> None:
-    """Adds ``eval tokenizer`` and ``eval generation``."""
+    """Adds ``eval tokenizer``, ``eval generation`` and ``eval policy``."""
     p = subparsers.add_parser("eval", help="evaluate the policies' trained models")
     sub = p.add_subparsers(dest="eval_command", metavar="MODEL", required=True)
     t = sub.add_parser(
@@ -144,6 +144,9 @@ def register_eval(subparsers) -> None:
     from policies.evaluator.cli import add_eval_generation
 
     add_eval_generation(sub)
+    from policies.imitation.cli import register_eval_policy
+
+    register_eval_policy(sub, "policy")
 
 
 def run_eval_tokenizer(args: argparse.Namespace) -> int:

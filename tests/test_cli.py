@@ -125,7 +125,7 @@ def test_quiet_is_one_flag_everywhere():
     with_bar = {
         ("demo",), ("data", "build"), ("train", "tokenizer"), ("train", "lm"),
         ("train", "evaluator"), ("eval", "generation"), ("demos", "build"), ("imitate",),
-        ("eval-policy",),
+        ("eval-policy",), ("eval", "policy"),
     }  # fmt: skip
     seen = set()
     for path, sub in _subparsers(build_parser()):

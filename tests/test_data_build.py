@@ -143,6 +143,29 @@ def test_more_instances_extend_a_build(tmp_path):
     assert [s.instance for s in m.shards] == [0, 1, 2, 3]
 
 
+def test_a_split_only_build_holds_the_full_builds_instances_of_that_split(tmp_path):
+    full = build_dataset(config(tmp_path / "full", instances_per_category=10), progress=False)
+    only = build_dataset(
+        config(tmp_path / "test", instances_per_category=10, grasps_per_instance=12,
+               splits=("test",)),
+        progress=False,
+    )  # fmt: skip
+    for c in ("laptop", "box"):
+        test = full.splits[c]["test"]
+        assert test and only.splits[c] == {"train": [], "val": [], "test": test}
+        assert sorted(s.instance for s in only.shards_of(None, [c])) == test
+        assert {s.split for s in only.shards_of(None, [c])} == {"test"}
+    assert {s.num_sequences + s.num_rejected for s in only.shards} == {12}
+    both = plan_units(config("x", instances_per_category=10, splits=("val", "test")))
+    assert {(u.category, u.instance) for u in both} == {
+        (c, i) for c in ("laptop", "box") for k in ("val", "test") for i in full.splits[c][k]
+    }
+    with pytest.raises(InvalidChoiceError, match="Did you mean 'test'"):
+        config("x", splits=("tset",))
+    with pytest.raises(InvalidArgumentError, match="at least one split"):
+        config("x", splits=())
+
+
 def test_failed_units_are_reported_and_the_rest_kept(tmp_path):
     cfg = config(tmp_path, categories=("laptop",), options={"fail_instances": [1]})
     with pytest.raises(DatasetError, match=r"1 of 3 units failed: laptop/laptop-001.h5"):

@@ -46,6 +46,8 @@ def test_a_twice_larger_build_projects_twice_the_attempts_and_sequences(tmp_path
     )
     (one,) = estimate_build(cfg, sample_grasps=3)
     assert one.sample_attempts == 3 and one.attempts == 500
+    (held_out,) = estimate_build(replace(cfg, splits=("test",)), sample_grasps=3)
+    assert held_out.attempts == 50  # round(0.1 * 10) test instance, 50 grasps
     bigger = replace(cfg, instances_per_category=20)
     (two,) = estimate_build(bigger, sample_grasps=3)
     assert two.attempts == 2 * one.attempts

@@ -205,3 +205,35 @@ def test_the_builder_retargets_in_its_mode(built):
     assert not np.allclose(obj["result"].qpos, plain["result"].qpos)
     with pytest.raises(InvalidChoiceError, match="keypoints"):
         DemoBuildConfig(data=str(data), out="unused", retarget_mode="objects")
+
+
+def test_dart_noise_moves_the_rollout_and_the_labels_stay_the_experts(built):
+    from haoi_envs import demo_format as fmt
+
+    data, _ = built
+    rec = HaoiLangDataset(data, split="train", categories=["laptop"]).raw(0)
+    base = DemoBuildConfig(data=str(data), out="unused", hold_steps=5)
+    clean = track_sequence(rec, 0, "train", base)
+    cfg = dataclasses.replace(base, noise=0.3)
+    noisy = track_sequence(rec, 0, "train", cfg)
+    again = track_sequence(rec, 0, "train", cfg)
+    np.testing.assert_array_equal(noisy["observations"], again["observations"])  # seeded
+    n = min(len(clean["observations"]), len(noisy["observations"]))
+    assert not np.allclose(clean["observations"][:n], noisy["observations"][:n])
+    # Replayed with the same noise, every stored action is the expert's at the visited state.
+    env = fmt.make_env(noisy["spec"])
+    try:
+        u = env.unwrapped
+        obs, _ = fmt.reset_to(env, noisy["spec"], seed=0)
+        rng = np.random.default_rng(0)
+        ref = noisy["reference"]
+        for t, stored in enumerate(noisy["actions"]):
+            np.testing.assert_allclose(obs, noisy["observations"][t], atol=1e-9)
+            a = u.tracking_action(ref[min(t, len(ref) - 1)])
+            np.testing.assert_allclose(stored, a, atol=1e-6)
+            run = np.clip(a + 0.3 * rng.standard_normal(a.shape), -1.0, 1.0)
+            obs, *_ = env.step(run)
+    finally:
+        env.close()
+    with pytest.raises(InvalidArgumentError, match="noise"):
+        dataclasses.replace(base, noise=-0.1)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 import numpy as np
@@ -124,6 +125,13 @@ def test_evaluate_and_cli(bc_run, demos, capsys):
     assert code == 0
     text = capsys.readouterr().out
     assert "laptop" in text and "success" in text and "/2;" in text
+    # the spelling, under the eval group: the same command and the same numbers
+    assert main(["eval", "policy", "--run", str(out), "--split", "train", "--episodes", "2",
+                 "--quiet"]) == 0  # fmt: skip
+    def untimed(t):
+        return re.sub(r"\d+ env steps/s", "", t)
+
+    assert untimed(capsys.readouterr().out) == untimed(text)
     with pytest.raises(fmt.DemoFormatError, match="haoi demos build --split test"):
         evaluate(policy, demos, "test", ["laptop"], episodes=1)
 

@@ -31,7 +31,13 @@ from haoi_envs.config import JsonConfig
 from haoi_envs.constants import CATEGORIES
 from haoi_envs.data.errors import BuildMismatchError, DatasetError, OptionalDependencyError
 from haoi_envs.data.manifest import Manifest, ShardEntry, category_stats, save_manifest
-from haoi_envs.data.schema import REJECTION_REASONS, SCHEMA_VERSION, RejectedAttempt, SequenceRecord
+from haoi_envs.data.schema import (
+    REJECTION_REASONS,
+    SCHEMA_VERSION,
+    SPLITS,
+    RejectedAttempt,
+    SequenceRecord,
+)
 from haoi_envs.data.shard import TMP_MARKER, atomic_write_json, sha256_file, write_shard
 from haoi_envs.data.splits import DEFAULT_SPLIT_FRACTIONS, assign_splits
 from haoi_envs.errors import InvalidArgumentError, check_choice
@@ -65,6 +71,10 @@ class BuildConfig(JsonConfig):
             instance of the categories that have them (one shard each), e.g.
             ``("door", "drawer")``.
         options: extra generator options (JSON-serialisable).
+        splits: ``None``: every instance; else build only the instances that these splits
+            hold, assigned over all ``instances_per_category`` instances as a full build
+            assigns them (e.g. ``("test",)``: more held-out sequences, with more grasps per
+            instance, for evaluation on the same unseen objects).
     """
 
     out: str
@@ -80,6 +90,7 @@ class BuildConfig(JsonConfig):
     generator: str = DEFAULT_GENERATOR
     variants: tuple[str, ...] | None = None
     options: dict = field(default_factory=dict)
+    splits: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", os.fspath(self.out))
@@ -104,6 +115,18 @@ class BuildConfig(JsonConfig):
             )
         if self.variants is not None:
             object.__setattr__(self, "variants", tuple(self.variants))
+        if self.splits is not None:
+            object.__setattr__(self, "splits", tuple(self.splits))
+            if not self.splits:
+                raise InvalidArgumentError(f"give at least one split; valid: {list(SPLITS)}")
+            for name in self.splits:
+                check_choice("split", name, SPLITS)
+
+    def instance_splits(self, category: str) -> dict[str, list[int]]:
+        """The split of each of a category's ``instances_per_category`` instances."""
+        return assign_splits(
+            category, range(self.instances_per_category), self.seed, self.split_fractions
+        )
 
     def fingerprint(self, unit: Unit) -> str:
         """Hash of everything that determines a unit's shard contents."""
@@ -240,17 +263,22 @@ def plan_units(config: BuildConfig) -> list[Unit]:
     """Every unit of a build, in category then instance order.
 
     With ``config.variants``, each instance of a category is built once per listed variant that
-    the category has (categories with none of them are built with their own variants).
+    the category has (categories with none of them are built with their own variants). With
+    ``config.splits``, only the instances of those splits are.
     """
     out = []
     for c in config.categories:
+        keep: list[int] = list(range(config.instances_per_category))
+        if config.splits is not None:
+            sp = config.instance_splits(c)
+            keep = sorted(i for name in config.splits for i in sp[name])
         vs: tuple[str, ...] = ("",)
         if config.variants is not None:
             from haoi_envs.objects import variants as category_variants
 
             have = [v for v in config.variants if v in category_variants(c)]
             vs = tuple(have) or ("",)
-        out += [Unit(c, i, v) for i in range(config.instances_per_category) for v in vs]
+        out += [Unit(c, i, v) for i in keep for v in vs]
     return out
 
 
@@ -549,7 +577,12 @@ def _manifest(config: BuildConfig, units, done: dict, failures, seconds: float, 
     splits = {}
     for c in config.categories:
         inst = sorted({u.instance for u in units if u.category == c and u in done})
-        splits[c] = assign_splits(c, inst, config.seed, config.split_fractions)
+        if config.splits is None:
+            splits[c] = assign_splits(c, inst, config.seed, config.split_fractions)
+        else:  # the full build's assignment, restricted to the instances built
+            built = set(inst)
+            full = config.instance_splits(c)
+            splits[c] = {k: [i for i in v if i in built] for k, v in full.items()}
     which = {(c, i): s for c, sp in splits.items() for s, ins in sp.items() for i in ins}
     entries = tuple(
         dataclasses.replace(done[u], split=which[(u.category, u.instance)])

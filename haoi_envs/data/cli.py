@@ -15,6 +15,7 @@ import sys
 from haoi_envs.cli.outputs import add_overwrite_argument, add_quiet_argument, check_output
 from haoi_envs.config import field_default
 from haoi_envs.constants import CATEGORIES
+from haoi_envs.data.schema import SPLITS
 
 
 def available_cpus() -> int:
@@ -90,6 +91,14 @@ def register(subparsers) -> None:
         help="how each instance's start and goal values are chosen (physics synthesis): uniform "
         "(drawn over the range, the default) or table (the ten fixed fractions of generator "
         "version 1)",
+    )
+    b.add_argument(
+        "--splits",
+        nargs="+",
+        default=None,
+        choices=SPLITS,
+        help="build only the instances these splits hold (assigned as in a full build; e.g. "
+        "--splits test --grasps-per-instance 160: more episodes on the same unseen objects)",
     )
     b.add_argument(
         "--overwrite",
@@ -175,6 +184,7 @@ def cmd_build(args: argparse.Namespace) -> int:
         generator=args.generator or DEFAULT_GENERATOR,
         variants=None if args.variants is None else tuple(args.variants),
         options={} if args.task_sampling is None else {"task_sampling": args.task_sampling},
+        splits=None if args.splits is None else tuple(args.splits),
     )
     if args.estimate:
         from haoi_envs.data.estimate import estimate_build, format_estimate

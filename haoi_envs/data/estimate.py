@@ -13,7 +13,7 @@ import tempfile
 import time
 from dataclasses import dataclass, replace
 
-from haoi_envs.data.build import BuildConfig, build_dataset
+from haoi_envs.data.build import BuildConfig, build_dataset, plan_units
 
 SAMPLE_GRASPS = 20
 """Grasp attempts per category in the sample build."""
@@ -63,7 +63,7 @@ def estimate_build(
             sample = replace(
                 config, out=tmp, categories=(c,), instances_per_category=1,
                 grasps_per_instance=min(sample_grasps, config.grasps_per_instance), workers=1,
-                backend="local",
+                backend="local", splits=None,
             )  # fmt: skip
             t = time.perf_counter()
             m = build_dataset(sample, progress=False)
@@ -71,7 +71,8 @@ def estimate_build(
         st = m.stats[c]
         attempts = max(1, int(st["attempts"]))
         seqs = int(st["sequences"])
-        full_attempts = config.instances_per_category * config.grasps_per_instance
+        built = {u.instance for u in plan_units(replace(config, categories=(c,)))}
+        full_attempts = len(built) * config.grasps_per_instance
         out.append(
             CategoryEstimate(
                 category=c,

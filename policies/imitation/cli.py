@@ -76,10 +76,11 @@ def run_imitate(args: argparse.Namespace) -> int:
     return 0
 
 
-def register_eval_policy(subparsers: argparse._SubParsersAction) -> None:
-    """Adds ``eval-policy --run RUN [--split test] [--episodes N] [--categories ...]``."""
+def register_eval_policy(subparsers: argparse._SubParsersAction, name: str = "eval-policy") -> None:
+    """Adds ``NAME --run RUN [--split test] [--episodes N] [--categories ...]`` (``haoi
+    eval-policy``, and ``haoi eval policy`` under the ``eval`` group)."""
     p = subparsers.add_parser(
-        "eval-policy",
+        name,
         help="success rate of an imitation policy on a split's episodes, per category",
         description=(
             "Runs the policy (mean actions) on episodes restarted from the split's attempted "

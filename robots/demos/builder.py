@@ -205,7 +205,8 @@ def track_sequence(
     Returns:
         ``spec`` (:class:`~haoi_envs.demo_format.EpisodeSpec`, ``kept`` set) and, always,
         ``observations`` (T + 1, D) (``obs_mode="state+points"``: a dict of arrays,
-        :func:`stack_observations`), ``actions`` (T, A), ``rewards``, ``terminations``,
+        :func:`stack_observations`), ``actions`` (T, A) (the expert's; with ``config.noise``
+        the env executed them with noise added), ``rewards``, ``terminations``,
         ``truncations`` (T,), ``reference`` (R, nu), ``reason`` (``""`` when kept) and the
         retargeting ``result``.
     """
@@ -239,9 +240,16 @@ def track_sequence(
             on_step(env)
         observations, actions, rewards, terms, truncs = [obs], [], [], [], []
         success, t = False, 0
+        rng = np.random.default_rng(index) if config.noise > 0 else None
+        low, high = env.action_space.low, env.action_space.high
         while True:
             a = u.tracking_action(ref[min(t, len(ref) - 1)])
-            obs, r, term, trunc, info = env.step(a)
+            run = (
+                a
+                if rng is None
+                else np.clip(a + config.noise * rng.standard_normal(a.shape), low, high)
+            )
+            obs, r, term, trunc, info = env.step(run)
             if on_step is not None:
                 on_step(env)
             observations.append(obs)

@@ -54,6 +54,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--overshoot", type=float, default=d("overshoot"),
                    help="after the last frame the hand goes on with the part past the goal by "
                    "this fraction of the task's motion while the part lags (0: hold)")  # fmt: skip
+    b.add_argument("--noise", type=float, default=d("noise"),
+                   help="std of Gaussian noise on the executed actions (DART; the stored "
+                   "actions stay the expert's), action units; default 0")  # fmt: skip
     b.add_argument("--obs-mode", choices=OBS_MODES, default=d("obs_mode"),
                    help="the env's observation mode stored in the demos: state (a flat vector) "
                    "or state+points (a dict: the state and the object's labelled point "
@@ -80,7 +83,7 @@ def run_build(args: argparse.Namespace) -> int:
         data=args.data or "", out=args.out, categories=tuple(args.categories), split=args.split,
         limit=args.limit, workers=args.workers, squeeze=args.squeeze, hold_steps=args.hold_steps,
         generated=args.generated, retarget_mode=args.retarget_mode, overshoot=args.overshoot,
-        obs_mode=args.obs_mode, num_points=args.num_points,
+        obs_mode=args.obs_mode, num_points=args.num_points, noise=args.noise,
     )  # fmt: skip
     summary = build_demos(config, progress=not args.quiet)
     print("\n".join(summary.lines()))

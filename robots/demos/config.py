@@ -65,6 +65,12 @@ class DemoBuildConfig(JsonConfig):
             as if the joint went on past the goal by this fraction of the task's motion
             (``robots.demos.expert.overshoot_tail``; 0: the last frame is held). The episode
             ends on success, so this only plays where the part lags behind the hand.
+        noise: standard deviation of Gaussian noise added to the expert's actions before they
+            are executed (DART, Laskey et al. 2017), in action units (the env's actions lie in
+            [-1, 1]); the stored actions stay the expert's, at the states the noisy rollout
+            visits, so a behaviour-cloned policy sees how the expert recovers from drift.
+            Seeded by the sequence's index (the same build gives the same demos); 0: the
+            expert's own rollout.
     """
 
     data: str
@@ -80,6 +86,7 @@ class DemoBuildConfig(JsonConfig):
     generated: str | None = None
     retarget_mode: str = "object"
     overshoot: float = OVERSHOOT_SPAN
+    noise: float = 0.0
 
     def __post_init__(self) -> None:
         from robots.retarget.config import MODES
@@ -97,6 +104,7 @@ class DemoBuildConfig(JsonConfig):
         check_int("hold_steps", self.hold_steps, 0)
         check_int("num_points", self.num_points, 1)
         check_float("overshoot", self.overshoot, 0.0)
+        check_float("noise", self.noise, 0.0)
 
     def env_obs_kwargs(self) -> dict[str, Any]:
         """The ``gymnasium.make`` arguments of the observation mode: ``obs_mode``, and
