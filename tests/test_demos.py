@@ -208,8 +208,6 @@ def test_the_builder_retargets_in_its_mode(built):
 
 
 def test_dart_noise_moves_the_rollout_and_the_labels_stay_the_experts(built):
-    from haoi_envs import demo_format as fmt
-
     data, _ = built
     rec = HaoiLangDataset(data, split="train", categories=["laptop"]).raw(0)
     base = DemoBuildConfig(data=str(data), out="unused", hold_steps=5)
@@ -237,3 +235,14 @@ def test_dart_noise_moves_the_rollout_and_the_labels_stay_the_experts(built):
         env.close()
     with pytest.raises(InvalidArgumentError, match="noise"):
         dataclasses.replace(base, noise=-0.1)
+
+
+def test_dart_demos_say_so_in_their_minari_metadata(built, tmp_path):
+    data, demos = built
+    out = tmp_path / "dart"
+    build_demos(DemoBuildConfig(data=str(data), out=str(out), limit=2, noise=0.05), progress=False)
+    meta = minari.MinariDataset(fmt.dataset_dir(out, "train", "laptop")).storage.metadata
+    assert "DART" in meta["algorithm_name"] and "std 0.05" in meta["description"]
+    assert json.loads(meta["haoi_build_config"])["noise"] == 0.05
+    plain = minari.MinariDataset(fmt.dataset_dir(demos, "train", "laptop")).storage.metadata
+    assert "DART" not in plain["algorithm_name"] + plain["description"]

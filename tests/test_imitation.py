@@ -128,6 +128,7 @@ def test_evaluate_and_cli(bc_run, demos, capsys):
     # the spelling, under the eval group: the same command and the same numbers
     assert main(["eval", "policy", "--run", str(out), "--split", "train", "--episodes", "2",
                  "--quiet"]) == 0  # fmt: skip
+
     def untimed(t):
         return re.sub(r"\d+ env steps/s", "", t)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
@@ -109,13 +110,20 @@ def write_minari(
             env_spec=gym.spec(env_id),
             data_format="hdf5",
         )
+        noise = float(json.loads(config_json).get("noise", 0.0)) if config_json else 0.0
+        dart = (
+            f"; DART: the env executed each action with Gaussian noise of std {noise:g} added, "
+            "and the stored actions are the expert's at the visited states"
+            if noise > 0
+            else ""
+        )
         storage.update_metadata(
             {
                 "dataset_id": f"haoi/{category}-{split}-v{fmt.FORMAT_VERSION}",
                 "minari_version": minari.__version__,
-                "algorithm_name": "retargeted tracking expert",
+                "algorithm_name": "retargeted tracking expert" + (" (DART)" if noise > 0 else ""),
                 "description": "ShadowHand demonstrations tracked from retargeted HAOI-Lang "
-                "sequences (haoi demos build); layout: haoi_envs.demo_format",
+                "sequences (haoi demos build); layout: haoi_envs.demo_format" + dart,
                 fmt.FORMAT_KEY: fmt.FORMAT_NAME,
                 fmt.VERSION_KEY: fmt.FORMAT_VERSION,
                 fmt.ENV_ID_KEY: env_id,
