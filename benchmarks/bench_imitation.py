@@ -19,6 +19,8 @@ Prints, per category:
 
 ``--demo-noise N`` builds the train demos (real and generated) with DART noise of std N on the
 expert's executed actions (``haoi demos build --noise``; the test episodes are the same);
+``--gen-retries R`` draws up to R more proposals (sampled) for each train task whose generated
+demo the tracking check lost, as the synthesis drew more grasps than it kept;
 ``--test-data DIR2`` takes the test episodes from another build of the same instances (e.g.
 ``haoi data build --splits test --grasps-per-instance 160``: at least 100 test episodes where
 the main build's test split holds fewer sequences).
@@ -30,6 +32,7 @@ Targets (issue 14): >= 0.8 success on unseen laptops, >= 0.6 averaged over seven
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 
@@ -88,6 +91,11 @@ def main() -> None:
         "expert's executed actions (haoi demos build --noise); default 0",
     )  # fmt: skip
     p.add_argument(
+        "--gen-retries", type=int, default=0, metavar="R",
+        help="with --lm: up to R more proposals (sampled) for each train task whose generated "
+        "demo the tracking check did not keep; default 0",
+    )  # fmt: skip
+    p.add_argument(
         "--test-data", default=None, metavar="DIR2",
         help="take the test episodes from this build's test split (the same instances; e.g. "
         "haoi data build --splits test --grasps-per-instance 160) instead of --data's",
@@ -114,7 +122,7 @@ def main() -> None:
     if args.lm:
         from tqdm import tqdm
 
-        from policies.imitation.generated import write_generated
+        from policies.imitation.generated import source_index, write_generated
         from policies.lm.generate import DEFAULT_SAMPLING
         from robots.demos.builder import sequence_indices
 
@@ -140,6 +148,28 @@ def main() -> None:
             )  # fmt: skip
             s = build_demos(cfg, progress=False)
             print("\n".join(s.lines()))
+            for attempt in range(1, args.gen_retries + 1):
+                # tasks whose proposals were all lost by the tracking check: one more, sampled;
+                # the files' order changes, so the demos are built again in a root of their own
+                print(f"-- attempt {attempt + 1} for the tasks without a kept demo")
+                for c in args.categories:
+                    kept = {
+                        source_index(sp.extra["source_file"])
+                        for sp in fmt.read_episode_specs(gen_demos[decoding], "train", c)
+                        if sp.kept
+                    }
+                    real_cfg = DemoBuildConfig(data=args.data, out=demos, categories=(c,),
+                                               limit=args.train_limit)  # fmt: skip
+                    todo = [i for i in sequence_indices(real_cfg, c) if i not in kept]
+                    write_generated(args.lm, args.data, "train", c, todo, gen_dir,
+                                    attempt=attempt)  # fmt: skip
+                    print(f"{c}: {len(todo)} more proposals")
+                gen_demos[decoding] = os.path.join(
+                    args.out, f"demos_generated{tag}{noise}_attempts{attempt + 1}"
+                )
+                cfg = dataclasses.replace(cfg, out=gen_demos[decoding])
+                s = build_demos(cfg, progress=False)
+                print("\n".join(s.lines()))
 
     rates = []
     for c in args.categories:

@@ -655,7 +655,7 @@ def test_generated_wrist_is_carried_with_the_part(lm_data, lm_run):
 def test_generated_demo_sources_greedy_and_sampled(lm_data, lm_run, tmp_path):
     """``write_generated``: one file per source with the demo keys; sampled decoding is seeded
     by the source index, so a second run writes the same sequences."""
-    from policies.imitation.generated import write_generated
+    from policies.imitation.generated import source_index, write_generated
     from policies.lm.generate import DEFAULT_SAMPLING
     from robots.demos.generated import REQUIRED, GeneratedSource
 
@@ -676,4 +676,14 @@ def test_generated_demo_sources_greedy_and_sampled(lm_data, lm_run, tmp_path):
         np.testing.assert_allclose(g["goal"], np.atleast_1d(r["goal"]))
         with np.load(a[i]) as za, np.load(b[i]) as zb:
             np.testing.assert_array_equal(za["hand_pose"], zb["hand_pose"])
+    # A further attempt for a task: its own file beside the first, sampled with its own seed.
+    (r1,) = write_generated(lm_run[0], lm_data, "train", "laptop", [1], str(tmp_path / "g"),
+                            attempt=1)  # fmt: skip
+    assert r1.name == "laptop_000001_r1.npz" and source_index(r1.name) == 1
+    assert [source_index(f.name) for f in greedy] == idx
+    with np.load(r1) as z1, np.load(greedy[1]) as z0, np.load(a[1]) as za:
+        assert str(z1["instruction"]) == str(z0["instruction"])
+        assert not np.array_equal(z1["hand_pose"], z0["hand_pose"])
+        assert not np.array_equal(z1["hand_pose"], za["hand_pose"])
+    assert len(GeneratedSource(tmp_path / "g", "laptop")) == 3
     ds.close()

@@ -16,6 +16,19 @@ import numpy as np
 
 from haoi_envs.atomic import atomic_savez
 
+RETRY_SEED = 1_000_003
+"""Seed offset of each further attempt (:func:`write_generated`)."""
+
+
+def generated_name(category: str, index: int, attempt: int = 0) -> str:
+    """The file name of a task's generated sequence: ``<category>_<index>[_r<attempt>].npz``."""
+    return f"{category}_{index:06d}" + (f"_r{attempt}" if attempt else "") + ".npz"
+
+
+def source_index(name: str) -> int:
+    """The source index a :func:`generated_name` file was generated for."""
+    return int(Path(name).stem.split("_")[1])
+
 
 def write_generated(
     run: str,
@@ -26,6 +39,7 @@ def write_generated(
     out: str,
     progress=None,
     sampling=None,
+    attempt: int = 0,
 ) -> list[Path]:
     """Proposes one sequence per source index and writes it (existing files are kept).
 
@@ -38,21 +52,30 @@ def write_generated(
         out: output directory.
         progress: called after each sequence (a progress bar's ``update``), or None.
         sampling: a :class:`policies.lm.generate.SamplingConfig`; None: greedy
-            (:data:`policies.lm.policy.PLAN_SAMPLING`). The seed of index i is i.
+            (:data:`policies.lm.policy.PLAN_SAMPLING`) for attempt 0, and the default sampling
+            (:data:`policies.lm.generate.DEFAULT_SAMPLING`) for later attempts, since greedy
+            decoding would repeat the first. The seed of index i is i (plus ``RETRY_SEED``
+            times the attempt).
+        attempt: 0 for a task's first proposal (``<category>_<index>.npz``); k > 0 for a
+            further one (``<category>_<index>_r<k>.npz``), drawn for a task whose first
+            proposals the demos builder did not keep.
 
     Returns:
         The files, one per index.
     """
     from haoi_envs.data.dataset import HaoiLangDataset
     from haoi_envs.objects import make_object
+    from policies.lm.generate import DEFAULT_SAMPLING
     from policies.lm.policy import PLAN_SAMPLING, TokenPolicy
 
+    if sampling is None:
+        sampling = PLAN_SAMPLING if attempt == 0 else DEFAULT_SAMPLING
     Path(out).mkdir(parents=True, exist_ok=True)
     ds = HaoiLangDataset(data, split=split, categories=[category], verify=False)
     policy = None
     files = []
     for i in indices:
-        path = Path(out) / f"{category}_{i:06d}.npz"
+        path = Path(out) / generated_name(category, i, attempt)
         files.append(path)
         if path.is_file():
             continue
@@ -61,9 +84,8 @@ def write_generated(
         r = ds.raw(i)
         obj = make_object(category, int(r["instance"]), variant=str(r["variant"]) or None)
         (seq,) = policy.propose(
-            str(r["instruction"]), obj, "generation", n=1, seed=int(i),
-            joint=int(r["joint"]), q_start=np.asarray(r["start"], np.float64),
-            sampling=PLAN_SAMPLING if sampling is None else sampling,
+            str(r["instruction"]), obj, "generation", n=1, seed=int(i) + RETRY_SEED * attempt,
+            joint=int(r["joint"]), q_start=np.asarray(r["start"], np.float64), sampling=sampling,
         )  # fmt: skip
         meta = {k: np.asarray(v) for k, v in seq.meta.items()}
         facts = {
