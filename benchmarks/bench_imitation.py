@@ -126,6 +126,13 @@ def main() -> None:
         from policies.lm.generate import DEFAULT_SAMPLING
         from robots.demos.builder import sequence_indices
 
+        tasks = {  # the real train tasks the generated sequences are asked for
+            c: sequence_indices(
+                DemoBuildConfig(data=args.data, out=demos, categories=(c,), limit=args.train_limit),
+                c,
+            )
+            for c in args.categories
+        }
         for decoding in args.gen_decoding:
             # the greedy set keeps its first name, so earlier runs resume
             tag = "" if decoding == "greedy" else f"_{decoding}"
@@ -133,9 +140,7 @@ def main() -> None:
             sampling = None if decoding == "greedy" else DEFAULT_SAMPLING
             print(f"\n== generated sequences ({args.lm}, {decoding}, one per real train task)")
             for c in args.categories:
-                real_cfg = DemoBuildConfig(data=args.data, out=demos, categories=(c,),
-                                           limit=args.train_limit)  # fmt: skip
-                idx = sequence_indices(real_cfg, c)
+                idx = tasks[c]
                 t0 = time.perf_counter()
                 with tqdm(total=len(idx), desc=f"generate {c}", disable=True) as bar:
                     write_generated(args.lm, args.data, "train", c, idx, gen_dir, bar.update,
@@ -149,25 +154,30 @@ def main() -> None:
             s = build_demos(cfg, progress=False)
             print("\n".join(s.lines()))
             for attempt in range(1, args.gen_retries + 1):
-                # tasks whose proposals were all lost by the tracking check: one more, sampled;
-                # the files' order changes, so the demos are built again in a root of their own
+                # tasks whose proposals were all lost by the tracking check: one more, sampled,
+                # beside the earlier ones in a folder of their own (a demos root is resumed by
+                # file order, so no folder changes once its demos are built), and the demos
+                # built again from it
                 print(f"-- attempt {attempt + 1} for the tasks without a kept demo")
+                previous, gen_dir = gen_dir, f"{gen_dir}_attempts{attempt + 1}"
+                os.makedirs(gen_dir, exist_ok=True)
+                for f in os.listdir(previous):
+                    if not os.path.exists(os.path.join(gen_dir, f)):
+                        os.link(os.path.join(previous, f), os.path.join(gen_dir, f))
                 for c in args.categories:
                     kept = {
                         source_index(sp.extra["source_file"])
                         for sp in fmt.read_episode_specs(gen_demos[decoding], "train", c)
                         if sp.kept
                     }
-                    real_cfg = DemoBuildConfig(data=args.data, out=demos, categories=(c,),
-                                               limit=args.train_limit)  # fmt: skip
-                    todo = [i for i in sequence_indices(real_cfg, c) if i not in kept]
+                    todo = [i for i in tasks[c] if i not in kept]
                     write_generated(args.lm, args.data, "train", c, todo, gen_dir,
                                     attempt=attempt)  # fmt: skip
                     print(f"{c}: {len(todo)} more proposals")
                 gen_demos[decoding] = os.path.join(
                     args.out, f"demos_generated{tag}{noise}_attempts{attempt + 1}"
                 )
-                cfg = dataclasses.replace(cfg, out=gen_demos[decoding])
+                cfg = dataclasses.replace(cfg, out=gen_demos[decoding], generated=gen_dir)
                 s = build_demos(cfg, progress=False)
                 print("\n".join(s.lines()))
 
