@@ -27,7 +27,11 @@ def generated_name(category: str, index: int, attempt: int = 0) -> str:
 
 def source_index(name: str) -> int:
     """The source index a :func:`generated_name` file was generated for."""
-    return int(Path(name).stem.split("_")[1])
+    stem = Path(name).stem
+    head, _, tail = stem.rpartition("_")
+    if tail.startswith("r"):  # a further attempt: <category>_<index>_r<k>
+        head, _, tail = head.rpartition("_")
+    return int(tail)
 
 
 def write_generated(
