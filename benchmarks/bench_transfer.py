@@ -68,6 +68,8 @@ class Outcome:
         ms_per_frame: retargeting solve time per frame, ms.
         seconds: wall time of retargeting and tracking, s.
         cause: with ``--causes``, why a sequence that did not follow failed (:func:`cause_of`).
+        attempts: retargetings tracked (more than 1 where the row's refinements were tried;
+            ``ms_per_frame`` and ``seconds`` count them all).
     """
 
     category: str
@@ -82,6 +84,7 @@ class Outcome:
     ms_per_frame: float
     seconds: float
     cause: str = ""
+    attempts: int = 1
 
 
 def sequence_indices(n: int, count: int) -> list[int]:
@@ -281,19 +284,25 @@ def trackable(record: dict) -> bool:
 _JOINT_TYPES: dict[tuple[str, int, str], str] = {}
 
 
-def row_settings(modes: list[str], overshoots: list[float]) -> list[tuple[str, str, float]]:
-    """(row label, retargeting mode, expert overshoot) of every row: each mode with each
-    overshoot (``DemoBuildConfig.overshoot``), labelled by the mode alone at the default
-    overshoot and ``"<mode>, overshoot <x>"`` otherwise; in the order given (the first row is
-    the baseline)."""
+def row_settings(
+    modes: list[str], overshoots: list[float], refines: list[int] | None = None
+) -> list[tuple[str, str, float, int]]:
+    """(row label, retargeting mode, expert overshoot, refinements) of every row: each mode
+    with each overshoot (``DemoBuildConfig.overshoot``) and each count of refinements
+    (``DemoBuildConfig.refine``; only the ``"object"`` mode has any, the others get one row at
+    0), labelled by the mode, ``", overshoot <x>"`` where it is not the default and
+    ``", refined <k>"`` where refinements are tried; in the order given (the first row is the
+    baseline)."""
     from robots.demos.config import DemoBuildConfig
 
     default = DemoBuildConfig.__dataclass_fields__["overshoot"].default
-    return [
-        (m if o == default else f"{m}, overshoot {o:g}", m, float(o))
-        for m in modes
-        for o in overshoots
-    ]
+    rows = []
+    for m in modes:
+        for o in overshoots:
+            for r in dict.fromkeys(k if m == "object" else 0 for k in (refines or [0])):
+                label = m + ("" if o == default else f", overshoot {o:g}")
+                rows.append((label + (f", refined {r}" if r else ""), m, float(o), int(r)))
+    return rows
 
 
 def run(
@@ -306,6 +315,7 @@ def run(
     causes: bool = False,
     overshoots: list[float] | None = None,
     pictures: str | None = None,
+    refines: list[int] | None = None,
 ) -> list[Outcome]:
     """Retargets and tracks the sequences of every category in every mode.
 
@@ -320,6 +330,8 @@ def run(
             label.
         pictures: with ``causes``, a directory where the first failure of each category, row
             and cause is written as a PNG strip (``<category>_<row>_<cause>.png``).
+        refines: counts of the physics-aware refinements (``DemoBuildConfig.refine``), each
+            with each object-mode row (None: 0, none tried).
         progress: print one line per category and mode.
         causes: log every episode's steps and name the cause of each failure (slower).
 
@@ -329,14 +341,14 @@ def run(
     from haoi_envs.data import HaoiLangDataset
     from haoi_envs.envs.manipulation_task import SUCCESS_TOLERANCE
     from haoi_envs.errors import HaoiError
-    from robots.demos.builder import track_sequence
+    from robots.demos.builder import track_refined
     from robots.demos.config import DemoBuildConfig
-    from robots.retarget.object_scene import BoundRetargeter, ObjectRetargeters
+    from robots.retarget.object_scene import ObjectRetargeters
 
     out: list[Outcome] = []
     retargeters = ObjectRetargeters()
     default = DemoBuildConfig.__dataclass_fields__["overshoot"].default
-    settings = row_settings(modes, [default] if overshoots is None else overshoots)
+    settings = row_settings(modes, [default] if overshoots is None else overshoots, refines)
     pictured: set[tuple[str, str, str]] = set()
     for c in categories:
         ds = HaoiLangDataset(data, split, categories=[c], verify=False)
@@ -350,29 +362,36 @@ def run(
             )
         ds.close()
         configs = {}
-        for label, mode, overshoot in settings:
-            config = DemoBuildConfig(
-                data=data, out=os.devnull, categories=(c,), split=split, overshoot=overshoot
-            )
-            configs[label] = retargeters.demo_config(config, c, mode)
+        for label, mode, overshoot, refine in settings:
+            configs[label] = DemoBuildConfig(
+                data=data, out=os.devnull, categories=(c,), split=split, overshoot=overshoot,
+                retarget_mode=mode, refine=refine,
+            )  # fmt: skip
         seconds_of = dict.fromkeys(configs, 0.0)
         # Every row on a sequence before the next sequence: the rows' times are paired, so a
         # machine whose speed drifts over minutes (a shared one) biases no row.
         for i, rec in zip(idx, records, strict=True):
-            for label, mode, _ in settings:
+            for label, *_ in settings:
                 config = configs[label]
-                rt = retargeters.get(c, int(rec["instance"]), str(rec["variant"]), mode)
                 seq = {"category": c, "index": i, "instance": int(rec["instance"]),
                        "variant": str(rec["variant"]), "mode": label}  # fmt: skip
                 t0 = time.perf_counter()
-                log: StepLog | None = None
-                if causes:
-                    log = FilmLog(rec["grasp_point"]) if pictures else StepLog()
+                logs: list[StepLog] = []
+
+                def new_log(logs=logs, rec=rec) -> StepLog | None:
+                    """A fresh step log for each attempt (the last one's failure is named)."""
+                    if not causes:
+                        return None
+                    for old in logs:
+                        if isinstance(old, FilmLog):
+                            old.close()
+                    logs[:] = [FilmLog(rec["grasp_point"]) if pictures else StepLog()]
+                    return logs[0]
+
                 try:
-                    ep = track_sequence(
-                        rec, i, split, config, retargeter=BoundRetargeter.for_record(rt, rec),
-                        on_step=log,
-                    )  # fmt: skip
+                    ep = track_refined(
+                        rec, i, split, config, retargeters=retargeters, on_step=new_log
+                    )
                 except HaoiError as e:  # refused by the retargeter or the env: not followed
                     nan = float("nan")
                     failed = Outcome(
@@ -386,12 +405,14 @@ def run(
                 seconds_of[label] += seconds
                 result = ep["result"]
                 cause = ""
+                log = logs[0] if logs else None
                 if log is not None and not ep["spec"].kept:
                     j = int(rec["joint"])
                     cause = cause_of(
                         log, ep["reference"], log.wrist_step,
                         float(rec["start"][j]), float(rec["goal"][j]),
-                        SUCCESS_TOLERANCE[rt.obj.joint_type if rt.obj else "revolute"],
+                        SUCCESS_TOLERANCE[_JOINT_TYPES[(c, int(rec["instance"]),
+                                                        str(rec["variant"]))]],
                     )  # fmt: skip
                     if isinstance(log, FilmLog) and (c, label, cause) not in pictured:
                         pictured.add((c, label, cause))
@@ -405,9 +426,10 @@ def run(
                         reason=str(ep["reason"]),
                         joint_error=float(ep["spec"].extra["joint_error"]),
                         keypoint_mm=1e3 * float(np.nanmean(result.valid_errors())),
-                        ms_per_frame=float(result.ms_per_frame),
+                        ms_per_frame=float(ep["retarget_ms_per_frame"]),
                         seconds=seconds,
                         cause=cause,
+                        attempts=int(ep["spec"].extra["attempts"]),
                     )
                 )
         if progress:
@@ -504,6 +526,15 @@ def main() -> None:
         "builder's)",
     )
     parser.add_argument(
+        "--refine",
+        nargs="+",
+        type=int,
+        default=None,
+        help="counts of the physics-aware refinements tried on a sequence the physics lost "
+        "(DemoBuildConfig.refine), each with each object-mode row (default: 0 and the "
+        "builder's default)",
+    )
+    parser.add_argument(
         "--pictures",
         default=None,
         metavar="DIR",
@@ -523,10 +554,14 @@ def main() -> None:
     if overshoots is not None and min(overshoots) < 0:
         parser.error(f"--overshoot takes values >= 0, got {min(overshoots)}")
     retarget_modes = list(dict.fromkeys(args.mode))
-    from robots.demos.config import DemoBuildConfig
+    from robots.demos.config import DEFAULT_REFINE, DemoBuildConfig
+    from robots.demos.refinement import REFINEMENTS
 
+    refines = list(dict.fromkeys(args.refine or [0, DEFAULT_REFINE]))
+    if not all(0 <= r <= len(REFINEMENTS) for r in refines):
+        parser.error(f"--refine takes counts from 0 to {len(REFINEMENTS)}, got {refines}")
     default = DemoBuildConfig.__dataclass_fields__["overshoot"].default
-    modes = [r[0] for r in row_settings(retarget_modes, overshoots or [default])]
+    modes = [r[0] for r in row_settings(retarget_modes, overshoots or [default], refines)]
     print(
         f"bench_transfer: {args.per_category} {args.split} sequences per category of "
         f"{args.data}, rows {modes} (baseline {modes[0]}), one process"
@@ -534,7 +569,7 @@ def main() -> None:
     t0 = time.perf_counter()
     outcomes = run(
         args.data, args.split, args.categories, args.per_category, retarget_modes,
-        causes=args.causes, overshoots=overshoots, pictures=args.pictures,
+        causes=args.causes, overshoots=overshoots, pictures=args.pictures, refines=refines,
     )  # fmt: skip
     table = summarise(outcomes, modes)
     print()

@@ -10,6 +10,7 @@ import pytest
 from haoi_envs.cli.main import main
 from haoi_envs.demo_stages import STAGES, StageResult, compose_panels, load_stage, timeline
 from haoi_envs.errors import HaoiError
+from robots.demos.refinement import REFINEMENTS
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +35,9 @@ def test_demo_runs_the_three_stages_and_writes_video_and_metrics(demo_run, capsy
         assert abs(g["reached"] - 90.0) <= 5.0
     t = m["panels"]["transfer"]
     assert 0 < t["retarget_error_mm"] < 30 and t["steps"] > 0
+    assert 1 <= t["retarget_attempts"] <= 1 + len(REFINEMENTS)
+    if not t["success"]:  # lost: every refinement of the builder was tried
+        assert t["retarget_attempts"] == 1 + len(REFINEMENTS)
     assert isinstance(m["panels"]["policy"]["success"], bool)
     for f in ("generated.npz", "retargeted.npz", "episode.json"):
         assert (out / f).stat().st_size > 0

@@ -153,13 +153,16 @@ def test_cli_prints_rate_and_kept_fraction(built, tmp_path, capsys):
     data, _ = built
     out = tmp_path / "d"
     code = main(["demos", "build", "--data", str(data), "--out", str(out), "--limit", "1",
-                 "--quiet"])  # fmt: skip
+                 "--refine", "2", "--quiet"])  # fmt: skip
     assert code == 0
     text = capsys.readouterr().out
     assert "sequences/min" in text and "kept demos/min" in text and "laptop" in text
     assert "of     1" in text
     line = fmt.episodes_file(out, "train", "laptop").read_text().splitlines()[0]
     assert json.loads(line)["env_id"] == "haoi_envs/Laptop-Shadow-v0"
+    assert json.loads(line)["extra"]["attempts"] >= 1
+    saved = json.loads((out / "train" / "build_config.json").read_text())
+    assert saved["refine"] == 2
 
 
 def test_spec_json_errors():
@@ -246,3 +249,53 @@ def test_dart_demos_say_so_in_their_minari_metadata(built, tmp_path):
     assert json.loads(meta["haoi_build_config"])["noise"] == 0.05
     plain = minari.MinariDataset(fmt.dataset_dir(demos, "train", "laptop")).storage.metadata
     assert "DART" not in plain["algorithm_name"] + plain["description"]
+
+
+def test_refinements_are_tried_in_turn_until_the_object_follows(built):
+    from robots.demos.builder import track_refined
+    from robots.demos.refinement import REFINEMENTS, refinements_for
+    from robots.retarget.config import RetargetConfig
+    from robots.retarget.object_scene import ObjectRetargeters
+
+    assert refinements_for("keypoints", 4) == (None,)  # no contact settings to change
+    assert refinements_for("object", 2) == (None, *REFINEMENTS[:2])
+    assert refinements_for("object", 0) == (None,)
+    cfg = REFINEMENTS[0].apply(RetargetConfig())
+    for name, value in REFINEMENTS[0].overrides:
+        assert getattr(cfg, name) == value and getattr(RetargetConfig(), name) != value
+    data, _ = built
+    rec = HaoiLangDataset(data, split="train", categories=["laptop"]).raw(0)
+    real = ObjectRetargeters()
+    asked: list[tuple] = []
+
+    class FrozenFirst(ObjectRetargeters):
+        """The build's own settings freeze the hand at its first frame (the lid never
+        moves); the refinements retarget as usual."""
+
+        def get(self, category, instance, variant, mode, overrides=()):
+            asked.append(tuple(overrides))
+            rt = real.get(category, instance, variant, mode, overrides)
+            if overrides:
+                return rt
+
+            class Frozen:
+                def retarget_mano(self, *args, **kwargs):
+                    r = rt.retarget_mano(*args, **kwargs)
+                    return dataclasses.replace(r, qpos=np.repeat(r.qpos[:1], len(r.qpos), 0))
+
+            return Frozen()
+
+    base = DemoBuildConfig(data=str(data), out="unused", hold_steps=5, overshoot=0.0)
+    ep = track_refined(rec, 0, "train", base, retargeters=FrozenFirst())
+    assert ep["spec"].kept and ep["spec"].extra["attempts"] == 2
+    assert ep["spec"].extra["refinement"] == REFINEMENTS[0].name
+    assert asked == [(), REFINEMENTS[0].overrides]
+    assert ep["retarget_ms_per_frame"] > ep["result"].ms_per_frame  # both attempts counted
+    asked.clear()
+    lost = track_refined(
+        rec, 0, "train", dataclasses.replace(base, refine=0), retargeters=FrozenFirst()
+    )
+    assert not lost["spec"].kept and lost["spec"].extra["attempts"] == 1
+    assert "refinement" not in lost["spec"].extra and asked == [()]
+    with pytest.raises(InvalidArgumentError, match="refine"):
+        dataclasses.replace(base, refine=len(REFINEMENTS) + 1)

@@ -217,7 +217,11 @@ def test_wilson_interval_of_the_benchmark():
         "object, overshoot 0",
         "object",
     ]
-    assert rows[2][1:] == ("object", 0.0)
+    assert rows[2][1:] == ("object", 0.0, 0)
+    # Refinements only in the object mode: the keypoint rows are not repeated.
+    rows = bench.row_settings(["keypoints", "object"], [0.75], [0, 4])
+    assert [r[0] for r in rows] == ["keypoints", "object", "object, refined 4"]
+    assert rows[2][1:] == ("object", 0.75, 4)
 
 
 def test_cli_retargets_and_replays_a_dataset_sequence_with_its_object(scissors, tmp_path, capsys):

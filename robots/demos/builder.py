@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +33,9 @@ from haoi_envs.envs.registration import env_id as make_env_id
 from haoi_envs.errors import HaoiError
 from robots.demos.config import DemoBuildConfig
 from robots.demos.expert import overshoot_tail, reference_targets
+
+if TYPE_CHECKING:
+    from robots.demos.refinement import Refinement
 
 
 @dataclass(frozen=True)
@@ -185,6 +188,7 @@ def track_sequence(
     retargeter=None,
     on_step: Callable | None = None,
     env_kwargs: dict | None = None,
+    refinement: Refinement | None = None,
 ) -> dict:
     """Retargets one dataset sequence and tracks it in the ShadowHand env.
 
@@ -201,6 +205,9 @@ def track_sequence(
             squeeze is the mode's (:func:`~robots.demos.config.tracking_squeeze`).
         on_step: called with the env after the reset and after every step (to render it).
         env_kwargs: extra ``gymnasium.make`` arguments (``render_mode`` ...), not recorded.
+        refinement: with ``retargeter=None``, other settings of the retargeter built here
+            (:mod:`robots.demos.refinement`; None: the build's own); :func:`track_refined`
+            tries them in turn.
 
     Returns:
         ``spec`` (:class:`~haoi_envs.demo_format.EpisodeSpec`, ``kept`` set) and, always,
@@ -219,7 +226,8 @@ def track_sequence(
         if _RETARGETERS is None:
             _RETARGETERS = ObjectRetargeters()
         mode = config.retarget_mode
-        rt = _RETARGETERS.get(category, instance, variant, mode)
+        overrides = () if refinement is None else refinement.overrides
+        rt = _RETARGETERS.get(category, instance, variant, mode, overrides)
         retargeter = BoundRetargeter.for_record(rt, record)
         config = ObjectRetargeters.demo_config(config, category, mode)
     f64 = {k: np.asarray(record[k], dtype=np.float64) for k in ("hand_rot", "hand_pose")}
@@ -282,12 +290,77 @@ def track_sequence(
     }
 
 
+def track_refined(
+    record: dict,
+    index: int,
+    split: str,
+    config: DemoBuildConfig,
+    retargeters: Any = None,
+    on_step: Callable[[], Callable | None] | None = None,
+    env_kwargs: dict | None = None,
+) -> dict:
+    """:func:`track_sequence` with the physics-aware refinement: the sequence is retargeted
+    and tracked with the build's settings, then, while the object did not follow, with each of
+    ``config.refine`` alternatives (:func:`robots.demos.refinement.refinements_for`) in turn.
+
+    Args:
+        record, index, split, config, env_kwargs: as :func:`track_sequence`.
+        retargeters: a ``robots.retarget.object_scene.ObjectRetargeters`` to take the
+            retargeters from (None: this process's own cache).
+        on_step: called before each attempt; returns that attempt's ``on_step`` callback.
+
+    Returns:
+        The first attempt whose object followed (else the last attempt), as
+        :func:`track_sequence` returns it, with ``spec.extra["attempts"]`` (how many were
+        tracked), for a refined one ``spec.extra["refinement"]`` (its name), and
+        ``retarget_ms_per_frame``: the retargeting time per frame of all the attempts together,
+        ms.
+    """
+    from robots.demos.refinement import refinements_for
+
+    tries = refinements_for(config.retarget_mode, config.refine)
+    ep: dict = {}
+    ms = 0.0
+    for k, refinement in enumerate(tries):
+        step = on_step() if on_step is not None else None
+        retargeter = None
+        cfg = config
+        if retargeters is not None:
+            from robots.retarget.object_scene import BoundRetargeter
+
+            overrides = () if refinement is None else refinement.overrides
+            rt = retargeters.get(
+                str(record["category"]), int(record["instance"]), str(record["variant"]),
+                config.retarget_mode, overrides,
+            )  # fmt: skip
+            retargeter = BoundRetargeter.for_record(rt, record)
+            cfg = retargeters.demo_config(config, str(record["category"]), config.retarget_mode)
+        try:
+            attempt = track_sequence(
+                record, index, split, cfg, retargeter=retargeter, on_step=step,
+                env_kwargs=env_kwargs, refinement=refinement,
+            )  # fmt: skip
+        except HaoiError:
+            if not ep:  # the build's own settings refused: the sequence is refused
+                raise
+            continue  # a refinement the retargeter refuses: the next one
+        ep = attempt
+        ms += float(ep["result"].ms_per_frame)
+        ep["spec"].extra["attempts"] = k + 1
+        if refinement is not None:
+            ep["spec"].extra["refinement"] = refinement.name
+        ep["retarget_ms_per_frame"] = ms
+        if ep["spec"].kept:
+            break
+    return ep
+
+
 def _work(job: tuple) -> tuple[str, int, bool]:
     """Worker: tracks one sequence and writes its part file; returns (category, index, kept)."""
     data, split, category, index, config, out = job
     ds = _dataset(data, split, category, config.generated)
     try:
-        ep = track_sequence(ds.raw(index), index, split, config)
+        ep = track_refined(ds.raw(index), index, split, config)
     except HaoiError as e:  # a sequence the env or the retargeter refuses: a rejected attempt
         spec = fmt.EpisodeSpec(
             env_id=make_env_id(category, "Shadow"), env_kwargs={}, start=(), goal=(),
@@ -296,7 +369,11 @@ def _work(job: tuple) -> tuple[str, int, bool]:
         )  # fmt: skip
         _save_npz_atomic(part_path(out, split, category, index), spec_json=spec.to_json())
         return category, index, False
-    arrays = {k: v for k, v in ep.items() if k not in ("spec", "reason", "result")}
+    arrays = {
+        k: v
+        for k, v in ep.items()
+        if k not in ("spec", "reason", "result", "retarget_ms_per_frame")
+    }
     if not ep["spec"].kept:  # keep only what resuming and the episodes file need
         arrays = {}
     _save_npz_atomic(

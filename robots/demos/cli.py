@@ -66,6 +66,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--retarget-mode", choices=MODES, default=d("retarget_mode"),
                    help="retargeting mode: object (default; the object posed per frame, "
                    "contact targets) or keypoints (keypoints alone)")  # fmt: skip
+    b.add_argument("--refine", type=int, default=d("refine"),
+                   help="object mode: how many other contact settings a sequence the physics "
+                   "lost is retargeted and tracked again with, in turn, until the object "
+                   "follows (0: none; default all %(default)s)")  # fmt: skip
     add_quiet_argument(b)
     b.set_defaults(func=run_build)
 
@@ -84,6 +88,7 @@ def run_build(args: argparse.Namespace) -> int:
         limit=args.limit, workers=args.workers, squeeze=args.squeeze, hold_steps=args.hold_steps,
         generated=args.generated, retarget_mode=args.retarget_mode, overshoot=args.overshoot,
         obs_mode=args.obs_mode, num_points=args.num_points, noise=args.noise,
+        refine=args.refine,
     )  # fmt: skip
     summary = build_demos(config, progress=not args.quiet)
     print("\n".join(summary.lines()))

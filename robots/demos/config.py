@@ -12,6 +12,9 @@ from haoi_envs.envs.env_observation import OBS_MODES
 from haoi_envs.errors import InvalidArgumentError, check_choice
 from robots.demos.expert import OVERSHOOT_SPAN
 
+DEFAULT_REFINE = 4
+"""How many physics-aware refinements a build tries by default (all of
+``robots.demos.refinement.REFINEMENTS``)."""
 OBJECT_MODE_SQUEEZE: dict[str, float] = {"stapler": 0.0, "scissors": 0.0, "eyeglasses": 0.0}
 """The expert's ``squeeze`` (rad) for the categories whose sequences the ``"object"`` retargeting
 mode (``robots.retarget``) tracks better without it: their grasps are pinches, whose grip the
@@ -71,6 +74,10 @@ class DemoBuildConfig(JsonConfig):
             visits, so a behaviour-cloned policy sees how the expert recovers from drift.
             Seeded by the sequence's index (the same build gives the same demos); 0: the
             expert's own rollout.
+        refine: how many of the physics-aware refinements (``robots.demos.refinement``) a
+            sequence the tracking lost is retargeted and tracked again with, in turn, until the
+            object follows (``"object"`` mode only; 0: none). A resumed build applies it to the
+            sequences not yet tracked.
     """
 
     data: str
@@ -87,6 +94,7 @@ class DemoBuildConfig(JsonConfig):
     retarget_mode: str = "object"
     overshoot: float = OVERSHOOT_SPAN
     noise: float = 0.0
+    refine: int = DEFAULT_REFINE
 
     def __post_init__(self) -> None:
         from robots.retarget.config import MODES
@@ -105,6 +113,9 @@ class DemoBuildConfig(JsonConfig):
         check_int("num_points", self.num_points, 1)
         check_float("overshoot", self.overshoot, 0.0)
         check_float("noise", self.noise, 0.0)
+        from robots.demos.refinement import REFINEMENTS
+
+        check_int("refine", self.refine, 0, len(REFINEMENTS))
 
     def env_obs_kwargs(self) -> dict[str, Any]:
         """The ``gymnasium.make`` arguments of the observation mode: ``obs_mode``, and

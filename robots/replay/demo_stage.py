@@ -3,9 +3,10 @@
 Reads ``generated.npz`` (the ``propose`` stage's), retargets it to the ShadowHand in the object's
 frame (:class:`~robots.retarget.Retargeter`, scale 1, the object's geoms in the IK model), and
 tracks the retargeted frames in ``haoi_envs/<Category>-Shadow-v0`` with the demonstrations'
-tracking expert (:func:`robots.demos.builder.track_sequence`): the object moves only through
-contact. Writes ``retargeted.npz`` and ``episode.json`` (the episode's spec, which the ``policy``
-stage restarts). See :mod:`haoi_envs.demo_stages`.
+tracking expert (:func:`robots.demos.builder.track_refined`, so with the builder's
+physics-aware refinements where the first retargeting loses the object): the object moves
+only through contact. Writes ``retargeted.npz`` and ``episode.json`` (the episode's spec, which
+the ``policy`` stage restarts). See :mod:`haoi_envs.demo_stages`.
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ def _record(path: str) -> dict:
 def transfer(request: DemoRequest) -> StageResult:
     """Runs the stage; writes ``retargeted.npz`` and ``episode.json``."""
     from haoi_envs.objects import make_object
-    from robots.demos.builder import track_sequence
+    from robots.demos.builder import track_refined
     from robots.demos.config import DemoBuildConfig
 
     rec = _record(request.path(GENERATED_FILE))
@@ -72,12 +73,23 @@ def transfer(request: DemoRequest) -> StageResult:
     start, goal = np.asarray(rec["start"], float), np.asarray(rec["goal"], float)
     j = int(rec["joint"])
     # Frame the object at its start and goal, and the hand's path (source keypoints).
-    frames = EnvRecorder(request.size, span(obj.bounds(start), obj.bounds(goal), _hand_path(rec)))
+    view = span(obj.bounds(start), obj.bounds(goal), _hand_path(rec))
     cfg = DemoBuildConfig(data="", out=request.out)
+    recorders: list[EnvRecorder] = []
+
+    def recorder() -> EnvRecorder:
+        """A fresh recording for each attempt (the refinements': the last one is shown)."""
+        for old in recorders:
+            old.close()
+        recorders[:] = [EnvRecorder(request.size, view)]
+        return recorders[0]
+
     try:
-        ep = track_sequence(rec, 0, "demo", cfg, on_step=frames)
+        ep = track_refined(rec, 0, "demo", cfg, on_step=recorder)
     finally:
-        frames.close()
+        for r in recorders:
+            r.close()
+    frames = recorders[-1]
     result, spec = ep["result"], ep["spec"]
     result.save(request.path(RETARGETED_FILE))
     spec = spec.replace(extra={**spec.extra, VIEW_BOUNDS: frames.bounds.tolist()})
@@ -92,7 +104,8 @@ def transfer(request: DemoRequest) -> StageResult:
         "reached": float(reached * u),
         "target": float(goal[j] * u),
         "retarget_error_mm": round(1000.0 * err, 2),
-        "retarget_ms_per_frame": round(result.ms_per_frame, 3),
+        "retarget_ms_per_frame": round(float(ep["retarget_ms_per_frame"]), 3),
+        "retarget_attempts": int(spec.extra["attempts"]),
         "steps": len(ep["actions"]),
     }
     note = "" if spec.kept else "the object did not follow"

@@ -99,9 +99,16 @@ class ObjectRetargeters:
         base: settings shared by every mode (``RetargetConfig(scale=1.0)`` if None).
         """
         self.base = base or RetargetConfig(scale=1.0)
-        self._cache: dict[tuple[str, int, str, str], Retargeter] = {}
+        self._cache: dict[tuple[str, int, str, str, tuple], Retargeter] = {}
 
-    def get(self, category: str, instance: int, variant: str | None, mode: str) -> Retargeter:
+    def get(
+        self,
+        category: str,
+        instance: int,
+        variant: str | None,
+        mode: str,
+        overrides: tuple[tuple[str, Any], ...] = (),
+    ) -> Retargeter:
         """The retargeter of an object in a mode (cached).
 
         Args:
@@ -109,10 +116,12 @@ class ObjectRetargeters:
             instance: object instance.
             variant: object variant.
             mode: retargeting mode (``robots.retarget.config.MODES``).
+            overrides: ``(RetargetConfig field, value)`` pairs over the base settings (the
+                demos builder's refinements, ``robots.demos.refinement``).
         """
-        key = (category, int(instance), variant or "", mode)
+        key = (category, int(instance), variant or "", mode, tuple(overrides))
         if key not in self._cache:
-            config = self.base.replace(mode=mode)
+            config = self.base.replace(mode=mode, **dict(overrides))
             self._cache[key] = object_retargeter(category, instance, variant, config)
         return self._cache[key]
 
