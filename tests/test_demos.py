@@ -157,7 +157,7 @@ def test_cli_prints_rate_and_kept_fraction(built, tmp_path, capsys):
     assert code == 0
     text = capsys.readouterr().out
     assert "sequences/min" in text and "kept demos/min" in text and "laptop" in text
-    assert "of     1" in text
+    assert "of     1" in text and "refined)" in text
     line = fmt.episodes_file(out, "train", "laptop").read_text().splitlines()[0]
     assert json.loads(line)["env_id"] == "haoi_envs/Laptop-Shadow-v0"
     assert json.loads(line)["extra"]["attempts"] >= 1

@@ -20,7 +20,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -49,6 +49,8 @@ class BuildSummary:
         total: sequences attempted (all runs), per category.
         seconds: wall time of this run, s.
         datasets: the Minari dataset directory per category.
+        refined: kept demos that only a refinement (:mod:`robots.demos.refinement`) made
+            follow, per category (all runs).
     """
 
     processed: dict[str, int]
@@ -57,6 +59,7 @@ class BuildSummary:
     total: dict[str, int]
     seconds: float
     datasets: dict[str, str]
+    refined: dict[str, int] = field(default_factory=dict)
 
     @property
     def demos_per_minute(self) -> float:
@@ -89,7 +92,8 @@ class BuildSummary:
         for c in sorted(self.total):
             out.append(
                 f"  {c:<11} kept {self.kept[c]:>5} of {self.total[c]:>5} "
-                f"({100 * self.kept_fraction(c):.1f}%) -> {self.datasets[c]}"
+                f"({100 * self.kept_fraction(c):.1f}%; {self.refined.get(c, 0)} refined) -> "
+                f"{self.datasets[c]}"
             )
         return out
 
@@ -480,11 +484,13 @@ def _check_root_mode(config: DemoBuildConfig, path: Path) -> None:
         )
 
 
-def assemble(config: DemoBuildConfig, category: str, indices: list[int]) -> tuple[int, int, str]:
+def assemble(
+    config: DemoBuildConfig, category: str, indices: list[int]
+) -> tuple[int, int, str, int]:
     """Writes the episodes file and the Minari dataset of a category from its part files.
 
     Returns:
-        (kept, attempted, dataset directory).
+        (kept, attempted, dataset directory, kept after a refinement).
     """
     import gymnasium as gym
 
@@ -512,7 +518,8 @@ def assemble(config: DemoBuildConfig, category: str, indices: list[int]) -> tupl
         )  # fmt: skip
     finally:
         env.close()
-    return len(episodes), len(specs), os.fspath(ds)
+    refined = sum(int(e["spec"].extra.get("attempts", 1)) > 1 for e in episodes)
+    return len(episodes), len(specs), os.fspath(ds), refined
 
 
 def build_demos(config: DemoBuildConfig, progress: bool = True) -> BuildSummary:
@@ -549,7 +556,7 @@ def build_demos(config: DemoBuildConfig, progress: bool = True) -> BuildSummary:
     finally:
         bar.close()
     seconds = time.perf_counter() - t0
-    kept, total, datasets = {}, {}, {}
+    kept, total, datasets, refined = {}, {}, {}, {}
     for c in config.categories:
-        kept[c], total[c], datasets[c] = assemble(config, c, counts[c])
-    return BuildSummary(processed, skipped, kept, total, seconds, datasets)
+        kept[c], total[c], datasets[c], refined[c] = assemble(config, c, counts[c])
+    return BuildSummary(processed, skipped, kept, total, seconds, datasets, refined)
