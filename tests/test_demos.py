@@ -253,10 +253,13 @@ def test_dart_demos_say_so_in_their_minari_metadata(built, tmp_path):
 
 def test_refinements_are_tried_in_turn_until_the_object_follows(built):
     from robots.demos.builder import track_refined
+    from robots.demos.config import DEFAULT_REFINE
     from robots.demos.refinement import REFINEMENTS, refinements_for
     from robots.retarget.config import RetargetConfig
     from robots.retarget.object_scene import ObjectRetargeters
 
+    assert DEFAULT_REFINE == len(REFINEMENTS)  # the builder tries them all by default
+    assert len({r.name for r in REFINEMENTS}) == len(REFINEMENTS)
     assert refinements_for("keypoints", 4) == (None,)  # no contact settings to change
     assert refinements_for("object", 2) == (None, *REFINEMENTS[:2])
     assert refinements_for("object", 0) == (None,)

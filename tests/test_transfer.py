@@ -363,3 +363,55 @@ def test_press_offsets_press_each_contact_by_the_depth_with_its_own_finger(sciss
     for i in range(len(segments)):
         assert normals[i] @ jac[3 * i : 3 * i + 3] @ dq == pytest.approx(-0.004)
     assert not terms.press_offsets(jac[:0], normals[:0], segments[:0], 0.004).any()
+
+
+def test_hole_hook_puts_the_index_inside_the_ring_against_its_leading_wall(scissors):
+    from robots.retarget.hole_hook import FLOOR_CLEARANCE, HOLE_MARGIN, HOOK_SEGMENT, hooked_plan
+
+    _, rec = scissors
+    assert "ring" in str(rec["grasp_region"])  # the fixture's sequence is a finger-ring pinch
+    rt = ObjectRetargeters().get("scissors", int(rec["instance"]), str(rec["variant"]), "object")
+    terms = rt.object_terms
+    q = np.asarray(rec["object_q"], dtype=np.float64)
+    kp = mano_keypoints(*_mano(rec))
+    part = terms.moved_part(q)
+    poses = terms.part_poses(part, q)
+    plan = terms.contact_plan(kp, poses, part)
+    hooked = hooked_plan(terms, plan, kp, q, poses, part)
+    s, r = HOOK_SEGMENT, terms.robot_radius[HOOK_SEGMENT]
+    assert hooked.active[:, s].all()
+    target = hooked.target_local[0, s]
+    np.testing.assert_allclose(hooked.target_local[:, s], target[None].repeat(len(q), 0))
+    # Inside the hole (the ring lies in the part's xy plane): the fingertip's radius plus the
+    # margin from the wall, in plane, clear of the part, above the floor.
+    c = next(g for g in rt.obj.grasp_regions if g.name == str(rec["grasp_region"])).center
+    hole = terms._sdf_local(part, np.asarray(c)[None])[0]
+    assert np.linalg.norm((target - c)[:2]) == pytest.approx(hole - r - HOLE_MARGIN, abs=1e-6)
+    assert terms._sdf_local(part, target[None])[0] > r
+    assert poses[0][2, :3] @ target + poses[0][2, 3] >= r + FLOOR_CLEARANCE - 1e-9
+    # The wall it presses on is the one the ring moves toward.
+    sign = np.sign(q[-1] - q[0])[np.argmax(np.abs(q[-1] - q[0]))]
+    q1 = q[:1] + 0.01 * sign
+    moved = (terms.part_poses(part, q1)[0] @ np.r_[c, 1.0])[:3] - (poses[0] @ np.r_[c, 1.0])[:3]
+    assert float((poses[0][:3, :3] @ -hooked.normal_local[0, s]) @ moved) > 0
+    others = np.arange(len(SEGMENTS)) != s
+    np.testing.assert_array_equal(hooked.active[:, others], plan.active[:, others])
+    np.testing.assert_array_equal(hooked.target_local[:, others], plan.target_local[:, others])
+    # No hole near the human's fingertips (the hand far off): the plan is kept.
+    far = kp + np.array([0.5, 0.0, 0.0])
+    assert hooked_plan(terms, plan, far, q, poses, part) is plan
+    # Retargeted with it, the index fingertip ends inside the ring's hole at the first frame.
+    hook_rt = object_retargeter(
+        "scissors", int(rec["instance"]), str(rec["variant"]),
+        RetargetConfig(scale=1.0, mode="object", hole_hook=True, contact_weight=30.0,
+                       carry_to_start=False),
+    )  # fmt: skip
+    res = BoundRetargeter(hook_rt, q).retarget_mano(*_mano(rec))
+    m, d = hook_rt.model, mujoco.MjData(hook_rt.model)
+    d.qpos[joint_qpos_adr(m, res.joint_names)] = res.qpos[0]
+    d.qpos[joint_qpos_adr(m, [f"obj/{j.name}" for j in hook_rt.obj.joints])] = q[0]
+    mujoco.mj_kinematics(m, d)
+    g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, hook_rt.names.prefix + SEGMENTS[s][5])
+    inv = np.linalg.inv(poses[0])
+    tip_local = inv[:3, :3] @ d.geom_xpos[g] + inv[:3, 3]
+    assert np.linalg.norm((tip_local - c)[:2]) < hole  # within the hole's radius, in plane

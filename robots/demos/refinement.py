@@ -13,9 +13,11 @@ nothing more.
 
 The list was chosen on train-split sequences of the README's dataset: 40 per category of
 scissors, stapler, eyeglasses and dishwasher, whose 35 failures were tracked again with 11
-candidate settings, and each entry here is the candidate that recovered the most failures the
-ones before it left (24, then 4, then 2; of the last 5, 10 further candidates recovered at most
-1, the fourth entry). It is measured on the test split by ``benchmarks/bench_transfer.py``.
+candidate settings; each of the first three entries is the candidate that recovered the most
+failures the ones before it left (24, then 4, then 2). Of the last 5, ten further settings
+(slower wrist, more squeeze or overshoot, larger press or reach, contact weight) recovered at
+most 1; the last entry, which changes the grasp itself (:mod:`robots.retarget.hole_hook`) and so
+comes last, recovered 2. It is measured on the test split by ``benchmarks/bench_transfer.py``.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ class Refinement:
     """
 
     name: str
-    overrides: tuple[tuple[str, float], ...]
+    overrides: tuple[tuple[str, float | bool], ...]
 
     def apply(self, config: RetargetConfig) -> RetargetConfig:
         """``config`` with this refinement's fields replaced."""
@@ -49,12 +51,16 @@ REFINEMENTS: tuple[Refinement, ...] = (
     ),
     Refinement("reach 20 mm, gap 0", (("contact_distance", 0.02), ("contact_gap", 0.0))),
     Refinement("press 30 mm, reach 20 mm", (("contact_press", 0.03), ("contact_distance", 0.02))),
-    Refinement("reach 30 mm, gap 0", (("contact_distance", 0.03), ("contact_gap", 0.0))),
+    Refinement(
+        "index hooked in a hole, contact weight 30", (("hole_hook", True), ("contact_weight", 30.0))
+    ),
 )
 """The alternatives, in the order they are tried after the build's own settings (lengths in
 metres in the overrides: ``contact_press`` how deep the contacting fingers are pressed into the
 part, ``contact_distance`` how near a human finger segment must come to the part to count as a
-contact, ``contact_gap`` the robot finger's distance from the surface at a contact target)."""
+contact, ``contact_gap`` the robot finger's distance from the surface at a contact target;
+``hole_hook`` puts the index fingertip inside a hole of the part, ``contact_weight`` (1/m)
+makes the contact targets outweigh the keypoints)."""
 
 
 def refinements_for(mode: str, count: int) -> tuple[Refinement | None, ...]:

@@ -121,6 +121,10 @@ class RetargetConfig(JsonConfig):
             first frame, where the env starts the hand, is not pressed).
         carry_to_start: ``"object"`` mode: when the replay starts the object elsewhere than
             the source's first frame, carry the hand targets with the moved part to it.
+        hole_hook: ``"object"`` mode: where the moved part has a hole wider than a fingertip
+            at the grasp (a scissors ring), the index fingertip's contact target goes inside
+            it, against the wall on the side the part moves toward
+            (:mod:`robots.retarget.hole_hook`; the demos builder's last refinement).
         object_init_lm_damping: ``"object"`` mode: keypoint-task damping of the first frame's
             collision-free convergence
             (:meth:`robots.retarget.solve_loop.SolveLoop.cold_start_object`).
@@ -165,6 +169,7 @@ class RetargetConfig(JsonConfig):
     contact_press: float = 0.005
     contact_press_ramp: int = 10
     carry_to_start: bool = True
+    hole_hook: bool = False
     object_init_lm_damping: float = 0.1
     object_init_step_tol: float = 5e-4
     object_step_tol: float = 0.004

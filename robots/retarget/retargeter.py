@@ -24,6 +24,7 @@ import numpy as np
 from robots.retarget.errors import RetargetInputError
 from robots.retarget.frame_solver import FrameSolution, FrameSolver
 from robots.retarget.frames import to_world
+from robots.retarget.hole_hook import hooked_plan
 from robots.retarget.inputs import check_keypoints, load_input, mano_keypoints
 from robots.retarget.object_terms import ContactPlan
 from robots.retarget.result import RetargetResult
@@ -104,6 +105,8 @@ class Retargeter(FrameSolver):
         carried = start is not None and not np.allclose(q_ik, q)
         ik_targets = terms.carry(targets, src_poses, ik_poses) if carried else targets
         plan = terms.contact_plan(keypoints, src_poses, part)
+        if self.config.hole_hook:
+            plan = hooked_plan(terms, plan, keypoints, q, src_poses, part)
         return _ObjectContext(q_ik, ik_poses, ik_targets, carried, plan)
 
     def _pressed(
