@@ -246,6 +246,13 @@ def cause_of(log: StepLog, reference: np.ndarray, wrist_step: np.ndarray, start:
     return CAUSES[7]
 
 
+def _close_films(logs: list[StepLog]) -> None:
+    """Frees the renderers of an episode's film logs."""
+    for log in logs:
+        if isinstance(log, FilmLog):
+            log.close()
+
+
 def _save_picture(
     folder: str, category: str, label: str, cause: str, index: int, log: FilmLog, text: str
 ) -> None:
@@ -379,20 +386,18 @@ def run(
                 logs: list[StepLog] = []
 
                 def new_log(logs=logs, rec=rec) -> StepLog | None:
-                    """A fresh step log for each attempt (the last one's failure is named)."""
+                    """A fresh step log for each attempt (the returned one's failure is named)."""
                     if not causes:
                         return None
-                    for old in logs:
-                        if isinstance(old, FilmLog):
-                            old.close()
-                    logs[:] = [FilmLog(rec["grasp_point"]) if pictures else StepLog()]
-                    return logs[0]
+                    logs.append(FilmLog(rec["grasp_point"]) if pictures else StepLog())
+                    return logs[-1]
 
                 try:
                     ep = track_refined(
-                        rec, i, split, config, retargeters=retargeters, on_step=new_log
+                        rec, i, split, config, retargeters=retargeters, on_attempt=new_log
                     )
                 except HaoiError as e:  # refused by the retargeter or the env: not followed
+                    _close_films(logs)
                     nan = float("nan")
                     failed = Outcome(
                         **seq, followed=False, reason=f"error: {e}", joint_error=nan,
@@ -405,7 +410,7 @@ def run(
                 seconds_of[label] += seconds
                 result = ep["result"]
                 cause = ""
-                log = logs[0] if logs else None
+                log = ep["on_step"]
                 if log is not None and not ep["spec"].kept:
                     j = int(rec["joint"])
                     cause = cause_of(
@@ -417,8 +422,7 @@ def run(
                     if isinstance(log, FilmLog) and (c, label, cause) not in pictured:
                         pictured.add((c, label, cause))
                         _save_picture(pictures, c, label, cause, i, log, str(rec["instruction"]))
-                if isinstance(log, FilmLog):
-                    log.close()
+                _close_films(logs)
                 out.append(
                     Outcome(
                         **seq,
@@ -555,11 +559,8 @@ def main() -> None:
         parser.error(f"--overshoot takes values >= 0, got {min(overshoots)}")
     retarget_modes = list(dict.fromkeys(args.mode))
     from robots.demos.config import DEFAULT_REFINE, DemoBuildConfig
-    from robots.demos.refinement import REFINEMENTS
 
     refines = list(dict.fromkeys(args.refine or [0, DEFAULT_REFINE]))
-    if not all(0 <= r <= len(REFINEMENTS) for r in refines):
-        parser.error(f"--refine takes counts from 0 to {len(REFINEMENTS)}, got {refines}")
     default = DemoBuildConfig.__dataclass_fields__["overshoot"].default
     modes = [r[0] for r in row_settings(retarget_modes, overshoots or [default], refines)]
     print(

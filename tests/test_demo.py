@@ -35,7 +35,6 @@ def test_demo_runs_the_three_stages_and_writes_video_and_metrics(demo_run, capsy
         assert abs(g["reached"] - 90.0) <= 5.0
     t = m["panels"]["transfer"]
     assert 0 < t["retarget_error_mm"] < 30 and t["steps"] > 0
-    assert 1 <= t["retarget_attempts"] <= 1 + len(REFINEMENTS)
     if not t["success"]:  # lost: every refinement of the builder was tried
         assert t["retarget_attempts"] == 1 + len(REFINEMENTS)
     assert isinstance(m["panels"]["policy"]["success"], bool)

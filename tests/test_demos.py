@@ -157,10 +157,9 @@ def test_cli_prints_rate_and_kept_fraction(built, tmp_path, capsys):
     assert code == 0
     text = capsys.readouterr().out
     assert "sequences/min" in text and "kept demos/min" in text and "laptop" in text
-    assert "of     1" in text and "refined)" in text
+    assert "of     1" in text
     line = fmt.episodes_file(out, "train", "laptop").read_text().splitlines()[0]
     assert json.loads(line)["env_id"] == "haoi_envs/Laptop-Shadow-v0"
-    assert json.loads(line)["extra"]["attempts"] >= 1
     saved = json.loads((out / "train" / "build_config.json").read_text())
     assert saved["refine"] == 2
 
@@ -251,54 +250,107 @@ def test_dart_demos_say_so_in_their_minari_metadata(built, tmp_path):
     assert "DART" not in plain["algorithm_name"] + plain["description"]
 
 
+def _frozen_first(asked: list, refuse: int | None = None):
+    """An ``ObjectRetargeters`` whose build's own settings freeze the hand at its first frame
+    (the lid never moves) and whose refinements retarget as usual, the ``refuse``-th
+    refinement (1-based) refused; ``asked`` collects the overrides asked for."""
+    from robots.retarget.errors import RetargetInputError
+    from robots.retarget.object_scene import ObjectRetargeters
+
+    real = ObjectRetargeters()
+
+    class FrozenFirst(ObjectRetargeters):
+        def get(self, category, instance, variant, mode, overrides=()):
+            asked.append(tuple(overrides))
+            rt = real.get(category, instance, variant, mode, overrides)
+            if overrides and len(asked) - 1 != refuse:
+                return rt
+
+            class Frozen:
+                def retarget_mano(self, *args, **kwargs):
+                    if overrides:
+                        raise RetargetInputError("refused")
+                    r = rt.retarget_mano(*args, **kwargs)
+                    return dataclasses.replace(r, qpos=np.repeat(r.qpos[:1], len(r.qpos), 0))
+
+            return Frozen()
+
+    return FrozenFirst()
+
+
 def test_refinements_are_tried_in_turn_until_the_object_follows(built):
     from robots.demos.builder import track_refined
     from robots.demos.config import DEFAULT_REFINE
     from robots.demos.refinement import REFINEMENTS, refinements_for
     from robots.retarget.config import RetargetConfig
-    from robots.retarget.object_scene import ObjectRetargeters
 
     assert DEFAULT_REFINE == len(REFINEMENTS)  # the builder tries them all by default
     assert len({r.name for r in REFINEMENTS}) == len(REFINEMENTS)
     assert refinements_for("keypoints", 4) == (None,)  # no contact settings to change
     assert refinements_for("object", 2) == (None, *REFINEMENTS[:2])
     assert refinements_for("object", 0) == (None,)
-    cfg = REFINEMENTS[0].apply(RetargetConfig())
-    for name, value in REFINEMENTS[0].overrides:
-        assert getattr(cfg, name) == value and getattr(RetargetConfig(), name) != value
+    for refinement in REFINEMENTS:  # every entry changes valid settings
+        cfg = RetargetConfig().replace(**dict(refinement.overrides))
+        for name, value in refinement.overrides:
+            assert getattr(cfg, name) == value and getattr(RetargetConfig(), name) != value
     data, _ = built
     rec = HaoiLangDataset(data, split="train", categories=["laptop"]).raw(0)
-    real = ObjectRetargeters()
     asked: list[tuple] = []
-
-    class FrozenFirst(ObjectRetargeters):
-        """The build's own settings freeze the hand at its first frame (the lid never
-        moves); the refinements retarget as usual."""
-
-        def get(self, category, instance, variant, mode, overrides=()):
-            asked.append(tuple(overrides))
-            rt = real.get(category, instance, variant, mode, overrides)
-            if overrides:
-                return rt
-
-            class Frozen:
-                def retarget_mano(self, *args, **kwargs):
-                    r = rt.retarget_mano(*args, **kwargs)
-                    return dataclasses.replace(r, qpos=np.repeat(r.qpos[:1], len(r.qpos), 0))
-
-            return Frozen()
-
     base = DemoBuildConfig(data=str(data), out="unused", hold_steps=5, overshoot=0.0)
-    ep = track_refined(rec, 0, "train", base, retargeters=FrozenFirst())
+    made: list = []
+
+    def on_attempt():
+        made.append(lambda env: None)
+        return made[-1]
+
+    ep = track_refined(
+        rec, 0, "train", base, retargeters=_frozen_first(asked), on_attempt=on_attempt
+    )
     assert ep["spec"].kept and ep["spec"].extra["attempts"] == 2
     assert ep["spec"].extra["refinement"] == REFINEMENTS[0].name
     assert asked == [(), REFINEMENTS[0].overrides]
     assert ep["retarget_ms_per_frame"] > ep["result"].ms_per_frame  # both attempts counted
+    assert len(made) == 2 and ep["on_step"] is made[1]
+    # A refinement refused is skipped: the next one is tracked, not counted as an attempt.
+    asked.clear()
+    made.clear()
+    ep = track_refined(
+        rec, 0, "train", base, retargeters=_frozen_first(asked, refuse=1), on_attempt=on_attempt
+    )
+    assert asked == [(), REFINEMENTS[0].overrides, REFINEMENTS[1].overrides]
+    assert ep["spec"].kept and ep["spec"].extra["attempts"] == 2 and ep["on_step"] is made[2]
+    assert ep["spec"].extra["refinement"] == REFINEMENTS[1].name
     asked.clear()
     lost = track_refined(
-        rec, 0, "train", dataclasses.replace(base, refine=0), retargeters=FrozenFirst()
+        rec, 0, "train", dataclasses.replace(base, refine=0), retargeters=_frozen_first(asked)
     )
     assert not lost["spec"].kept and lost["spec"].extra["attempts"] == 1
     assert "refinement" not in lost["spec"].extra and asked == [()]
     with pytest.raises(InvalidArgumentError, match="refine"):
         dataclasses.replace(base, refine=len(REFINEMENTS) + 1)
+
+
+def test_a_build_counts_its_refined_demos_and_resumes_only_with_the_same_refine(
+    built, tmp_path, monkeypatch
+):
+    import robots.demos.builder as builder
+    from robots.demos.refinement import REFINEMENTS
+
+    data, _ = built
+    monkeypatch.setattr(builder, "_RETARGETERS", _frozen_first([]))
+    cfg = DemoBuildConfig(data=str(data), out=str(tmp_path / "d"), limit=1, hold_steps=5)
+    summary = build_demos(cfg, progress=False)
+    assert summary.kept == {"laptop": 1} and summary.refined == {"laptop": 1}
+    assert "1 refined" in "\n".join(summary.lines())
+    (spec,) = fmt.read_episode_specs(cfg.out, "train", "laptop")
+    assert spec.extra["refinement"] == REFINEMENTS[0].name and spec.extra["attempts"] == 2
+    with pytest.raises(fmt.DemoFormatError, match="--refine 4"):
+        build_demos(dataclasses.replace(cfg, refine=0), progress=False)
+    # A root from before the refinement (no refine saved) resumes with --refine 0 only.
+    path = tmp_path / "d" / "train" / "build_config.json"
+    saved = json.loads(path.read_text())
+    del saved["refine"]
+    path.write_text(json.dumps(saved))
+    with pytest.raises(fmt.DemoFormatError, match="built with 0 refinements, not 4"):
+        build_demos(cfg, progress=False)
+    assert build_demos(dataclasses.replace(cfg, refine=0), progress=False).skipped == {"laptop": 1}

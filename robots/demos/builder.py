@@ -135,6 +135,8 @@ def stack_observations(observations: list) -> np.ndarray | dict[str, np.ndarray]
 
 
 _RETARGETERS = None  # robots.retarget.object_scene.ObjectRetargeters, made on first use
+PART_ARRAYS = ("observations", "actions", "rewards", "terminations", "truncations", "reference")
+"""The episode arrays a kept sequence's part file stores (beside its spec)."""
 _NO_LIMIT = 1_000_000
 
 
@@ -192,7 +194,6 @@ def track_sequence(
     retargeter=None,
     on_step: Callable | None = None,
     env_kwargs: dict | None = None,
-    refinement: Refinement | None = None,
 ) -> dict:
     """Retargets one dataset sequence and tracks it in the ShadowHand env.
 
@@ -209,9 +210,6 @@ def track_sequence(
             squeeze is the mode's (:func:`~robots.demos.config.tracking_squeeze`).
         on_step: called with the env after the reset and after every step (to render it).
         env_kwargs: extra ``gymnasium.make`` arguments (``render_mode`` ...), not recorded.
-        refinement: with ``retargeter=None``, other settings of the retargeter built here
-            (:mod:`robots.demos.refinement`; None: the build's own); :func:`track_refined`
-            tries them in turn.
 
     Returns:
         ``spec`` (:class:`~haoi_envs.demo_format.EpisodeSpec`, ``kept`` set) and, always,
@@ -221,19 +219,8 @@ def track_sequence(
         ``truncations`` (T,), ``reference`` (R, nu), ``reason`` (``""`` when kept) and the
         retargeting ``result``.
     """
-    global _RETARGETERS
-    category, instance = str(record["category"]), int(record["instance"])
-    variant = str(record["variant"])
     if retargeter is None:
-        from robots.retarget.object_scene import BoundRetargeter, ObjectRetargeters
-
-        if _RETARGETERS is None:
-            _RETARGETERS = ObjectRetargeters()
-        mode = config.retarget_mode
-        overrides = () if refinement is None else refinement.overrides
-        rt = _RETARGETERS.get(category, instance, variant, mode, overrides)
-        retargeter = BoundRetargeter.for_record(rt, record)
-        config = ObjectRetargeters.demo_config(config, category, mode)
+        retargeter, config = _bound_retargeter(record, config)
     f64 = {k: np.asarray(record[k], dtype=np.float64) for k in ("hand_rot", "hand_pose")}
     result = retargeter.retarget_mano(
         f64["hand_rot"], f64["hand_pose"], np.asarray(record["hand_trans"], np.float64),
@@ -294,13 +281,42 @@ def track_sequence(
     }
 
 
+def _bound_retargeter(
+    record: dict,
+    config: DemoBuildConfig,
+    retargeters: Any = None,
+    refinement: Refinement | None = None,
+) -> tuple[Any, DemoBuildConfig]:
+    """The retargeter of ``config.retarget_mode`` (with a refinement's settings) for a record's
+    object, bound to its joint values, and the tracking settings with the mode's squeeze.
+
+    Args:
+        record: the sequence.
+        config: build settings.
+        retargeters: a ``robots.retarget.object_scene.ObjectRetargeters`` (None: this
+            process's own cache).
+        refinement: other settings of the object mode (None: the build's own).
+    """
+    global _RETARGETERS
+    from robots.retarget.object_scene import BoundRetargeter, ObjectRetargeters
+
+    if retargeters is None:
+        if _RETARGETERS is None:
+            _RETARGETERS = ObjectRetargeters()
+        retargeters = _RETARGETERS
+    category, mode = str(record["category"]), config.retarget_mode
+    overrides = () if refinement is None else refinement.overrides
+    rt = retargeters.get(category, int(record["instance"]), str(record["variant"]), mode, overrides)
+    return BoundRetargeter.for_record(rt, record), retargeters.demo_config(config, category, mode)
+
+
 def track_refined(
     record: dict,
     index: int,
     split: str,
     config: DemoBuildConfig,
     retargeters: Any = None,
-    on_step: Callable[[], Callable | None] | None = None,
+    on_attempt: Callable[[], Callable | None] | None = None,
     env_kwargs: dict | None = None,
 ) -> dict:
     """:func:`track_sequence` with the physics-aware refinement: the sequence is retargeted
@@ -311,49 +327,45 @@ def track_refined(
         record, index, split, config, env_kwargs: as :func:`track_sequence`.
         retargeters: a ``robots.retarget.object_scene.ObjectRetargeters`` to take the
             retargeters from (None: this process's own cache).
-        on_step: called before each attempt; returns that attempt's ``on_step`` callback.
+        on_attempt: called before each attempt; returns that attempt's ``on_step`` callback
+            (:func:`track_sequence`), e.g. a fresh recorder.
 
     Returns:
-        The first attempt whose object followed (else the last attempt), as
+        The first attempt whose object followed (else the last one tracked), as
         :func:`track_sequence` returns it, with ``spec.extra["attempts"]`` (how many were
-        tracked), for a refined one ``spec.extra["refinement"]`` (its name), and
-        ``retarget_ms_per_frame``: the retargeting time per frame of all the attempts together,
-        ms.
+        tracked), for a refined one ``spec.extra["refinement"]`` (its name),
+        ``retarget_ms_per_frame`` (the retargeting time per frame of all the tracked attempts
+        together, ms) and ``on_step`` (the callback ``on_attempt`` gave for the returned
+        attempt, or None).
+
+    Raises:
+        HaoiError: the build's own settings refused the sequence (a refinement refused is
+            skipped).
     """
     from robots.demos.refinement import refinements_for
 
     tries = refinements_for(config.retarget_mode, config.refine)
     ep: dict = {}
-    ms = 0.0
-    for k, refinement in enumerate(tries):
-        step = on_step() if on_step is not None else None
-        retargeter = None
-        cfg = config
-        if retargeters is not None:
-            from robots.retarget.object_scene import BoundRetargeter
-
-            overrides = () if refinement is None else refinement.overrides
-            rt = retargeters.get(
-                str(record["category"]), int(record["instance"]), str(record["variant"]),
-                config.retarget_mode, overrides,
-            )  # fmt: skip
-            retargeter = BoundRetargeter.for_record(rt, record)
-            cfg = retargeters.demo_config(config, str(record["category"]), config.retarget_mode)
+    ms, tracked = 0.0, 0
+    for refinement in tries:
+        step = on_attempt() if on_attempt is not None else None
+        retargeter, cfg = _bound_retargeter(record, config, retargeters, refinement)
         try:
             attempt = track_sequence(
                 record, index, split, cfg, retargeter=retargeter, on_step=step,
-                env_kwargs=env_kwargs, refinement=refinement,
+                env_kwargs=env_kwargs,
             )  # fmt: skip
         except HaoiError:
             if not ep:  # the build's own settings refused: the sequence is refused
                 raise
-            continue  # a refinement the retargeter refuses: the next one
-        ep = attempt
+            continue  # a refinement the retargeter or the env refuses: the next one
+        ep, tracked = attempt, tracked + 1
         ms += float(ep["result"].ms_per_frame)
-        ep["spec"].extra["attempts"] = k + 1
+        ep["spec"].extra["attempts"] = tracked
         if refinement is not None:
             ep["spec"].extra["refinement"] = refinement.name
         ep["retarget_ms_per_frame"] = ms
+        ep["on_step"] = step
         if ep["spec"].kept:
             break
     return ep
@@ -373,11 +385,7 @@ def _work(job: tuple) -> tuple[str, int, bool]:
         )  # fmt: skip
         _save_npz_atomic(part_path(out, split, category, index), spec_json=spec.to_json())
         return category, index, False
-    arrays = {
-        k: v
-        for k, v in ep.items()
-        if k not in ("spec", "reason", "result", "retarget_ms_per_frame")
-    }
+    arrays = {k: ep[k] for k in PART_ARRAYS}
     if not ep["spec"].kept:  # keep only what resuming and the episodes file need
         arrays = {}
     _save_npz_atomic(
@@ -464,10 +472,10 @@ def _obs_mode(config: dict) -> tuple[str, int]:
 
 def _check_root_mode(config: DemoBuildConfig, path: Path) -> None:
     """Refuses resuming a split of a demos root whose sequences were tracked in another
-    observation mode (its ``build_config.json``).
+    observation mode or with another count of refinements (its ``build_config.json``).
 
     Raises:
-        DemoFormatError: the modes differ (both named).
+        DemoFormatError: the modes or the refinements differ (both named).
     """
     import json
 
@@ -475,12 +483,25 @@ def _check_root_mode(config: DemoBuildConfig, path: Path) -> None:
 
     if not path.is_file():
         return
-    have, want = _obs_mode(json.loads(path.read_text())), _obs_mode(config.to_dict())
+    saved = json.loads(path.read_text())
+    have, want = _obs_mode(saved), _obs_mode(config.to_dict())
     if have != want:
         raise fmt.DemoFormatError(
             f"the {config.split!r} demos in {config.out!r} were built with obs_mode "
             f"{describe_obs_mode(*have)}, not {describe_obs_mode(*want)}: build with the same "
             "--obs-mode and --num-points or give another --out"
+        )
+
+    def refined(cfg: dict) -> int:  # roots from before the refinement: none; only the
+        return int(cfg.get("refine", 0)) if cfg.get("retarget_mode") == "object" else 0
+
+    have_r, want_r = refined(saved), refined(config.to_dict())  # object mode has refinements
+    if have_r != want_r:
+        raise fmt.DemoFormatError(
+            f"the {config.split!r} demos in {config.out!r} were built with {have_r} "
+            f"refinements, not {want_r}: resuming would mix the two (the sequences already "
+            f"tracked keep theirs); build with --refine {have_r} in the object mode or give "
+            "another --out"
         )
 
 

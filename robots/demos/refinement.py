@@ -24,8 +24,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from robots.retarget.config import RetargetConfig
-
 
 @dataclass(frozen=True)
 class Refinement:
@@ -33,15 +31,12 @@ class Refinement:
 
     Attributes:
         name: short label (recorded in a demo's ``extra["refinement"]``).
-        overrides: ``(RetargetConfig field, value)`` pairs applied over the build's settings.
+        overrides: ``(RetargetConfig field, value)`` pairs applied over the build's settings
+            (``robots.retarget.object_scene.ObjectRetargeters.get``).
     """
 
     name: str
     overrides: tuple[tuple[str, float | bool], ...]
-
-    def apply(self, config: RetargetConfig) -> RetargetConfig:
-        """``config`` with this refinement's fields replaced."""
-        return config.replace(**dict(self.overrides))
 
 
 REFINEMENTS: tuple[Refinement, ...] = (

@@ -78,18 +78,20 @@ def transfer(request: DemoRequest) -> StageResult:
     recorders: list[EnvRecorder] = []
 
     def recorder() -> EnvRecorder:
-        """A fresh recording for each attempt (the refinements': the last one is shown)."""
-        for old in recorders:
+        """A fresh recording for each attempt (the refinements'). The one before it is kept (a
+        refused attempt returns the previous one); older ones are freed."""
+        for old in recorders[:-1]:
             old.close()
-        recorders[:] = [EnvRecorder(request.size, view)]
-        return recorders[0]
+            old.frames.clear()
+        recorders.append(EnvRecorder(request.size, view))
+        return recorders[-1]
 
     try:
-        ep = track_refined(rec, 0, "demo", cfg, on_step=recorder)
+        ep = track_refined(rec, 0, "demo", cfg, on_attempt=recorder)
     finally:
         for r in recorders:
             r.close()
-    frames = recorders[-1]
+    frames = ep["on_step"]  # the recording of the attempt returned
     result, spec = ep["result"], ep["spec"]
     result.save(request.path(RETARGETED_FILE))
     spec = spec.replace(extra={**spec.extra, VIEW_BOUNDS: frames.bounds.tolist()})

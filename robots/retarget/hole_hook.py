@@ -26,7 +26,9 @@ HOOK_SEGMENT = next(i for i, s in enumerate(SEGMENTS) if s[0] == "index_distal")
 """The contact segment that hooks: the index's distal phalanx."""
 HOLE_MARGIN = 0.001
 """A hole hooks when its centre lies at least the fingertip's radius plus this from the part, m;
-the fingertip's axis is put this far from the wall."""
+the fingertip's surface is put this far from the wall: inside the collision limit's clearance
+(``RetargetConfig.collision_min_distance``) on purpose, so the limit holds the finger against
+the wall and the press pushes on it."""
 FLOOR_CLEARANCE = 0.003
 """The hooking fingertip's axis stays at least its radius plus this above the floor (z = 0 of
 the object frame, where the objects stand), m: 1 mm more than the collision limit's clearance
@@ -43,6 +45,7 @@ def hooked_plan(
     source_q: np.ndarray,
     source_poses: np.ndarray,
     part: int,
+    ik_poses: np.ndarray | None = None,
 ) -> ContactPlan:
     """The contact plan with the index fingertip hooked inside a hole of the moved part.
 
@@ -53,11 +56,14 @@ def hooked_plan(
         source_q: (T, J) the source's joint values, rad or m.
         source_poses: (T, 4, 4) the moved part's poses at ``source_q``.
         part: the moved part's index.
+        ik_poses: (T, 4, 4) the part's poses the IK poses it at (carried to the replay's
+            start), also kept clear of the floor; None: ``source_poses``.
 
     Returns:
         The plan, hooked where a grasp region of the part is centred on a hole wider than the
-        fingertip within :data:`REACH` of a human fingertip at the first frame and the source
-        moves its joint; else ``plan`` itself.
+        fingertip within :data:`REACH` of a human fingertip at the first valid frame and the
+        source moves its joint (the hooked point kept above the floor at every pose and
+        clear of the part); else ``plan`` itself.
     """
     obj = terms.obj
     q = np.asarray(source_q, dtype=np.float64)
@@ -66,12 +72,14 @@ def hooked_plan(
     radius = float(terms.robot_radius[HOOK_SEGMENT])
     name = obj.parts[part].name
     regions = [r for r in obj.grasp_regions if r.part == name]
-    if direction == 0 or not regions or not np.isfinite(keypoints[0]).all():
+    valid = np.isfinite(keypoints).all(axis=(1, 2))
+    if direction == 0 or not regions or not valid.any():
         return plan
+    first = int(np.argmax(valid))
     centres = np.array([r.center for r in regions], dtype=np.float64)  # (R, 3), part frame
     clearance = terms._sdf_local(part, centres)  # (R,) hole radius where positive, m
-    inv = np.linalg.inv(source_poses[0])
-    tips = keypoints[0, [4, 8, 12]] @ inv[:3, :3].T + inv[:3, 3]  # thumb, index, middle tips
+    inv = np.linalg.inv(source_poses[first])
+    tips = keypoints[first, [4, 8, 12]] @ inv[:3, :3].T + inv[:3, 3]  # thumb, index, middle
     near = np.linalg.norm(centres[:, None] - tips[None], axis=-1).min(axis=1)  # (R,)
     ok = (clearance > radius + HOLE_MARGIN) & (near < REACH)
     if not ok.any():
@@ -93,13 +101,18 @@ def hooked_plan(
         return plan
     push /= np.linalg.norm(push)
     target = centre + push * (float(clearance[k]) - radius - HOLE_MARGIN)
-    lift = radius + FLOOR_CLEARANCE - float(p0[2, :3] @ target + p0[2, 3])
-    if lift > 0:  # keep the fingertip above the floor: raise it along the world's z
-        target = target + p0[:3, :3].T @ np.array([0.0, 0.0, lift])
+    # Above the floor at every pose: raised along the world's z at the lowest one.
+    poses = source_poses if ik_poses is None else np.concatenate([source_poses, ik_poses])
+    heights = poses[:, 2, :3] @ target + poses[:, 2, 3]  # (2T,), m
+    low = int(np.argmin(heights))
+    lift = radius + FLOOR_CLEARANCE - float(heights[low])
+    if lift > 0:
+        target = target + poses[low, :3, :3].T @ np.array([0.0, 0.0, lift])
+    if float(terms._sdf_local(part, target[None])[0]) <= radius:  # raised out of the hole
+        return plan
     target_local = plan.target_local.copy()
     normal_local = plan.normal_local.copy()
     active = plan.active.copy()
-    valid = np.isfinite(keypoints).all(axis=(1, 2))
     target_local[:, HOOK_SEGMENT] = target
     normal_local[:, HOOK_SEGMENT] = -push  # the wall's outward normal: the press pushes on it
     active[:, HOOK_SEGMENT] = valid

@@ -106,7 +106,7 @@ class Retargeter(FrameSolver):
         ik_targets = terms.carry(targets, src_poses, ik_poses) if carried else targets
         plan = terms.contact_plan(keypoints, src_poses, part)
         if self.config.hole_hook:
-            plan = hooked_plan(terms, plan, keypoints, q, src_poses, part)
+            plan = hooked_plan(terms, plan, keypoints, q, src_poses, part, ik_poses)
         return _ObjectContext(q_ik, ik_poses, ik_targets, carried, plan)
 
     def _pressed(
