@@ -492,10 +492,12 @@ def _check_root_mode(config: DemoBuildConfig, path: Path) -> None:
             "--obs-mode and --num-points or give another --out"
         )
 
-    def refined(cfg: dict) -> int:  # roots from before the refinement: none; only the
+    def refined(cfg: dict) -> int:
+        """Refinements a build tries: only the object mode has any; a root from before the
+        refinement saved no count and tried none."""
         return int(cfg.get("refine", 0)) if cfg.get("retarget_mode") == "object" else 0
 
-    have_r, want_r = refined(saved), refined(config.to_dict())  # object mode has refinements
+    have_r, want_r = refined(saved), refined(config.to_dict())
     if have_r != want_r:
         raise fmt.DemoFormatError(
             f"the {config.split!r} demos in {config.out!r} were built with {have_r} "

@@ -67,9 +67,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="retargeting mode: object (default; the object posed per frame, "
                    "contact targets) or keypoints (keypoints alone)")  # fmt: skip
     b.add_argument("--refine", type=int, default=d("refine"),
-                   help="object mode: how many other contact settings a sequence the physics "
-                   "lost is retargeted and tracked again with, in turn, until the object "
-                   "follows (0: none; default all %(default)s)")  # fmt: skip
+                   help="object mode: how many other retargeting settings a sequence the "
+                   "physics lost is retargeted and tracked again with, in turn, until the "
+                   "object follows (0: none; default all %(default)s)")  # fmt: skip
     add_quiet_argument(b)
     b.set_defaults(func=run_build)
 

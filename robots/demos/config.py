@@ -76,8 +76,8 @@ class DemoBuildConfig(JsonConfig):
             expert's own rollout.
         refine: how many of the physics-aware refinements (``robots.demos.refinement``) a
             sequence the tracking lost is retargeted and tracked again with, in turn, until the
-            object follows (``"object"`` mode only; 0: none). A resumed build applies it to the
-            sequences not yet tracked.
+            object follows (``"object"`` mode only; 0: none). A build resumes only with the
+            count it was started with (the sequences already tracked keep theirs).
     """
 
     data: str

@@ -35,7 +35,8 @@ the object frame, where the objects stand), m: 1 mm more than the collision limi
 (``RetargetConfig.collision_min_distance``), so the limit and the target do not fight (at 2 mm
 a hook on a train-split scissors ring did not hold)."""
 REACH = 0.03
-"""A hole hooks when its centre is within this of a human fingertip at the first frame, m."""
+"""A hole hooks when its centre is within this of a human fingertip (thumb, index or middle) at
+the first valid frame, m."""
 
 
 def hooked_plan(
