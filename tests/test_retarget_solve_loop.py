@@ -87,7 +87,13 @@ def test_contact_gradients_are_the_distances_derivatives(wrist_tz):
     grad = contact_gradients(model, data, idx)
     assert grad.shape == (len(idx), model.nv) and np.isfinite(grad).all()
     G = limit.compute_qp_inequalities(mink.Configuration(model, data.qpos.copy()), 0.01).G
-    np.testing.assert_allclose(G, -grad, atol=1e-12)  # the limit's rows are these, negated
+    # The limit's rows are these, negated, on the hand's dofs; the box's slide (frozen in the
+    # IK) is left zero there.
+    slide = model.joint("obj/slide").dofadr[0]
+    hand_dofs = np.arange(model.nv) != slide
+    np.testing.assert_allclose(G[:, hand_dofs], -grad[:, hand_dofs], atol=1e-12)
+    assert not G[:, slide].any()
+    assert (grad[:, slide] != 0).any() == (wrist_tz > 0.1)  # the box's contacts move with it
     world = (model.geom_bodyid[data.contact.geom[idx]] == 0).any(axis=1)
     assert world.any() == (wrist_tz < 0.1)  # the floor's contacts are in the first case only
     before = _contacts(limit, data)
@@ -106,3 +112,52 @@ def test_contact_gradients_are_the_distances_derivatives(wrist_tz):
     pred, actual = np.array(pred), np.array(actual)
     assert np.abs(actual).max() > 1e-7  # the step moved the hand
     np.testing.assert_allclose(pred, actual, atol=1e-3 * np.abs(actual).max())
+
+
+def test_the_push_out_stops_once_it_stalls_or_is_out(monkeypatch):
+    """The object mode's cold start pushes out in rounds until no overlap is deeper than the
+    tolerance, or a round gains less than ``PUSH_OUT_PROGRESS``, or ``init_iters`` steps."""
+    from robots.retarget import solve_loop as sl
+
+    loop = FrameSolver(RetargetConfig(scale=1.0, init_iters=60)).loop
+    rounds: list[int] = []
+
+    def iterate(iters, step_tol=None, free=False):
+        if iters == sl.PUSH_OUT_STEPS and step_tol == 0.0:  # a push-out round
+            rounds.append(iters)
+            return iters, True
+        return 3 if free else 2, True  # the free convergence, the refinement
+
+    def run(depths):
+        rounds.clear()
+        seen = iter(depths)
+        monkeypatch.setattr(loop, "iterate", iterate)
+        monkeypatch.setattr(loop, "deepest_overlap", lambda: next(seen))
+        steps, ok = loop.cold_start_object()
+        assert ok and steps == 3 + 2 + sl.PUSH_OUT_STEPS * len(rounds)
+        return len(rounds)
+
+    tol, gain = sl.PENETRATION_TOLERANCE, sl.PUSH_OUT_PROGRESS
+    assert run([0.0]) == 0  # nothing inside: no push-out
+    assert run([0.01, 0.004, 0.001, 0.2 * tol]) == 3  # pushed out in three rounds
+    assert run([0.011, 0.002, 0.002 - 0.5 * gain]) == 2  # the second round gained too little
+    assert run([0.05 - k * 1e-3 for k in range(13)]) == 12  # up to init_iters steps
+
+
+def test_contact_gradients_leave_the_frozen_bodies_out():
+    """With the hand's bodies as the moving ones, the gradients are the full ones on the hand's
+    dofs and zero on the object's (which the IK freezes)."""
+    from robots.retarget.object_terms import contact_gradients, hand_bodies
+
+    model, names = build_shadow_scene([BOX])
+    data, limit = _hand_near(model, names, 0.17)
+    idx = limit._contacts(data)
+    hand = np.array([model.geom(n).id for n in names.collision_geom_names])
+    moving = hand_bodies(model, hand)
+    assert not moving[0] and not moving[model.body("obj/box").id] and moving.sum() >= 15
+    full = contact_gradients(model, data, idx)
+    part = contact_gradients(model, data, idx, moving)
+    slide = model.joint("obj/slide").dofadr[0]
+    keep = np.arange(model.nv) != slide
+    np.testing.assert_array_equal(part[:, keep], full[:, keep])
+    assert (full[:, slide] != 0).any() and not part[:, slide].any()

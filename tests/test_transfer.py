@@ -365,6 +365,25 @@ def test_press_offsets_press_each_contact_by_the_depth_with_its_own_finger(sciss
     assert not terms.press_offsets(jac[:0], normals[:0], segments[:0], 0.004).any()
 
 
+def test_the_contact_task_keeps_its_last_jacobians_for_the_press(scissors):
+    """The press reuses the contact task's Jacobians of the frame's last IK step: they are the
+    active contacts' own at that configuration, and new contacts forget them."""
+    _, rec = scissors
+    rt = ObjectRetargeters().get("scissors", int(rec["instance"]), str(rec["variant"]), "object")
+    task, conf = rt.contact_task, rt.configuration
+    active = np.zeros(len(task.bodies), dtype=bool)
+    active[[1, 4]] = True
+    task.set_contacts(conf.data.xpos[task.bodies] + 0.01, active)
+    assert task.last_jacobians is None
+    jac, _, _ = task.compute_qp_residual(conf)
+    idx, last = task.last_jacobians
+    np.testing.assert_array_equal(idx, [1, 4])
+    np.testing.assert_array_equal(last, task.jacobians(conf, idx))
+    assert last.shape == (6, conf.model.nv) and np.abs(last).max() > 0
+    task.set_contacts(conf.data.xpos[task.bodies], active)
+    assert task.last_jacobians is None
+
+
 def test_hole_hook_puts_the_index_inside_the_ring_against_its_leading_wall(scissors):
     from robots.retarget.hole_hook import FLOOR_CLEARANCE, HOLE_MARGIN, HOOK_SEGMENT, hooked_plan
 

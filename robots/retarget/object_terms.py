@@ -328,6 +328,11 @@ class ContactTask(mink.Task):
     phalanx reaches it. Huber-weighted like the keypoint task: a contact farther than
     ``robust_delta`` off pulls no harder than one at ``robust_delta``. Jacobian: ``d c_i / d q``
     from ``mj_jac`` at the body point.
+
+    Attributes:
+        last_jacobians: ``(idx, jac)``: the active contacts and their (3C, nv) Jacobians at the
+            last QP step since :meth:`set_contacts` (None before one); the retargeter's press
+            reuses them for the frame's solution, one step later.
     """
 
     def __init__(
@@ -360,9 +365,10 @@ class ContactTask(mink.Task):
         self._jac = np.zeros((3, model.nv))
         self._target = np.zeros((s, 3))
         self.active = np.zeros(s, dtype=bool)
+        self.last_jacobians: tuple[np.ndarray, np.ndarray] | None = None
 
     def set_contacts(self, target: np.ndarray, active: np.ndarray) -> None:
-        """Sets the contacts of the next solve.
+        """Sets the contacts of the next solve (and forgets :attr:`last_jacobians`).
 
         Args:
             target: (S, 3) world targets of the capsule axes, m.
@@ -370,6 +376,7 @@ class ContactTask(mink.Task):
         """
         self._target[:] = target
         self.active = np.asarray(active, dtype=bool).copy()
+        self.last_jacobians = None
 
     def nearest_points(self, configuration: mink.Configuration, idx: np.ndarray) -> np.ndarray:
         """(len(idx), 3) world points of capsules ``idx`` nearest to their targets, m."""
@@ -419,6 +426,7 @@ class ContactTask(mink.Task):
         idx = np.flatnonzero(self.active)
         pts = self.nearest_points(configuration, idx)
         jac = self.jacobians(configuration, idx, pts)
+        self.last_jacobians = (idx, jac)
         err = pts - self._target[idx]
         w = np.full(len(idx), self._base)
         if self.robust_delta > 0.0:
@@ -452,6 +460,7 @@ class PenetrationTask(mink.Task):
         self.k = 0
         self._hand = np.zeros(model.ngeom, dtype=bool)
         self._hand[np.asarray(hand_geoms, dtype=np.int64)] = True
+        self._moving = hand_bodies(model, hand_geoms)
         self._base = float(cost)
 
     def overlaps(
@@ -474,7 +483,7 @@ class PenetrationTask(mink.Task):
         geom = con.geom[:nc]
         dist = con.dist[:nc]
         sel = np.flatnonzero((self._hand[geom[:, 0]] | self._hand[geom[:, 1]]) & (dist < 0.0))
-        rows = contact_gradients(m, d, sel) if gradients else np.zeros((0, m.nv))
+        rows = contact_gradients(m, d, sel, self._moving) if gradients else np.zeros((0, m.nv))
         return dist[sel].copy(), rows
 
     def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
@@ -524,6 +533,7 @@ class MarginCollisionLimit(mink.Limit):
         self.model = model
         self._hand = np.zeros(model.ngeom, dtype=bool)
         self._hand[np.asarray(hand_geoms, dtype=np.int64)] = True
+        self._moving = hand_bodies(model, hand_geoms)
         self.detection = float(detection)
         self.min_distance = float(min_distance)
         self.gain = float(gain)
@@ -550,17 +560,39 @@ class MarginCollisionLimit(mink.Limit):
     ) -> mink.Constraint:
         m, d = configuration.model, configuration.data
         idx = self._contacts(d)
-        g = -contact_gradients(m, d, idx)  # -d dist / d q
+        g = -contact_gradients(m, d, idx, self._moving)  # -d dist / d q
         dist = d.contact.dist[idx]
         h = np.where(dist > self.min_distance, self.gain * (dist - self.min_distance) / dt, 0.0)
         return mink.Constraint(G=g, h=h)
 
 
-def contact_gradients(model: mujoco.MjModel, data: mujoco.MjData, idx: np.ndarray) -> np.ndarray:
+def hand_bodies(model: mujoco.MjModel, hand_geoms: np.ndarray) -> np.ndarray:
+    """(nbody,) bool: the bodies of the hand's collision geoms ``hand_geoms`` (the ones whose
+    contact Jacobians :func:`contact_gradients` needs)."""
+    moving = np.zeros(model.nbody, dtype=bool)
+    moving[model.geom_bodyid[np.asarray(hand_geoms, dtype=np.int64)]] = True
+    moving[0] = False
+    return moving
+
+
+def contact_gradients(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    idx: np.ndarray,
+    moving: np.ndarray | None = None,
+) -> np.ndarray:
     """Gradients of the signed distances of ``data``'s contacts ``idx`` (of the last
     ``mj_collision``): ``d d / d q = n^T (J_2(p) - J_1(p))`` at each contact point ``p`` along its
     normal ``n`` (geom 1 to geom 2), ``J_k`` the point Jacobian of geom k's body (zero for the
     world body, which is skipped).
+
+    Args:
+        model: the model.
+        data: its data, after ``mj_collision``.
+        idx: (C,) contact indices.
+        moving: (nbody,) bool, the bodies whose Jacobians are computed (None: all but the
+            world). The IK freezes every dof but the hand's, so a body that only the frozen
+            dofs move (the object's) adds nothing the QP can use: its columns are left zero.
 
     Returns:
         (len(idx), nv) gradients, m per dof unit.
@@ -569,10 +601,9 @@ def contact_gradients(model: mujoco.MjModel, data: mujoco.MjData, idx: np.ndarra
         return np.zeros((0, model.nv))
     con = data.contact
     bodies = model.geom_bodyid[con.geom[idx]]  # (C, 2)
+    use = bodies > 0 if moving is None else moving[bodies]
     pos = con.pos[idx]
     jac = np.zeros((len(idx), 2, 3, model.nv))
-    for r, p in enumerate(pos):
-        for k in (0, 1):
-            if b := int(bodies[r, k]):
-                mujoco.mj_jac(model, data, jac[r, k], None, p, b)
+    for r, k in zip(*np.nonzero(use), strict=True):
+        mujoco.mj_jac(model, data, jac[r, k], None, pos[r], int(bodies[r, k]))
     return np.einsum("ci,cin->cn", con.frame[idx, :3], jac[:, 1] - jac[:, 0])

@@ -122,7 +122,13 @@ class Retargeter(FrameSolver):
         # finger would start inside the part and be kicked out with it.
         depth = cfg.contact_press * min(1.0, f / max(cfg.contact_press_ramp, 1))
         if depth > 0 and len(idx):
-            jac = task.jacobians(self.configuration, idx)
+            # The Jacobians of the frame's last IK step: the step moved no keypoint by more than
+            # the step tolerance, and the press is a first-order offset anyway.
+            last = task.last_jacobians
+            if last is not None and np.array_equal(last[0], idx):
+                jac = last[1]
+            else:
+                jac = task.jacobians(self.configuration, idx)
             normals = ctx.plan.normal_local[f, idx] @ ctx.poses[f][:3, :3].T
             dv = terms.press_offsets(jac, normals, idx, depth)
             qpos = qpos + dv[self._dofadr]

@@ -20,6 +20,10 @@ PENETRATION_TOLERANCE = 5e-4
 than this (m), within ``init_iters`` steps."""
 PUSH_OUT_STEPS = 5
 """Steps between the penetration checks of that push-out."""
+PUSH_OUT_PROGRESS = 1e-4
+"""The push-out stops early once a round of :data:`PUSH_OUT_STEPS` steps made the deepest
+overlap shallower by less than this (m): it has stalled (the keypoint targets hold the hand where
+it is, e.g. two fingertips pressed together by a pinch), and further rounds only cost time."""
 
 
 class SolveLoop:
@@ -103,7 +107,8 @@ class SolveLoop:
         without the collision limit (``lm_damping`` ``object_init_lm_damping``, adaptive stop
         at ``object_init_step_tol``), then refined with the collision limit and the contact
         targets (up to ``init_iters`` steps), then pushed out of the part (up to ``init_iters``
-        more, :data:`PUSH_OUT_STEPS` at a time).
+        more, :data:`PUSH_OUT_STEPS` at a time, stopping once a round gains less than
+        :data:`PUSH_OUT_PROGRESS`).
 
         Returns:
             (steps taken, whether every step was solved).
@@ -120,19 +125,31 @@ class SolveLoop:
             return free, False
         refined, ok = self.iterate(cfg.init_iters, cfg.object_init_step_tol)
         # Push out what the free convergence left inside the part (the adaptive stop sees
-        # keypoints only), a few steps at a time, up to init_iters more.
+        # keypoints only), a few steps at a time, up to init_iters more, until no overlap is
+        # deeper than the tolerance or a round no longer makes the deepest one shallower.
         pushed = 0
-        while ok and pushed < cfg.init_iters and self.check_penetration():
+        depth = self.deepest_overlap() if ok else 0.0
+        while ok and pushed < cfg.init_iters and depth > PENETRATION_TOLERANCE:
             more, ok = self.iterate(PUSH_OUT_STEPS, 0.0)
             pushed += more
+            deeper, depth = depth, self.deepest_overlap()
+            if deeper - depth < PUSH_OUT_PROGRESS:
+                break
         return free + refined + pushed, ok
+
+    def deepest_overlap(self) -> float:
+        """The deepest overlap (m, positive; 0: none) of a hand geom in the scene or in another
+        hand geom; sets :attr:`penetrating` as :meth:`check_penetration` does."""
+        pen = self.problem.penetration_task
+        if pen is None:
+            self.penetrating = False
+            return 0.0
+        dist, _ = pen.overlaps(self.configuration, gradients=False)
+        depth = float(max(0.0, -dist.min())) if len(dist) else 0.0
+        self.penetrating = depth > PENETRATION_TOLERANCE
+        return depth
 
     def check_penetration(self) -> bool:
         """Whether a hand geom is deeper than :data:`PENETRATION_TOLERANCE` (m) in the scene (or
         in another hand geom); sets :attr:`penetrating` (False without a push-out task)."""
-        pen = self.problem.penetration_task
-        if pen is None:
-            return False
-        dist, _ = pen.overlaps(self.configuration, gradients=False)
-        self.penetrating = bool(len(dist) and dist.min() < -PENETRATION_TOLERANCE)
-        return self.penetrating
+        return self.deepest_overlap() > PENETRATION_TOLERANCE
