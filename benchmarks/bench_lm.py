@@ -18,7 +18,9 @@ Prints (and writes as JSON with ``--json FILE``):
 3. physics: the share of generated sequences (generation task, from each test sequence's
    instruction and start state) whose joint reaches the instructed target when replayed with
    the object moved only through contact, against the real test sequences' share (target: at
-   least 90% of it), per category; with the stated amount kept at decoding
+   least 90% of it), per category (one sample's rate: the mean of ``--physics-draws`` draws
+   per case, default 4, since one draw swings by several cases from seed to seed); with the
+   stated amount kept at decoding
    (:mod:`policies.lm.amount_constraint`), the grasp within reach of the part
    (:mod:`policies.lm.reach_constraint`) and the wrist carried with the part
    (:mod:`policies.lm.follow_part`), and with each left free;
@@ -276,7 +278,17 @@ PHYSICS_ROWS: tuple[tuple[str, str, SamplingConfig, bool, dict], ...] = (
 """The physics table's proposal rows: the default decoding, and each rule left out."""
 
 
-def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
+DRAW_SEED_STRIDE = 1000
+"""The physics check's extra draws of a case's one sample use seeds ``i + k * stride``."""
+
+
+def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8, draws: int = 4) -> dict:
+    """Physics success per category (counts of each row's successes, ``n`` cases).
+
+    The default decoding's one sample (``"generated"``, seed ``i`` for case ``i``) is drawn
+    ``draws`` times in all (the others, ``"draw1"``, ... with seeds ``i + k``
+    :data:`DRAW_SEED_STRIDE`): one draw per case swings by several cases of 70 from seed to
+    seed, so the rate of one sample is the mean over the draws."""
     import gymnasium as gym
 
     from haoi_envs.data import HaoiLangDataset
@@ -310,6 +322,12 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
                 **switches,
             )[0]
             checks[name] = physics_check(seq.as_dict(), *key, target=target, env=env)
+        for k in range(1, draws):
+            seq = policy.propose(
+                item["instruction"], env.obj, "generation", n=1,
+                seed=int(i) + k * DRAW_SEED_STRIDE, joint=j, q_start=q0,
+            )[0]  # fmt: skip
+            checks[f"draw{k}"] = physics_check(seq.as_dict(), *key, target=target, env=env)
         checks["real"] = physics_check(item, *key, target=target, env=env)
         # The main job's stage (haoi demo): proposals sampled and reranked as it does, the
         # first that passes the physics check kept; a success when one passes.
@@ -349,8 +367,11 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8) -> dict:
 
 
 def print_physics(phy: dict, rerank: int) -> None:
-    """The physics table: real, through the tokens, the default decoding, each rule left out."""
+    """The physics table: real, through the tokens, the default decoding (one draw, and the mean
+    of the draws), each rule left out."""
     cols = [(k, c.format(rerank=rerank)) for k, c, *_ in PHYSICS_ROWS]
+    first = next(iter(phy.values()), {})
+    draws = 1 + sum(1 for k in first if re.fullmatch(r"draw\d+", k))
     head = [
         "real",
         "real, through the tokens",
@@ -359,6 +380,7 @@ def print_physics(phy: dict, rerank: int) -> None:
         "95% interval",
         "moved the right way",
         "generated / real",
+        f"generated, mean of {draws} draws (of real)",
         *[c for k, c in cols if k != "generated"],
         f"haoi demo's stage (first of {DemoRequest.proposals} that passes)",
     ]
@@ -366,14 +388,18 @@ def print_physics(phy: dict, rerank: int) -> None:
     print("|---" * (len(head) + 1) + "|")
     keys = ["real", "tokenised", "tokenised_follow", "generated"]
     rest = [k for k, _ in cols if k != "generated"] + ["verified"]
-    total = {k: sum(r[k] for r in phy.values()) for k in (*keys, *rest, "right_way", "n")}
+    extra = [f"draw{k}" for k in range(1, draws)]
+    total = {k: sum(r[k] for r in phy.values()) for k in (*keys, *rest, *extra, "right_way", "n")}
     for c, r in [*phy.items(), ("all", total)]:
         n = r["n"]
         lo, hi = wilson_interval(r["generated"], n)
         ratio = r["generated"] / r["real"] if r["real"] else float("nan")
         cells = [f"{r[k]}/{n}" for k in keys]
         cells += [f"{lo:.2f}-{hi:.2f}", f"{r['right_way']}/{n}", f"{ratio:.2f}"]
+        mean = (r["generated"] + sum(r[k] for k in extra)) / draws
+        cells.append(f"{mean:.1f}/{n} ({mean / r['real']:.2f})" if r["real"] else f"{mean:.1f}")
         if c == "all":
+            cells[-2] += " (one draw)"
             cells[-1] += " (target >= 0.90)"
         for k in rest:
             of_real = f" ({r[k] / max(r['real'], 1):.2f} of real)" if c == "all" else ""
@@ -571,8 +597,16 @@ def main(argv=None) -> int:
         default=8,
         help="samples per proposal of the reranked rows (physics, words)",
     )
+    p.add_argument(
+        "--physics-draws",
+        type=int,
+        default=4,
+        help="draws of the one-sample physics row per case (its rate is their mean)",
+    )
     p.add_argument("--json", default=None, metavar="FILE")
     args = p.parse_args(argv)
+    if args.physics_draws < 1:
+        p.error(f"--physics-draws must be at least 1, got {args.physics_draws}")
     os.environ["HAOI_BENCH_DATA"] = args.data
     policy = TokenPolicy.load(args.run)
     config, tok = policy.config, policy.tokenizer
@@ -631,7 +665,7 @@ def main(argv=None) -> int:
                 )
     if "physics" not in args.skip:
         seqs = pick(test, args.physics, seed=1)
-        report["physics"] = phy = bench_physics(policy, test, seqs, args.rerank)
+        report["physics"] = phy = bench_physics(policy, test, seqs, args.rerank, args.physics_draws)
         print("\n## Physics: joint reaches the instructed target, object moved only by contact")
         print_physics(phy, args.rerank)
     if "env" not in args.skip:

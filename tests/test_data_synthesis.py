@@ -220,3 +220,34 @@ def test_the_table_of_settings_is_still_available():
     for rec in res.records:
         goal = (rec.goal[rec.joint] - rng[0]) / (rng[1] - rng[0])
         assert min(abs(goal - b) for _, _, b in TASK_FRACTIONS[:2]) < 0.04
+
+
+def test_path_duration_times_the_grasp_points_path_within_the_bounds():
+    from haoi_envs.data.synthesis import SynthesisConfig
+    from haoi_envs.data.synthesis_motion import MIN_ARC_RADIUS, path_duration
+
+    cfg = SynthesisConfig()
+    z, o = np.array([0.0, 0.0, 1.0]), np.zeros(3)
+    arc = path_duration("revolute", z, o, np.array([0.2, 0.0, 0.5]), 1.5, cfg)  # r = 0.2 m
+    assert arc == pytest.approx(1.5 * 0.2 / cfg.speed)
+    near = path_duration("revolute", z, o, np.array([0.01, 0.0, 0.0]), -1.5, cfg)  # r < 5 cm
+    assert near == pytest.approx(max(cfg.min_motion_s, 1.5 * MIN_ARC_RADIUS / cfg.speed))
+    assert path_duration("prismatic", z, o, o, 0.3, cfg) == pytest.approx(0.3 / cfg.speed)
+    assert path_duration("prismatic", z, o, o, 0.01, cfg) == cfg.min_motion_s
+    assert path_duration("revolute", z, o, np.array([0.5, 0, 0]), 3.0, cfg) == cfg.max_motion_s
+
+
+def test_decoded_timing_reproduces_the_synthesis_period(laptop_unit):
+    """A decoded motion's period (:func:`policies.lm.motion_timing.decoded_timestep`) applied to
+    synthesised sequences gives back their own period: the grasp point read from the fingertips
+    on the moved part, the span from the recorded joint values."""
+    from policies.lm.motion_timing import decoded_timestep
+
+    obj = make_object("laptop", 1)
+    ratios = [
+        decoded_timestep(rec.keypoints, rec.object_q, obj, rec.joint) / rec.timestep
+        for rec in laptop_unit.records
+    ]
+    assert np.median(ratios) == pytest.approx(1.0, abs=0.05)
+    assert np.mean(np.abs(np.array(ratios) - 1.0) < 0.2) >= 0.6
+    assert min(ratios) > 0.4 and max(ratios) < 1.5

@@ -19,6 +19,7 @@ from policies.lm.checkpoint import load_lm_checkpoint, tokenizer_checksum
 from policies.lm.config import LMConfig
 from policies.lm.corpus import load_corpus
 from policies.lm.errors import LMCheckpointError, LMInputError
+from policies.lm.motion_timing import decoded_timestep
 from policies.lm.physics_check import physics_check
 from policies.lm.policy import TokenPolicy, load_sequence
 from policies.lm.trainer import LMTrainConfig, train_lm
@@ -212,6 +213,9 @@ def test_policy_proposes_dataset_format_sequences(lm_data, lm_run, tmp_path):
         lo, hi = obj.joint_ranges[item["joint"]]
         q = s.arrays["object_q"][:, item["joint"]]
         assert (q >= lo - 1e-6).all() and (q <= hi + 1e-6).all()
+        # The period follows the decoded motion (the synthesis' rule), not one fixed value.
+        period = decoded_timestep(s.arrays["keypoints"], s.arrays["object_q"], obj, item["joint"])
+        assert s.meta["timestep"] == pytest.approx(period) and 0.8 / T < period < 3.0 / T
     for task in ("prediction", "interpolation"):
         r = policy.propose(item["instruction"], obj, task, context=item, n=1, seed=0)[0]
         K = len(policy._context_tokens(item, obj, item["joint"]))

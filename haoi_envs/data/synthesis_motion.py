@@ -19,7 +19,7 @@ from haoi_envs.data.grasps import GraspPlan
 from haoi_envs.data.mounted_hand import wrist_local
 
 if TYPE_CHECKING:
-    from haoi_envs.data.synthesis import SequenceSimulator
+    from haoi_envs.data.synthesis import SequenceSimulator, SynthesisConfig
 
 CORRECT_EVERY = 10
 """Steps between lag corrections of the reference during the hold."""
@@ -97,13 +97,39 @@ def motion_duration(sim: SequenceSimulator, plan: GraspPlan, span: float) -> flo
         plan: the grasp.
         span: the joint's change, rad or m.
     """
-    cfg = sim.config
-    if sim.joint_type == "revolute":
-        r = float(np.linalg.norm(np.cross(sim.axis, plan.point - sim.origin)))
-        length = abs(span) * max(r, 0.05)
+    return path_duration(sim.joint_type, sim.axis, sim.origin, plan.point, span, sim.config)
+
+
+MIN_ARC_RADIUS = 0.05
+"""A revolute grasp point's path is timed as an arc of at least this radius, m."""
+
+
+def path_duration(
+    joint_type: str,
+    axis: np.ndarray,
+    origin: np.ndarray,
+    point: np.ndarray,
+    span: float,
+    config: SynthesisConfig,
+) -> float:
+    """The manipulation's duration, s, for a grasp point moved by a joint's change: the point's
+    path (an arc of at least :data:`MIN_ARC_RADIUS` about the axis, or the slide) at
+    ``config.speed``, clipped to ``[config.min_motion_s, config.max_motion_s]``.
+
+    Args:
+        joint_type: ``"revolute"`` or ``"prismatic"``.
+        axis: (3,) unit joint axis, object frame.
+        origin: (3,) a point on the axis, object frame, m.
+        point: (3,) the grasp point, object frame, m.
+        span: the joint's change, rad or m.
+        config: the synthesis settings.
+    """
+    if joint_type == "revolute":
+        r = float(np.linalg.norm(np.cross(axis, np.asarray(point) - np.asarray(origin))))
+        length = abs(span) * max(r, MIN_ARC_RADIUS)
     else:
         length = abs(span)
-    return float(np.clip(length / cfg.speed, cfg.min_motion_s, cfg.max_motion_s))
+    return float(np.clip(length / config.speed, config.min_motion_s, config.max_motion_s))
 
 
 def manipulate(

@@ -91,8 +91,9 @@ class LMConfig(_JsonConfig):
             (:mod:`policies.lm.side_constraint`).
         temp_every: compute L_temp (and L_J) every this many steps (they decode through the
             tokenizer; every step costs about a quarter more training time on the CPU).
-        timestep: seconds between the frames of a decoded (upsampled) sequence: the training
-            data's keyframe spacing divided by ``frame_stride`` (set from the dataset).
+        timestep: seconds between the frames of an upsampled sequence at the first training
+            sequence's period (set from the dataset; informative only: a decoded sequence's own
+            period follows from its motion, :mod:`policies.lm.motion_timing`).
         hf_model_dir: the Hugging Face model directory (``backbone="hf"``).
         lora_rank: LoRA rank (the paper's 16).
         lora_alpha: LoRA scaling (32).

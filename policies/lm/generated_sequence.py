@@ -120,7 +120,8 @@ def decode_sequence(
 
     Args:
         tokenizer: the frozen tokenizer the tokens speak.
-        cfg: the language model's configuration (frame stride, timestep).
+        cfg: the language model's configuration (frame stride). The sequence's period comes
+            from its motion (:func:`policies.lm.motion_timing.decoded_timestep`).
         tokens: (K, columns) int64 keyframe tokens.
         obj: the articulated object.
         joint: the moved joint.
@@ -140,6 +141,7 @@ def decode_sequence(
             keyframe as decoded.
     """
     from haoi_envs.hand.mjcf import continuous_wrist_angles, params_to_qpos
+    from policies.lm.motion_timing import decoded_timestep
 
     dec = tokenizer.decode(tokens, obj, shape=shape, joint=joint)
     lo, hi = (float(v) for v in obj.joint_ranges[joint])
@@ -203,7 +205,7 @@ def decode_sequence(
         VARIANT: obj.variant or "",
         JOINT: int(joint),
         INSTRUCTION: instruction,
-        TIMESTEP: float(cfg.timestep),
+        TIMESTEP: decoded_timestep(kp, q_full, obj, joint),
         TASK_KEY: task,
     }
     return GeneratedSequence(tokens, arrays, meta)
