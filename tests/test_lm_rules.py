@@ -195,3 +195,44 @@ def test_rows_of_one_batch_keep_their_own_rules():
     free = generate(m, cond, [p] * 6, SamplingConfig(), 3)
     for k in (4, 5):
         assert torch.equal(outs[k], free[k])
+
+
+def test_the_named_region_is_read_by_its_label_the_longest_first():
+    from haoi_envs.objects import make_object
+    from policies.lm.region_constraint import named_region
+
+    stapler = make_object("stapler", 0)
+    door = make_object("dishwasher", 0, variant="door")
+    laptop = make_object("laptop", 0)
+    assert named_region("Hold it by the front end, palm toward the front.", stapler, "arm") == (
+        "front end"
+    )
+    assert named_region("Hold it by the top near the left end.", stapler, "arm") == "top"
+    assert named_region("Hold the front end, then the top.", stapler, "arm") is None  # both said
+    assert named_region("Open the stapler.", stapler, "arm") is None  # none said
+    assert named_region("Hold the door by its top edge.", door, "door") == "top edge"
+    assert named_region("Take the handle on the left.", door, "door") == "handle"
+    assert named_region("Grab the left corner of the screen.", laptop, "screen") == "corner"
+    assert named_region("Grab the screen's front edge.", laptop, "screen") == "front edge"
+    assert named_region("Hold the stoppers.", stapler, "arm") is None
+
+
+def test_a_hand_at_a_regions_centre_is_read_at_that_region():
+    from haoi_envs.constants import FINGERTIP_KEYPOINTS
+    from haoi_envs.objects import make_object
+    from policies.lm.region_constraint import hand_regions, part_regions
+
+    for category, variant in (("stapler", None), ("dishwasher", "door"), ("cabinet", None)):
+        obj = make_object(category, 0, variant=variant)
+        j = 0
+        part = obj.joints[j].part
+        q = np.asarray(obj.joint_ranges)[:, 0] + 0.3 * np.ptp(obj.joint_ranges, axis=1)
+        pose = obj.part_pose(part, q)
+        regions = part_regions(obj, part)
+        assert len({g.label for g in regions}) >= 2
+        hands = np.zeros((len(regions), 21, 3))
+        for k, g in enumerate(regions):  # every keypoint 20 cm off, the fingertips at the centre
+            centre = pose[:3, :3] @ np.asarray(g.center) + pose[:3, 3]
+            hands[k] = centre + 0.2
+            hands[k, list(FINGERTIP_KEYPOINTS)] = centre
+        assert hand_regions(hands, obj, j, q) == [g.label for g in regions]

@@ -553,6 +553,42 @@ def test_the_grasp_is_drawn_on_the_side_the_words_name(lm_data, lm_run):
 LOCATION = {"left": "on the left", "right": "on the right", "centre": "in the middle"}
 
 
+def test_the_grasp_is_drawn_at_the_region_the_words_name(lm_data, lm_run):
+    """With a region named, the grasp's <g> mask allows the entries whose hand holds a region of
+    that label, and proposals start there (or their <g> does with the probe hand)."""
+    from policies.lm.decode_rules import DecodeRules, first_frame_misses, rules_for
+    from policies.lm.region_constraint import hand_regions, part_regions
+
+    policy, obj, j, q0, probe = _grasp_setup(lm_data, lm_run)
+    vocab, tok = policy.model.vocab, policy.tokenizer
+    part = obj.joints[j].part
+    labels = sorted({g.label for g in part_regions(obj, part)})
+    assert len(labels) >= 2  # the fixture's laptop screen or box lid: a front edge and corners
+    rows = probe.reshape(1, -1).repeat(vocab.codebook_size, 1)
+    rows[:, 0] = torch.arange(vocab.codebook_size)
+    kp = tok.decode(rows, obj, joint=j).keypoints.numpy()
+    at = np.asarray(hand_regions(kp, obj, j, q0))
+    tried = 0
+    for label in labels:
+        if not (at == label).any() or (at == label).all():
+            continue
+        tried += 1
+        text = f"Grab the {part} by its {label} and open it by 20 degrees."
+        rules = rules_for(tok, vocab, obj, j, q0, text, probe, 64)
+        assert rules.region == label and rules.side is None
+        g_ids = torch.nonzero(rules.grasp_mask).squeeze(1) - vocab.offset(0)
+        assert np.array_equal(g_ids.numpy(), np.flatnonzero(at == label))
+        free = rules_for(tok, vocab, obj, j, q0, text, probe, 64, keep_side=False)
+        assert free.region is None and free.grasp_mask is None
+        seqs = policy.propose(text, obj, n=4, seed=0, joint=j, q_start=q0)
+        misses = first_frame_misses(
+            tok, obj, j, q0, [torch.as_tensor(s.tokens) for s in seqs], DecodeRules(region=label)
+        )
+        for seq, miss in zip(seqs, misses, strict=True):
+            assert miss == 0 or at[int(seq.arrays["tokens"][0, 0])] == label
+    assert tried >= 1
+
+
 def test_fingertips_within_reach_of_the_moved_part(lm_data):
     from policies.lm.reach_constraint import REACH_M, fingertip_distances, reach_ok
 

@@ -181,7 +181,8 @@ def register_generate(subparsers) -> None:
     g.add_argument(
         "--free-side",
         action="store_true",
-        help="let the grasp fall on any side (default: on the side the instruction names)",
+        help="let the grasp fall on any side and region (default: on the side and at the "
+        "region the instruction names)",
     )
     g.add_argument(
         "--free-amount",

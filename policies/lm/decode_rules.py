@@ -1,11 +1,12 @@
-"""Generation under the instruction's decoding rules: the named side and the stated amount.
+"""Generation under the instruction's decoding rules: where to hold and the stated amount.
 
 :func:`generate_with_rules` is what :meth:`TokenPolicy.propose
 <policies.lm.policy.TokenPolicy.propose>` runs for the generation task: it builds the rules
-that apply (:class:`DecodeRules`: the grasp's <g> mask of :mod:`policies.lm.side_constraint`,
-the <j> rule of :mod:`policies.lm.amount_constraint`), draws the n outputs under them, and gives
-each output whose own first keyframe holds the part off the named side, or holds no fingertip
-within reach of it (:mod:`policies.lm.reach_constraint`), a second draw.
+that apply (:class:`DecodeRules`: the grasp's <g> mask of :mod:`policies.lm.side_constraint` and
+:mod:`policies.lm.region_constraint`, the <j> rule of :mod:`policies.lm.amount_constraint`),
+draws the n outputs under them, and gives each output whose own first keyframe holds the part
+off the named side or region, or holds no fingertip within reach of it
+(:mod:`policies.lm.reach_constraint`), a second draw.
 """
 
 from __future__ import annotations
@@ -31,17 +32,21 @@ class DecodeRules:
 
     Attributes:
         side: the side the instruction names when the grasp is kept to it, else ``None``.
-        grasp_mask: (V,) bool <g> ids of the first keyframe on that side, or ``None``.
+        grasp_mask: (V,) bool <g> ids of the first keyframe on that side and at that region,
+            or ``None``.
         constraints: the other rules (the stated amount's :class:`JointAmount
             <policies.lm.amount_constraint.JointAmount>`), possibly none.
         reach: redraw outputs whose first keyframe has no fingertip within this many metres of
             the moved part (:mod:`policies.lm.reach_constraint`); ``None``: no such rule.
+        region: the label of the grasp region the instruction names when the grasp is kept to
+            it (:mod:`policies.lm.region_constraint`), else ``None``.
     """
 
     side: str | None = None
     grasp_mask: torch.Tensor | None = None
     constraints: list[DecodeConstraint] = field(default_factory=list)
     reach: float | None = None
+    region: str | None = None
 
 
 def rules_for(
@@ -68,12 +73,14 @@ def rules_for(
         instruction: the instruction.
         probe: (columns,) tokens of a frame at the start state.
         max_frames: the output's length bound (frames).
-        keep_side: keep the grasp on the named side.
+        keep_side: keep the grasp where the words say: on the named side, at the named region
+            (:mod:`policies.lm.region_constraint`).
         keep_amount: keep the joint's tokens to the stated amount.
         keep_reach: keep the grasp keyframe's fingertips within reach of the moved part.
     """
     from policies.lm.amount_constraint import amount_constraint
     from policies.lm.instruction import parse_instruction
+    from policies.lm.region_constraint import named_region
     from policies.lm.side_constraint import side_mask
 
     constraints: list[DecodeConstraint] = []
@@ -84,12 +91,32 @@ def rules_for(
     side, mask = None, None
     if "g" not in vocab.token_names:  # no grasp token (a one-codebook tokenizer): no grasp rules
         return DecodeRules(None, None, constraints)
+    region = None
     if keep_side:
         side = parse_instruction(instruction).side
-        mask = side_mask(tokenizer, vocab, obj, joint, q0, side, probe)
+        region = named_region(instruction, obj, obj.joints[joint].part)
+        if region is None:
+            mask = side_mask(tokenizer, vocab, obj, joint, q0, side, probe)
+        else:
+            mask = where_mask(tokenizer, vocab, obj, joint, q0, side, region, probe)
     from policies.lm.reach_constraint import REACH_M
 
-    return DecodeRules(side, mask, constraints, REACH_M if keep_reach else None)
+    return DecodeRules(side, mask, constraints, REACH_M if keep_reach else None, region)
+
+
+def where_mask(
+    tokenizer, vocab, obj, joint: int, q0: np.ndarray, side, region: str, probe: torch.Tensor
+) -> torch.Tensor | None:
+    """The <g> ids whose hand holds the part at ``region`` and, if one is named, on ``side``
+    (those at the region alone when none is on both; ``None`` when none is at the region)."""
+    col = vocab.token_names.index("g")
+    rows = every_entry(probe, col, vocab.codebook_size)
+    rules = DecodeRules(side, region=region)
+    on_side, _, at = _grasp_checks(tokenizer, obj, joint, q0, rows, rules)
+    ok = on_side & at
+    if not ok.any():
+        ok = at
+    return entry_mask(vocab, col, ok) if ok.any() else None
 
 
 @dataclass(frozen=True)
@@ -199,7 +226,7 @@ def generate_rows_with_rules(
     """
     mask, constraints = _batch_rules(rows, model.vocab)
     outs = generate(model, cond, prompts, sampling, seed, grasp_mask=mask, constraints=constraints)
-    if all(r.rules.side is None and r.rules.reach is None for r in rows):
+    if all(r.rules.side is None and r.rules.reach is None and r.rules.region is None for r in rows):
         return outs
     # Further passes: outputs whose own first keyframe holds the part elsewhere, or with no
     # fingertip within reach, drawn again with <g> entries that fix it with that frame's tokens.
@@ -237,8 +264,10 @@ def generate_rows_with_rules(
 
 
 def _grasp_checks(tokenizer, obj, joint: int, q0: np.ndarray, rows: torch.Tensor, rules):
-    """(side held (R,), fingertip within reach (R,)) bool of the frames ``rows`` (R, columns)."""
+    """(side held (R,), fingertip within reach (R,), region held (R,)) bool of the frames
+    ``rows`` (R, columns); a rule that is off holds everywhere."""
     from policies.lm.reach_constraint import reach_ok
+    from policies.lm.region_constraint import hand_regions
     from policies.lm.side_constraint import hand_location
 
     part = obj.joints[joint].part
@@ -251,34 +280,41 @@ def _grasp_checks(tokenizer, obj, joint: int, q0: np.ndarray, rows: torch.Tensor
         else np.asarray([w == rules.side for w in hand_location(kp.mean(1), obj, part, q0)])
     )
     reach = ones if rules.reach is None else reach_ok(kp, obj, part, q0, rules.reach)
-    return side, reach
+    region = (
+        ones
+        if rules.region is None
+        else np.asarray([w == rules.region for w in hand_regions(kp, obj, joint, q0)])
+    )
+    return side, reach, region
 
 
 def first_frame_misses(tokenizer, obj, joint: int, q0: np.ndarray, outputs, rules) -> list[int]:
-    """How many of the grasp rules (named side, reach) each output's first keyframe breaks
-    (0 for an empty output)."""
+    """How many of the grasp rules (named side, reach, named region) each output's first
+    keyframe breaks (0 for an empty output)."""
     rows = [k for k, o in enumerate(outputs) if len(o)]
     out = [0] * len(outputs)
     if rows:
         first = torch.stack([outputs[k][0] for k in rows])
-        side, reach = _grasp_checks(tokenizer, obj, joint, q0, first, rules)
-        for k, s, r in zip(rows, side, reach, strict=True):
-            out[k] = int(not s) + int(not r)
+        side, reach, region = _grasp_checks(tokenizer, obj, joint, q0, first, rules)
+        for k, s, r, g in zip(rows, side, reach, region, strict=True):
+            out[k] = int(not s) + int(not r) + int(not g)
     return out
 
 
 def grasp_mask_of(
     tokenizer, vocab, obj, joint: int, q0: np.ndarray, frame: torch.Tensor, rules
 ) -> torch.Tensor | None:
-    """(V,) bool <g> ids that, with ``frame``'s other tokens, keep both grasp rules (or the
-    named side alone when none keeps both); ``None`` when no entry helps."""
+    """(V,) bool <g> ids that, with ``frame``'s other tokens, keep every grasp rule (or the named
+    side and region alone when none keeps them all); ``None`` when no entry helps."""
     col = vocab.token_names.index("g")
     n = vocab.codebook_size
     rows = every_entry(frame, col, n)
-    side, reach = _grasp_checks(tokenizer, obj, joint, q0, rows, rules)
-    ok = side & reach
+    side, reach, region = _grasp_checks(tokenizer, obj, joint, q0, rows, rules)
+    where = side & region
+    ok = where & reach
     if not ok.any():
-        ok = side if rules.side is not None and side.any() else reach
+        named = rules.side is not None or rules.region is not None
+        ok = where if named and where.any() else reach
     if not ok.any() or ok.all():  # nothing helps, or nothing to choose between
         return None
     return entry_mask(vocab, col, ok)

@@ -140,8 +140,9 @@ class TokenPolicy:
                 first; 1 (the default): the samples as drawn. Useless with greedy decoding
                 (every sample is the same).
             keep_side: generation: draw the grasp only among the <g> entries whose hand holds
-                the part on the side the instruction names (:mod:`policies.lm.side_constraint`;
-                no effect when it names none).
+                the part on the side and at the grasp region the instruction names
+                (:mod:`policies.lm.side_constraint`, :mod:`policies.lm.region_constraint`; no
+                effect when it names neither).
             keep_amount: generation: keep every <j> between the start and the stated amount
                 and close the output only once there (:mod:`policies.lm.amount_constraint`;
                 no effect when the instruction states no amount).
