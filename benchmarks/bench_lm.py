@@ -28,7 +28,9 @@ Prints (and writes as JSON with ``--json FILE``):
 5. does the motion do what the words say: on test objects, instructions whose direction, amount
    and side are varied while the rest stays: the joint moves the instructed way, ends within
    5 degrees / 1 cm of the instructed amount, the hand holds the named side (with the side and
-   amount rules of decoding, and with each left free);
+   amount rules of decoding, and with each left free); and, on the test sequences' own
+   instructions, the hand holds the grasp region they name (with the rules, with the side and
+   region free, and the real sequence's own grasp);
 6. paper scale: the time of one epoch of the default backbone on this build, and one step of the
    Hugging Face path with a tiny Llama.
 """
@@ -429,6 +431,42 @@ def bench_env(policy, test, episodes: int) -> dict:
     return out
 
 
+# ---------------------------------------------------------------------------- region
+def bench_region(policy, test, seqs: np.ndarray) -> dict:
+    """How often the hand holds the grasp region the instruction names, per category: one
+    generated sample per test sequence (seed i, the default rules; and with the side and region
+    free), and the real sequence's own grasp read the same way
+    (:func:`policies.lm.region_constraint.hand_regions`)."""
+    from haoi_envs.data import HaoiLangDataset
+    from haoi_envs.objects import make_object
+    from policies.lm.region_constraint import hand_regions, named_region
+
+    ds = HaoiLangDataset(os.environ["HAOI_BENCH_DATA"], split="test")
+    out: dict[str, dict] = {}
+    for i in seqs:
+        item = ds.raw(int(test.index[i]))
+        c = str(item["category"])
+        obj = make_object(c, int(item["instance"]), variant=str(item["variant"]) or None)
+        j, q0 = int(item["joint"]), np.asarray(item["start"], dtype=np.float64)
+        label = named_region(str(item["instruction"]), obj, obj.joints[j].part)
+        row = out.setdefault(c, {"generated": 0, "free": 0, "real": 0, "named": 0, "n": 0})
+        row["n"] += 1
+        if label is None:
+            continue
+        row["named"] += 1
+        real = np.asarray(item["keypoints"])[:1]
+        row["real"] += int(hand_regions(real, obj, j, np.asarray(item["object_q"])[0])[0] == label)
+        for key, keep in (("generated", True), ("free", False)):
+            seq = policy.propose(
+                str(item["instruction"]), obj, n=1, seed=int(i), joint=j, q_start=q0,
+                keep_side=keep,
+            )[0]  # fmt: skip
+            kp = np.asarray(seq.arrays["keypoints"])[:1]
+            q = np.asarray(seq.arrays["object_q"])[0]
+            row[key] += int(hand_regions(kp, obj, j, q)[0] == label)
+    return out
+
+
 # ---------------------------------------------------------------------------- words
 _NUM = re.compile(r"(\d+(?:\.\d+)?)\s*(degrees|centimetres)")
 
@@ -583,7 +621,13 @@ def main(argv=None) -> int:
         "--skip",
         nargs="*",
         default=[],
-        choices=["speed", "completion", "physics", "env", "words", "scale"],
+        choices=["speed", "completion", "physics", "env", "words", "region", "scale"],
+    )
+    p.add_argument(
+        "--region",
+        type=int,
+        default=15,
+        help="test sequences per category for the named grasp region",
     )
     p.add_argument(
         "--episodes",
@@ -697,6 +741,16 @@ def main(argv=None) -> int:
                 f"({w['side']['rate']:.2f}; target 0.90); the measure agrees with the real "
                 f"sequences' instructions in {w['side_real']['ok']}/{w['side_real']['n']}"
             )
+    if "region" not in args.skip:
+        seqs = pick(test, args.region, seed=3)
+        report["region"] = rg = bench_region(policy, test, seqs)
+        print("\n## The named grasp region held (first frame, one sample per test sequence)")
+        print("| category | names a region | generated | side and region free | real |")
+        print("|---|---|---|---|---|")
+        tot = {k: sum(r[k] for r in rg.values()) for k in ("generated", "free", "real", "named")}
+        for c, r in [*rg.items(), ("all", tot)]:
+            m = r["named"]
+            print(f"| {c} | {m} | {r['generated']}/{m} | {r['free']}/{m} | {r['real']}/{m} |")
     if "scale" not in args.skip and "speed" in report:
         report["scale"] = sc = bench_scale(report["speed"], train, config)
         print(
