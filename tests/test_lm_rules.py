@@ -215,6 +215,12 @@ def test_the_named_region_is_read_by_its_label_the_longest_first():
     assert named_region("Grab the left corner of the screen.", laptop, "screen") == "corner"
     assert named_region("Grab the screen's front edge.", laptop, "screen") == "front edge"
     assert named_region("Hold the stoppers.", stapler, "arm") is None
+    glasses = make_object("eyeglasses", 0)
+    temple = glasses.joints[0].part
+    assert {g.label for g in glasses.grasp_regions if g.part == temple} == {"middle", "tip"}
+    # "near the middle" says the side (a caption's location phrase), not the region
+    assert named_region("Hold its tip near the middle, palm down.", glasses, temple) == "tip"
+    assert named_region("Grab the middle at the centre.", glasses, temple) == "middle"
 
 
 def test_a_hand_at_a_regions_centre_is_read_at_that_region():

@@ -116,7 +116,8 @@ def test_contact_gradients_are_the_distances_derivatives(wrist_tz):
 
 def test_the_push_out_stops_once_it_stalls_or_is_out(monkeypatch):
     """The object mode's cold start pushes out in rounds until no overlap is deeper than the
-    tolerance, or a round gains less than ``PUSH_OUT_PROGRESS``, or ``init_iters`` steps."""
+    tolerance, or a round takes less than ``PUSH_OUT_PROGRESS`` off the overlaps' total depth
+    beyond it, or ``init_iters`` steps."""
     from robots.retarget import solve_loop as sl
 
     loop = FrameSolver(RetargetConfig(scale=1.0, init_iters=60)).loop
@@ -132,14 +133,14 @@ def test_the_push_out_stops_once_it_stalls_or_is_out(monkeypatch):
         rounds.clear()
         seen = iter(depths)
         monkeypatch.setattr(loop, "iterate", iterate)
-        monkeypatch.setattr(loop, "deepest_overlap", lambda: next(seen))
+        monkeypatch.setattr(loop, "overlap_excess", lambda: next(seen))
         steps, ok = loop.cold_start_object()
         assert ok and steps == 3 + 2 + sl.PUSH_OUT_STEPS * len(rounds)
         return len(rounds)
 
-    tol, gain = sl.PENETRATION_TOLERANCE, sl.PUSH_OUT_PROGRESS
+    gain = sl.PUSH_OUT_PROGRESS
     assert run([0.0]) == 0  # nothing inside: no push-out
-    assert run([0.01, 0.004, 0.001, 0.2 * tol]) == 3  # pushed out in three rounds
+    assert run([0.01, 0.004, 0.001, 0.0]) == 3  # pushed out in three rounds
     assert run([0.011, 0.002, 0.002 - 0.5 * gain]) == 2  # the second round gained too little
     assert run([0.05 - k * 1e-3 for k in range(13)]) == 12  # up to init_iters steps
 
@@ -161,3 +162,33 @@ def test_contact_gradients_leave_the_frozen_bodies_out():
     keep = np.arange(model.nv) != slide
     np.testing.assert_array_equal(part[:, keep], full[:, keep])
     assert (full[:, slide] != 0).any() and not part[:, slide].any()
+
+
+def test_the_overlap_excess_sums_each_pairs_depth_beyond_the_tolerance():
+    from types import SimpleNamespace
+
+    from robots.retarget import solve_loop as sl
+
+    solver = FrameSolver(RetargetConfig(scale=1.0))
+    tol = sl.PENETRATION_TOLERANCE
+
+    def loop_with(dist):
+        problem = SimpleNamespace(penetration_task=_Overlaps(dist))
+        return sl.SolveLoop(problem, solver.configuration, solver.config, solver._site_ids)
+
+    loop = loop_with([-0.003, -0.2 * tol, -0.001])
+    assert loop.overlap_excess() == pytest.approx(0.003 - tol + 0.001 - tol)
+    assert loop.penetrating and loop.check_penetration()
+    loop = loop_with([-0.5 * tol, 0.002])
+    assert loop.overlap_excess() == 0.0 and not loop.penetrating
+    assert not solver.loop.check_penetration()  # no push-out task (the hand alone): never
+
+
+class _Overlaps:
+    """A push-out task stand-in whose overlaps are the given signed distances (m)."""
+
+    def __init__(self, dist):
+        self.dist = np.asarray(dist, dtype=np.float64)
+
+    def overlaps(self, configuration, gradients=True):
+        return self.dist, np.zeros((len(self.dist), configuration.model.nv))

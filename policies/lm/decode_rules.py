@@ -107,16 +107,17 @@ def rules_for(
 def where_mask(
     tokenizer, vocab, obj, joint: int, q0: np.ndarray, side, region: str, probe: torch.Tensor
 ) -> torch.Tensor | None:
-    """The <g> ids whose hand holds the part at ``region`` and, if one is named, on ``side``
-    (those at the region alone when none is on both; ``None`` when none is at the region)."""
+    """The <g> ids whose hand holds the part at ``region`` and, if one is named, on ``side``;
+    where none is on both, those at the region, else those on the side (``None`` when none is
+    at either)."""
     col = vocab.token_names.index("g")
     rows = every_entry(probe, col, vocab.codebook_size)
     rules = DecodeRules(side, region=region)
     on_side, _, at = _grasp_checks(tokenizer, obj, joint, q0, rows, rules)
-    ok = on_side & at
-    if not ok.any():
-        ok = at
-    return entry_mask(vocab, col, ok) if ok.any() else None
+    for ok in (on_side & at, at, *([on_side] if side is not None else [])):
+        if ok.any():
+            return entry_mask(vocab, col, ok)
+    return None
 
 
 @dataclass(frozen=True)
@@ -304,17 +305,23 @@ def first_frame_misses(tokenizer, obj, joint: int, q0: np.ndarray, outputs, rule
 def grasp_mask_of(
     tokenizer, vocab, obj, joint: int, q0: np.ndarray, frame: torch.Tensor, rules
 ) -> torch.Tensor | None:
-    """(V,) bool <g> ids that, with ``frame``'s other tokens, keep every grasp rule (or the named
-    side and region alone when none keeps them all); ``None`` when no entry helps."""
+    """(V,) bool <g> ids that, with ``frame``'s other tokens, keep every grasp rule; where none
+    does, those that keep the named side and region, the region, the side, or else the reach;
+    ``None`` when no entry helps."""
     col = vocab.token_names.index("g")
     n = vocab.codebook_size
     rows = every_entry(frame, col, n)
     side, reach, region = _grasp_checks(tokenizer, obj, joint, q0, rows, rules)
-    where = side & region
-    ok = where & reach
-    if not ok.any():
-        named = rules.side is not None or rules.region is not None
-        ok = where if named and where.any() else reach
+    # Every rule, then where to hold (side and region, the region, the side), then the reach.
+    order = [side & region & reach]
+    if rules.side is not None or rules.region is not None:
+        order.append(side & region)
+        if rules.region is not None:
+            order.append(region)
+        if rules.side is not None:
+            order.append(side)
+    order.append(reach)
+    ok = next((o for o in order if o.any()), order[-1])
     if not ok.any() or ok.all():  # nothing helps, or nothing to choose between
         return None
     return entry_mask(vocab, col, ok)

@@ -4,8 +4,9 @@ Every HAOI-Lang sequence has the same number of frames, over a duration that dep
 motion: the synthesis moves the grasp point along its path (an arc about the joint's axis, or the
 slide) at a reference speed, clipped to a shortest and a longest manipulation, then holds
 (:func:`haoi_envs.data.synthesis_motion.path_duration`, :class:`~haoi_envs.data.synthesis.
-SynthesisConfig`: 0.25 m/s, 0.8-2.5 s, a 0.3 s hold). A lid turned by 2 rad over a 15 cm arm
-takes 2.8 s; a temple folded by 0.3 rad, 1.1 s. The tokens carry the frames but not their
+SynthesisConfig`: 0.25 m/s, 0.8-2.5 s, a 0.3 s hold). A box lid turned by 2.1 rad at a 30 cm
+grasp takes the longest, 2.5 s, and the hold: 2.8 s; a temple folded by 0.3 rad, the shortest
+and the hold: 1.1 s. The tokens carry the frames but not their
 period, so a decoded sequence gets its period from the same rule: the grasp point is where the
 fingertips touch the moved part at the first frame (:func:`grasp_point`), the span the decoded
 joint's change, and

@@ -4,13 +4,15 @@ Parts are held at named regions (a stapler's arm at its "front end" or its "top"
 dishwasher door at its "handle" or at an edge; ``ArticulatedObject.grasp_regions``), and the
 captions say which. Like the side (:mod:`policies.lm.side_constraint`), the region is mostly
 carried by the grasp keyframe's <g>, one target id of a whole sequence, and sampled grasps miss
-it: on 15 test sequences each, generated grasps held the instruction's region in 8 (stapler)
-and 9 (cabinet), where the real sequences' own grasps, read the same way, held it in 11 and 15.
-The decoder therefore keeps it the way it keeps the side: :func:`region_mask` decodes every <g>
-entry once for the object (with the start state's <j> and a probe hand's <l> and <r>), reads the
-region each would hold (:func:`hand_regions`: the moved part's region whose centre is nearest the
-grasp point, :func:`policies.lm.motion_timing.grasp_point`), and allows only the entries at a
-region of the named label (and, with a named side, only those on both, where any are;
+it: in ``benchmarks/bench_lm.py``'s region section (15 test sequences per category), grasps
+drawn with the side and region free held the instruction's region in 12 (stapler) and 5
+(cabinet) of 15, where the real sequences' own grasps, read the same way, held it in 9 and 15.
+The decoder therefore keeps it the way it keeps the side: its grasp mask
+(:func:`policies.lm.decode_rules.where_mask`) decodes every <g> entry once for the object (with
+the start state's <j> and a probe hand's <l> and <r>), reads the region each would hold
+(:func:`hand_regions`: the moved part's region whose centre is nearest the grasp point,
+:func:`policies.lm.motion_timing.grasp_point`), and allows only the entries at a region of the
+named label (and, with a named side, only those on both, where any are;
 :mod:`policies.lm.decode_rules`).
 """
 
@@ -31,13 +33,20 @@ def named_region(instruction: str, obj, part: str) -> str | None:
     ``"handle"``, ``"corner"``: two regions may share one, left and right), or ``None`` (no
     label said, several different ones, or a part with fewer than two labels to tell apart).
 
-    Labels are matched as whole words, the longest first, so "top edge" is not read as "top".
+    Labels are matched as whole words, the longest first, so "top edge" is not read as "top",
+    after the captions' location phrases are taken out ("near the middle" says which side, so a
+    temple's "tip near the middle" names the tip, not the "middle").
     """
+    from haoi_envs.data.captions import LOCATION_PHRASES
+
     regions = part_regions(obj, part)
     labels = {g.label for g in regions}
     if len(labels) < 2:
         return None
     low = instruction.lower()
+    for phrases in LOCATION_PHRASES.values():
+        for phrase in sorted(phrases, key=len, reverse=True):
+            low = re.sub(rf"\b{re.escape(phrase)}\b", " ", low)
     said: list[str] = []
     for label in sorted(labels, key=len, reverse=True):
         pattern = rf"\b{re.escape(label.lower())}\b"

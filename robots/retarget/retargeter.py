@@ -122,8 +122,9 @@ class Retargeter(FrameSolver):
         # finger would start inside the part and be kicked out with it.
         depth = cfg.contact_press * min(1.0, f / max(cfg.contact_press_ramp, 1))
         if depth > 0 and len(idx):
-            # The Jacobians of the frame's last IK step: the step moved no keypoint by more than
-            # the step tolerance, and the press is a first-order offset anyway.
+            # The contact Jacobians of the frame's last IK step, one step before the solution:
+            # the press is a first-order offset of a few millimetres, which that step's change
+            # of the Jacobians does not matter to.
             last = task.last_jacobians
             if last is not None and np.array_equal(last[0], idx):
                 jac = last[1]

@@ -21,9 +21,10 @@ than this (m), within ``init_iters`` steps."""
 PUSH_OUT_STEPS = 5
 """Steps between the penetration checks of that push-out."""
 PUSH_OUT_PROGRESS = 1e-4
-"""The push-out stops early once a round of :data:`PUSH_OUT_STEPS` steps made the deepest
-overlap shallower by less than this (m): it has stalled (the keypoint targets hold the hand where
-it is, e.g. two fingertips pressed together by a pinch), and further rounds only cost time."""
+"""The push-out stops early once a round of :data:`PUSH_OUT_STEPS` steps took less than this
+(m) off the overlaps' total depth beyond :data:`PENETRATION_TOLERANCE`: it has stalled (the
+keypoint targets hold the hand where it is, e.g. two fingertips pressed together by a pinch),
+and further rounds only cost time."""
 
 
 class SolveLoop:
@@ -126,30 +127,31 @@ class SolveLoop:
         refined, ok = self.iterate(cfg.init_iters, cfg.object_init_step_tol)
         # Push out what the free convergence left inside the part (the adaptive stop sees
         # keypoints only), a few steps at a time, up to init_iters more, until no overlap is
-        # deeper than the tolerance or a round no longer makes the deepest one shallower.
+        # deeper than the tolerance or a round no longer takes any depth off the overlaps.
         pushed = 0
-        depth = self.deepest_overlap() if ok else 0.0
-        while ok and pushed < cfg.init_iters and depth > PENETRATION_TOLERANCE:
+        excess = self.overlap_excess() if ok else 0.0
+        while ok and pushed < cfg.init_iters and excess > 0.0:
             more, ok = self.iterate(PUSH_OUT_STEPS, 0.0)
             pushed += more
-            deeper, depth = depth, self.deepest_overlap()
-            if deeper - depth < PUSH_OUT_PROGRESS:
+            before, excess = excess, self.overlap_excess()
+            if before - excess < PUSH_OUT_PROGRESS:
                 break
         return free + refined + pushed, ok
 
-    def deepest_overlap(self) -> float:
-        """The deepest overlap (m, positive; 0: none) of a hand geom in the scene or in another
-        hand geom; sets :attr:`penetrating` as :meth:`check_penetration` does."""
+    def overlap_excess(self) -> float:
+        """The overlaps of hand geoms in the scene or in each other, summed over the pairs,
+        beyond :data:`PENETRATION_TOLERANCE` each (m; 0: none deeper); sets :attr:`penetrating`
+        as :meth:`check_penetration` does."""
         pen = self.problem.penetration_task
         if pen is None:
             self.penetrating = False
             return 0.0
         dist, _ = pen.overlaps(self.configuration, gradients=False)
-        depth = float(max(0.0, -dist.min())) if len(dist) else 0.0
-        self.penetrating = depth > PENETRATION_TOLERANCE
-        return depth
+        excess = float(np.clip(-dist - PENETRATION_TOLERANCE, 0.0, None).sum())
+        self.penetrating = excess > 0.0
+        return excess
 
     def check_penetration(self) -> bool:
         """Whether a hand geom is deeper than :data:`PENETRATION_TOLERANCE` (m) in the scene (or
         in another hand geom); sets :attr:`penetrating` (False without a push-out task)."""
-        return self.deepest_overlap() > PENETRATION_TOLERANCE
+        return self.overlap_excess() > 0.0
