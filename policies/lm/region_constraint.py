@@ -11,7 +11,7 @@ The decoder therefore keeps it the way it keeps the side: its grasp mask
 (:func:`policies.lm.decode_rules.where_mask`) decodes every <g> entry once for the object (with
 the start state's <j> and a probe hand's <l> and <r>), reads the region each would hold
 (:func:`hand_regions`: the moved part's region whose centre is nearest the grasp point,
-:func:`policies.lm.motion_timing.grasp_point`), and allows only the entries at a region of the
+:func:`policies.lm.motion_timing.grasp_points`), and allows only the entries at a region of the
 named label (and, with a named side, only those on both, where any are;
 :mod:`policies.lm.decode_rules`).
 """
@@ -69,19 +69,12 @@ def hand_regions(keypoints: np.ndarray, obj, joint: int, q: np.ndarray) -> list[
     Returns:
         N region labels.
     """
-    from haoi_envs.constants import FINGERTIP_KEYPOINTS
-    from policies.lm.motion_timing import GRASP_REACH
+    from policies.lm.motion_timing import grasp_points
 
     part = obj.joints[int(joint)].part
     regions = part_regions(obj, part)
     pose = obj.part_pose(part, q)
     centres = np.stack([np.asarray(g.center) for g in regions]) @ pose[:3, :3].T + pose[:3, 3]
-    tips = np.asarray(keypoints, dtype=np.float64)[:, list(FINGERTIP_KEYPOINTS)]  # (N, 5, 3)
-    n = len(tips)
-    d = obj.part_signed_distances(tips.reshape(-1, 3), q)[obj.part_index(part)].reshape(n, -1)
-    # grasp_point for each hand: the mean of the fingertips within reach, else the nearest.
-    near = d <= GRASP_REACH
-    near[np.arange(n), d.argmin(1)] |= ~near.any(1)
-    points = (tips * near[..., None]).sum(1) / near.sum(1, keepdims=True)
+    points = grasp_points(keypoints, obj, joint, q)  # (N, 3)
     dist = np.linalg.norm(points[:, None, :] - centres[None], axis=-1)  # (N, R)
     return [regions[k].label for k in dist.argmin(1)]
