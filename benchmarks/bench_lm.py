@@ -29,8 +29,9 @@ Prints (and writes as JSON with ``--json FILE``):
    and side are varied while the rest stays: the joint moves the instructed way, ends within
    5 degrees / 1 cm of the instructed amount, the hand holds the named side (with the side and
    amount rules of decoding, and with each left free); and, on the test sequences' own
-   instructions, the hand holds the grasp region they name (with the rules, with the side and
-   region free, and the real sequence's own grasp);
+   instructions, the hand holds the grasp region they name and faces the way they name (with
+   the rules, with the side and region or the orientation free, and the real sequence's own
+   grasp);
 6. paper scale: the time of one epoch of the default backbone on this build, and one step of the
    Hugging Face path with a tiny Llama.
 """
@@ -276,6 +277,13 @@ PHYSICS_ROWS: tuple[tuple[str, str, SamplingConfig, bool, dict], ...] = (
         False,
         {"keep_reach": False},
     ),
+    (
+        "generated_orientation_free",
+        "generated, orientation free",
+        SamplingConfig(),
+        False,
+        {"keep_orientation": False},
+    ),
 )
 """The physics table's proposal rows: the default decoding, and each rule left out."""
 
@@ -433,37 +441,56 @@ def bench_env(policy, test, episodes: int) -> dict:
 
 # ---------------------------------------------------------------------------- region
 def bench_region(policy, test, seqs: np.ndarray) -> dict:
-    """How often the hand holds the grasp region the instruction names, per category: one
-    generated sample per test sequence (seed i, the default rules; and with the side and region
-    free), and the real sequence's own grasp read the same way
-    (:func:`policies.lm.region_constraint.hand_regions`)."""
+    """How often the hand holds the grasp region the instruction names, and faces the way it
+    names, per category: one generated sample per test sequence (seed i, the default rules;
+    with the side and region free; with the orientation free), and the real sequence's own grasp
+    read the same way (:func:`policies.lm.region_constraint.hand_regions`,
+    :func:`policies.lm.orientation_constraint.orientation_held`; first frame)."""
     from haoi_envs.data import HaoiLangDataset
     from haoi_envs.objects import make_object
+    from policies.lm.orientation_constraint import named_orientation, orientation_held
     from policies.lm.region_constraint import hand_regions, named_region
 
     ds = HaoiLangDataset(os.environ["HAOI_BENCH_DATA"], split="test")
     out: dict[str, dict] = {}
+    keys = ("generated", "free", "real", "named")
     for i in seqs:
         item = ds.raw(int(test.index[i]))
         c = str(item["category"])
         obj = make_object(c, int(item["instance"]), variant=str(item["variant"]) or None)
         j, q0 = int(item["joint"]), np.asarray(item["start"], dtype=np.float64)
-        label = named_region(str(item["instruction"]), obj, obj.joints[j].part)
-        row = out.setdefault(c, {"generated": 0, "free": 0, "real": 0, "named": 0, "n": 0})
+        text = str(item["instruction"])
+        label = named_region(text, obj, obj.joints[j].part)
+        facing = named_orientation(text)
+        row = out.setdefault(c, {"n": 0, **dict.fromkeys(keys, 0), **dict.fromkeys(
+            [f"o_{k}" for k in keys], 0)})  # fmt: skip
         row["n"] += 1
-        if label is None:
-            continue
-        row["named"] += 1
-        real = np.asarray(item["keypoints"])[:1]
-        row["real"] += int(hand_regions(real, obj, j, np.asarray(item["object_q"])[0])[0] == label)
-        for key, keep in (("generated", True), ("free", False)):
-            seq = policy.propose(
-                str(item["instruction"]), obj, n=1, seed=int(i), joint=j, q_start=q0,
-                keep_side=keep,
-            )[0]  # fmt: skip
-            kp = np.asarray(seq.arrays["keypoints"])[:1]
-            q = np.asarray(seq.arrays["object_q"])[0]
-            row[key] += int(hand_regions(kp, obj, j, q)[0] == label)
+        runs: dict[str, dict] = {}
+        if label is not None or facing.named:
+            runs["generated"] = {}
+        if label is not None:
+            runs["free"] = {"keep_side": False}
+        if facing.named:
+            runs["o_free"] = {"keep_orientation": False}
+        got = {
+            key: policy.propose(text, obj, n=1, seed=int(i), joint=j, q_start=q0, **kw)[0].arrays
+            for key, kw in runs.items()
+        }
+        if label is not None:
+            row["named"] += 1
+            real = np.asarray(item["keypoints"])[:1]
+            q_real = np.asarray(item["object_q"])[0]
+            row["real"] += int(hand_regions(real, obj, j, q_real)[0] == label)
+            for key in ("generated", "free"):
+                kp = np.asarray(got[key]["keypoints"])[:1]
+                q = np.asarray(got[key]["object_q"])[0]
+                row[key] += int(hand_regions(kp, obj, j, q)[0] == label)
+        if facing.named:
+            row["o_named"] += 1
+            row["o_real"] += int(orientation_held(np.asarray(item["hand_rot"])[:1], facing)[0])
+            for key, src in (("o_generated", "generated"), ("o_free", "o_free")):
+                rot = np.asarray(got[src]["hand_rot"])[:1]
+                row[key] += int(orientation_held(rot, facing)[0])
     return out
 
 
@@ -627,7 +654,7 @@ def main(argv=None) -> int:
         "--region",
         type=int,
         default=15,
-        help="test sequences per category for the named grasp region",
+        help="test sequences per category for the named grasp region and orientation",
     )
     p.add_argument(
         "--episodes",
@@ -751,6 +778,14 @@ def main(argv=None) -> int:
         for c, r in [*rg.items(), ("all", tot)]:
             m = r["named"]
             print(f"| {c} | {m} | {r['generated']}/{m} | {r['free']}/{m} | {r['real']}/{m} |")
+        print("\n## The named palm and finger directions held (first frame, the same samples)")
+        print("| category | names them | generated | orientation free | real |")
+        print("|---|---|---|---|---|")
+        keys = ("o_generated", "o_free", "o_real", "o_named")
+        tot = {k: sum(r[k] for r in rg.values()) for k in keys}
+        for c, r in [*rg.items(), ("all", tot)]:
+            m = r["o_named"]
+            print(f"| {c} | {m} | {r['o_generated']}/{m} | {r['o_free']}/{m} | {r['o_real']}/{m} |")
     if "scale" not in args.skip and "speed" in report:
         report["scale"] = sc = bench_scale(report["speed"], train, config)
         print(

@@ -242,3 +242,48 @@ def test_a_hand_at_a_regions_centre_is_read_at_that_region():
             hands[k] = centre + 0.2
             hands[k, list(FINGERTIP_KEYPOINTS)] = centre
         assert hand_regions(hands, obj, j, q) == [g.label for g in regions]
+
+
+def test_the_named_hand_orientation_is_read_from_every_caption_form():
+    from haoi_envs.data.captions import FINGER_PHRASES, PALM_SHORT, PALM_WITH
+    from policies.lm.orientation_constraint import HandOrientation, named_orientation
+
+    for palm, phrases in PALM_WITH.items():
+        for p in (*phrases, *PALM_SHORT[palm]):
+            assert named_orientation(f"Open the lid {p}.") == HandOrientation(palm, None)
+            you = p.replace("the palm", "your palm").replace("its palm", "your palm")
+            assert named_orientation(f"Open the lid {you}.").palm == palm
+    for fingers, p in FINGER_PHRASES.items():
+        got = named_orientation(f"With the palm facing up and {p}, lift it.")
+        assert got == HandOrientation("up", fingers)
+        assert (
+            named_orientation(f"Lift it with {p.replace('the fingers', 'your fingers')}.").fingers
+            == fingers
+        )
+    # Not said, or said two ways: no rule. The side words are not read as a direction.
+    assert not named_orientation("Open the laptop's screen on the left by 30 degrees.").named
+    two = named_orientation("Palm up, then palm down, open it.")
+    assert two.palm is None and not two.named
+
+
+def test_hand_orientations_read_the_palm_and_fingers_as_the_captions_do():
+    from scipy.spatial.transform import Rotation
+
+    from haoi_envs.data.captions import wrist_orientation
+    from policies.lm.orientation_constraint import (
+        HandOrientation,
+        hand_orientations,
+        orientation_held,
+    )
+
+    rots = Rotation.random(40, random_state=0).as_rotvec()
+    got = hand_orientations(rots)
+    assert got == [wrist_orientation(r) for r in rots]
+    # The identity hand: fingers along +x (front), palm normal -z (down).
+    assert hand_orientations(np.zeros((1, 3))) == [("down", "front")]
+    held = orientation_held(rots, HandOrientation(palm=got[0][0]))
+    assert held.dtype == bool and held.shape == (40,)
+    assert held.tolist() == [p == got[0][0] for p, _ in got]
+    both = orientation_held(rots, HandOrientation(*got[1]))
+    assert both.tolist() == [g == got[1] for g in got]
+    assert orientation_held(rots, HandOrientation()).all()

@@ -386,6 +386,10 @@ def test_haoi_generate_writes_samples_and_refuses_bad_input(lm_run, tmp_path, ca
         "1",
     )
     assert pred.func(pred) == 0
+    text = "With the palm facing down, open the laptop's screen by 20 degrees."
+    free = _generate_args(out, tmp_path / "f", text, "--free-orientation", "--instance", "1")
+    assert free.free_orientation and free.func(free) == 0
+    assert (tmp_path / "f" / "sample_0.npz").is_file()
     for text, extra, match in (
         ("Open it to 40 degrees.", [], "pass --category"),
         ("   ", ["--category", "laptop"], "empty"),
@@ -587,6 +591,65 @@ def test_the_grasp_is_drawn_at_the_region_the_words_name(lm_data, lm_run):
         # Their own first keyframes hold the region (the second pass redraws those that do not).
         assert sum(m == 0 for m in misses) >= 3
     assert tried >= 1
+
+
+class _TurnedTokenizer:
+    """A tokenizer whose decoded wrist rotation is set by each frame's <g> (column 0) from a
+    table, so a test decides which way each entry's hand faces."""
+
+    def __init__(self, tokenizer, rots: np.ndarray):
+        self._tok, self._rots = tokenizer, torch.as_tensor(rots, dtype=torch.float32)
+
+    def decode(self, tokens, obj, **kw):
+        from dataclasses import replace as _replace
+
+        out = self._tok.decode(tokens, obj, **kw)
+        return _replace(out, rot=self._rots[tokens[..., 0].long()].reshape(out.rot.shape))
+
+    def __getattr__(self, name):
+        return getattr(self._tok, name)
+
+
+def test_the_grasp_faces_the_way_the_words_say(lm_data, lm_run):
+    """With a palm direction named, the grasp's <g> mask allows the entries whose decoded hand
+    faces that way, and proposals start so; the fallbacks keep where before how."""
+    from scipy.spatial.transform import Rotation
+
+    from policies.lm.decode_rules import DecodeRules, _where_tiers, first_frame_misses, rules_for
+    from policies.lm.orientation_constraint import HandOrientation, hand_orientations
+
+    policy, obj, j, q0, probe = _grasp_setup(lm_data, lm_run)
+    vocab = policy.model.vocab
+    rots = Rotation.random(vocab.codebook_size, random_state=3).as_rotvec()
+    tok = policy.tokenizer = _TurnedTokenizer(policy.tokenizer, rots)
+    palms = np.asarray([p for p, _ in hand_orientations(rots)])
+    for palm, phrase in (("up", "palm up"), ("back", "palm facing the object")):
+        assert 0 < (palms == palm).sum() < len(palms)
+        text = f"With the {phrase}, open it by 20 degrees."
+        rules = rules_for(tok, vocab, obj, j, q0, text, probe, 64)
+        assert rules.orientation == HandOrientation(palm, None) and rules.side is None
+        g_ids = torch.nonzero(rules.grasp_mask).squeeze(1) - vocab.offset(0)
+        assert np.array_equal(g_ids.numpy(), np.flatnonzero(palms == palm))
+        off = rules_for(tok, vocab, obj, j, q0, text, probe, 64, keep_orientation=False)
+        assert off.orientation is None and off.grasp_mask is None
+        free = rules_for(tok, vocab, obj, j, q0, text, probe, 64, keep_side=False)
+        assert free.orientation is None and free.grasp_mask is None
+        seqs = policy.propose(text, obj, n=4, seed=0, joint=j, q_start=q0)
+        first = [int(s.arrays["tokens"][0, 0]) for s in seqs]
+        assert all(palms[g] == palm for g in first)
+        misses = first_frame_misses(
+            tok, obj, j, q0, [torch.as_tensor(s.tokens) for s in seqs], DecodeRules(
+                orientation=rules.orientation
+            ),
+        )  # fmt: skip
+        assert misses == [0, 0, 0, 0]
+    # The fallback order: where-rules first, the orientation kept with each where it can be.
+    t, f = np.array([True, False]), np.array([False, True])
+    checks = {"side": t, "region": np.ones(2, bool), "orientation": f, "reach": t}
+    rules = DecodeRules(side="left", orientation=HandOrientation("up"))
+    tiers = _where_tiers(checks, rules)
+    assert [x.tolist() for x in tiers] == [[False, False], [True, False], [False, True]]
+    assert _where_tiers(checks, DecodeRules()) == []
 
 
 def test_fingertips_within_reach_of_the_moved_part(lm_data):

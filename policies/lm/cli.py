@@ -185,6 +185,12 @@ def register_generate(subparsers) -> None:
         "region the instruction names)",
     )
     g.add_argument(
+        "--free-orientation",
+        action="store_true",
+        help="let the grasp's palm and fingers face any way (default: the way the instruction "
+        "says, when it says)",
+    )
+    g.add_argument(
         "--free-amount",
         action="store_true",
         help="let the joint's tokens go anywhere (default: between the start and the amount "
@@ -271,6 +277,7 @@ def run_generate(args: argparse.Namespace) -> int:
         keep_reach=not args.free_reach,
         keep_grasp=not args.free_grasp,
         follow=not args.free_follow,
+        keep_orientation=not args.free_orientation,
     )
     os.makedirs(args.out, exist_ok=True)
     rows = []

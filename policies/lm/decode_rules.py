@@ -2,16 +2,17 @@
 
 :func:`generate_with_rules` is what :meth:`TokenPolicy.propose
 <policies.lm.policy.TokenPolicy.propose>` runs for the generation task: it builds the rules
-that apply (:class:`DecodeRules`: the grasp's <g> mask of :mod:`policies.lm.side_constraint` and
-:mod:`policies.lm.region_constraint`, the <j> rule of :mod:`policies.lm.amount_constraint`),
-draws the n outputs under them, and gives each output whose own first keyframe holds the part
-off the named side or region, or holds no fingertip within reach of it
-(:mod:`policies.lm.reach_constraint`), a second draw.
+that apply (:class:`DecodeRules`: the grasp's <g> mask of :mod:`policies.lm.side_constraint`,
+:mod:`policies.lm.region_constraint` and :mod:`policies.lm.orientation_constraint`, the <j> rule
+of :mod:`policies.lm.amount_constraint`), draws the n outputs under them, and gives each output
+whose own first keyframe holds the part off the named side or region, faces another way than the
+words say, or holds no fingertip within reach of it (:mod:`policies.lm.reach_constraint`), a
+second draw.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -19,6 +20,7 @@ import torch
 from policies.lm.constraint import DecodeConstraint, RowConstraints, entry_mask, every_entry
 from policies.lm.generate import SamplingConfig, generate
 from policies.lm.model import Conditioning
+from policies.lm.orientation_constraint import HandOrientation
 from policies.lm.prompts import Prompt
 
 GRASP_PASSES = 1
@@ -40,6 +42,8 @@ class DecodeRules:
             the moved part (:mod:`policies.lm.reach_constraint`); ``None``: no such rule.
         region: the label of the grasp region the instruction names when the grasp is kept to
             it (:mod:`policies.lm.region_constraint`), else ``None``.
+        orientation: the palm and finger directions the instruction names when the grasp is
+            kept to them (:mod:`policies.lm.orientation_constraint`), else ``None``.
     """
 
     side: str | None = None
@@ -47,6 +51,12 @@ class DecodeRules:
     constraints: list[DecodeConstraint] = field(default_factory=list)
     reach: float | None = None
     region: str | None = None
+    orientation: HandOrientation | None = None
+
+    @property
+    def where(self) -> bool:
+        """Whether a rule of where or how to hold (side, region, orientation) applies."""
+        return self.side is not None or self.region is not None or self.orientation is not None
 
 
 def rules_for(
@@ -61,6 +71,7 @@ def rules_for(
     keep_side: bool = True,
     keep_amount: bool = True,
     keep_reach: bool = True,
+    keep_orientation: bool = True,
 ) -> DecodeRules:
     """The rules that apply to an instruction (none of a kind that is off or not stated).
 
@@ -77,47 +88,71 @@ def rules_for(
             (:mod:`policies.lm.region_constraint`).
         keep_amount: keep the joint's tokens to the stated amount.
         keep_reach: keep the grasp keyframe's fingertips within reach of the moved part.
+        keep_orientation: keep the grasp's palm and fingers facing the way the words say
+            (:mod:`policies.lm.orientation_constraint`; only with ``keep_side``).
     """
     from policies.lm.amount_constraint import amount_constraint
     from policies.lm.instruction import parse_instruction
+    from policies.lm.orientation_constraint import named_orientation
     from policies.lm.region_constraint import named_region
-    from policies.lm.side_constraint import side_mask
 
     constraints: list[DecodeConstraint] = []
     if keep_amount:
         rule = amount_constraint(tokenizer, vocab, obj, joint, q0, instruction, probe, max_frames)
         if rule is not None:
             constraints.append(rule)
-    side, mask = None, None
     if "g" not in vocab.token_names:  # no grasp token (a one-codebook tokenizer): no grasp rules
         return DecodeRules(None, None, constraints)
-    region = None
-    if keep_side:
-        side = parse_instruction(instruction).side
-        region = named_region(instruction, obj, obj.joints[joint].part)
-        if region is None:
-            mask = side_mask(tokenizer, vocab, obj, joint, q0, side, probe)
-        else:
-            mask = where_mask(tokenizer, vocab, obj, joint, q0, side, region, probe)
     from policies.lm.reach_constraint import REACH_M
 
-    return DecodeRules(side, mask, constraints, REACH_M if keep_reach else None, region)
+    reach = REACH_M if keep_reach else None
+    if not keep_side:
+        return DecodeRules(None, None, constraints, reach)
+    side = parse_instruction(instruction).side
+    region = named_region(instruction, obj, obj.joints[joint].part)
+    orientation = named_orientation(instruction) if keep_orientation else None
+    if orientation is not None and not orientation.named:
+        orientation = None
+    rules = DecodeRules(side, None, constraints, reach, region, orientation)
+    mask = where_mask(tokenizer, vocab, obj, joint, q0, rules, probe) if rules.where else None
+    return DecodeRules(side, mask, constraints, reach, region, orientation)
 
 
 def where_mask(
-    tokenizer, vocab, obj, joint: int, q0: np.ndarray, side, region: str, probe: torch.Tensor
+    tokenizer, vocab, obj, joint: int, q0: np.ndarray, rules: DecodeRules, probe: torch.Tensor
 ) -> torch.Tensor | None:
-    """The <g> ids whose hand holds the part at ``region`` and, if one is named, on ``side``;
-    where none is on both, those at the region, else those on the side (``None`` when none is
-    at either)."""
+    """The <g> ids whose hand, completed by ``probe``'s other tokens, holds the part where
+    and how ``rules`` say (side, region, orientation); where no entry keeps all of them, the
+    first set of :func:`_where_tiers` some entry keeps (``None`` when none keeps any). The
+    other arguments are :func:`rules_for`'s; of ``rules``, the ``side``, ``region`` and
+    ``orientation`` are read."""
     col = vocab.token_names.index("g")
     rows = every_entry(probe, col, vocab.codebook_size)
-    rules = DecodeRules(side, region=region)
-    on_side, _, at = _grasp_checks(tokenizer, obj, joint, q0, rows, rules)
-    for ok in (on_side & at, at, *([on_side] if side is not None else [])):
+    checks = _grasp_checks(tokenizer, obj, joint, q0, rows, replace(rules, reach=None))
+    for ok in _where_tiers(checks, rules):
         if ok.any():
             return entry_mask(vocab, col, ok)
     return None
+
+
+def _where_tiers(checks: dict[str, np.ndarray], rules: DecodeRules) -> list[np.ndarray]:
+    """The sets of entries to fall back through, best first: every where-rule kept, then the
+    side and the region, the region, the side (each first with the orientation), then the
+    orientation alone; only the rules that apply are named."""
+    where = [("side", "region"), ("region",), ("side",)]
+    active = {
+        name for name in ("side", "region", "orientation") if getattr(rules, name) is not None
+    }
+    sets: list[tuple[str, ...]] = []
+    for names in where:
+        kept = tuple(n for n in names if n in active)
+        for extra in (("orientation",), ()) if "orientation" in active else ((),):
+            names_ = kept + extra
+            if names_ and names_ not in sets:
+                sets.append(names_)
+    if "orientation" in active and ("orientation",) not in sets:
+        sets.append(("orientation",))
+    return [np.logical_and.reduce([checks[n] for n in names]) for names in sets]
 
 
 @dataclass(frozen=True)
@@ -227,7 +262,7 @@ def generate_rows_with_rules(
     """
     mask, constraints = _batch_rules(rows, model.vocab)
     outs = generate(model, cond, prompts, sampling, seed, grasp_mask=mask, constraints=constraints)
-    if all(r.rules.side is None and r.rules.reach is None and r.rules.region is None for r in rows):
+    if all(not r.rules.where and r.rules.reach is None for r in rows):
         return outs
     # Further passes: outputs whose own first keyframe holds the part elsewhere, or with no
     # fingertip within reach, drawn again with <g> entries that fix it with that frame's tokens.
@@ -264,16 +299,20 @@ def generate_rows_with_rules(
     return outs
 
 
-def _grasp_checks(tokenizer, obj, joint: int, q0: np.ndarray, rows: torch.Tensor, rules):
-    """(side held (R,), fingertip within reach (R,), region held (R,)) bool of the frames
-    ``rows`` (R, columns); a rule that is off holds everywhere."""
+def _grasp_checks(
+    tokenizer, obj, joint: int, q0: np.ndarray, rows: torch.Tensor, rules
+) -> dict[str, np.ndarray]:
+    """Which of the frames ``rows`` (R, columns) keep each grasp rule: ``{"side", "reach",
+    "region", "orientation"}`` -> (R,) bool; a rule that is off holds everywhere."""
+    from policies.lm.orientation_constraint import orientation_held
     from policies.lm.reach_constraint import reach_ok
     from policies.lm.region_constraint import hand_regions
     from policies.lm.side_constraint import hand_location
 
     part = obj.joints[joint].part
     with torch.no_grad():
-        kp = tokenizer.decode(rows, obj, joint=joint).keypoints.numpy()  # (R, 21, 3)
+        decoded = tokenizer.decode(rows, obj, joint=joint)
+    kp = decoded.keypoints.numpy()  # (R, 21, 3)
     ones = np.ones(len(rows), dtype=bool)
     side = (
         ones
@@ -286,19 +325,25 @@ def _grasp_checks(tokenizer, obj, joint: int, q0: np.ndarray, rows: torch.Tensor
         if rules.region is None
         else np.asarray([w == rules.region for w in hand_regions(kp, obj, joint, q0)])
     )
-    return side, reach, region
+    orientation = (
+        ones
+        if rules.orientation is None
+        else orientation_held(decoded.rot.numpy(), rules.orientation)
+    )
+    return {"side": side, "reach": reach, "region": region, "orientation": orientation}
 
 
 def first_frame_misses(tokenizer, obj, joint: int, q0: np.ndarray, outputs, rules) -> list[int]:
-    """How many of the grasp rules (named side, reach, named region) each output's first
-    keyframe breaks (0 for an empty output)."""
+    """How many of the grasp rules (named side, reach, named region, named orientation) each
+    output's first keyframe breaks (0 for an empty output)."""
     rows = [k for k, o in enumerate(outputs) if len(o)]
     out = [0] * len(outputs)
     if rows:
         first = torch.stack([outputs[k][0] for k in rows])
-        side, reach, region = _grasp_checks(tokenizer, obj, joint, q0, first, rules)
-        for k, s, r, g in zip(rows, side, reach, region, strict=True):
-            out[k] = int(not s) + int(not r) + int(not g)
+        checks = _grasp_checks(tokenizer, obj, joint, q0, first, rules)
+        broken = np.sum([~c for c in checks.values()], axis=0)  # (R,) rules each breaks
+        for k, b in zip(rows, broken, strict=True):
+            out[k] = int(b)
     return out
 
 
@@ -306,21 +351,16 @@ def grasp_mask_of(
     tokenizer, vocab, obj, joint: int, q0: np.ndarray, frame: torch.Tensor, rules
 ) -> torch.Tensor | None:
     """(V,) bool <g> ids that, with ``frame``'s other tokens, keep every grasp rule; where none
-    does, those that keep the named side and region, the region, the side, or else the reach;
-    ``None`` when no entry helps."""
+    does, those that keep the where-rules' first tier some entry keeps (:func:`_where_tiers`),
+    or else the reach; ``None`` when no entry helps."""
     col = vocab.token_names.index("g")
     n = vocab.codebook_size
     rows = every_entry(frame, col, n)
-    side, reach, region = _grasp_checks(tokenizer, obj, joint, q0, rows, rules)
-    # Every rule, then where to hold (side and region, the region, the side), then the reach.
-    order = [side & region & reach]
-    if rules.side is not None or rules.region is not None:
-        order.append(side & region)
-        if rules.region is not None:
-            order.append(region)
-        if rules.side is not None:
-            order.append(side)
-    order.append(reach)
+    checks = _grasp_checks(tokenizer, obj, joint, q0, rows, rules)
+    order = [np.logical_and.reduce(list(checks.values()))]
+    if rules.where:
+        order += _where_tiers(checks, rules)
+    order.append(checks["reach"])
     ok = next((o for o in order if o.any()), order[-1])
     if not ok.any() or ok.all():  # nothing helps, or nothing to choose between
         return None

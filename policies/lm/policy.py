@@ -118,6 +118,7 @@ class TokenPolicy:
         keep_reach: bool = True,
         keep_grasp: bool = True,
         follow: bool = True,
+        keep_orientation: bool = True,
     ) -> list[GeneratedSequence]:
         """Proposes n trajectories for an instruction and an object.
 
@@ -141,8 +142,9 @@ class TokenPolicy:
                 (every sample is the same).
             keep_side: generation: draw the grasp only among the <g> entries whose hand holds
                 the part on the side and at the grasp region the instruction names
-                (:mod:`policies.lm.side_constraint`, :mod:`policies.lm.region_constraint`; no
-                effect when it names neither).
+                (:mod:`policies.lm.side_constraint`, :mod:`policies.lm.region_constraint`),
+                facing the way it says (with ``keep_orientation``); no effect when it names
+                none of these.
             keep_amount: generation: keep every <j> between the start and the stated amount
                 and close the output only once there (:mod:`policies.lm.amount_constraint`;
                 no effect when the instruction states no amount).
@@ -155,6 +157,8 @@ class TokenPolicy:
                 decoded articulation). Prediction and interpolation with a context of frames:
                 keep the context's known keyframes and join the generated ones to them
                 (:mod:`policies.lm.join_known`).
+            keep_orientation: generation, with ``keep_side``: the grasp's palm and fingers
+                face the way the instruction says (:mod:`policies.lm.orientation_constraint`).
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
@@ -205,7 +209,7 @@ class TokenPolicy:
 
             probe = self._start_tokens(obj, j, q0)[0]
             bound = prompt.length_bounds(cfg)[1]
-            keep = (keep_side, keep_amount, keep_reach)
+            keep = (keep_side, keep_amount, keep_reach, keep_orientation)
             rules = rules_for(self.tokenizer, vocab, obj, j, q0, instruction, probe, bound, *keep)
             outs = generate_with_rules(
                 self.model, self.tokenizer, cond, prompt, sampling, seed, rules, obj, j, q0
