@@ -443,7 +443,8 @@ def bench_env(policy, test, episodes: int) -> dict:
 def bench_region(policy, test, seqs: np.ndarray) -> dict:
     """How often the hand holds the grasp region the instruction names, and faces the way it
     names, per category: one generated sample per test sequence (seed i, the default rules;
-    with the side and region free; with the orientation free), and the real sequence's own grasp
+    with the side, region and orientation free (``keep_side=False``); with the orientation
+    alone free), and the real sequence's own grasp
     read the same way (:func:`policies.lm.region_constraint.hand_regions`,
     :func:`policies.lm.orientation_constraint.orientation_held`; first frame)."""
     from haoi_envs.data import HaoiLangDataset

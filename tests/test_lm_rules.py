@@ -253,6 +253,9 @@ def test_the_named_hand_orientation_is_read_from_every_caption_form():
             assert named_orientation(f"Open the lid {p}.") == HandOrientation(palm, None)
             you = p.replace("the palm", "your palm").replace("its palm", "your palm")
             assert named_orientation(f"Open the lid {you}.").palm == palm
+        for p in PALM_SHORT[palm]:  # the captions' "your palm down" and capitalised forms
+            assert named_orientation(f"Open the lid with your {p}.").palm == palm
+            assert named_orientation(f"{p[0].upper() + p[1:]}, open the lid.").palm == palm
     for fingers, p in FINGER_PHRASES.items():
         got = named_orientation(f"With the palm facing up and {p}, lift it.")
         assert got == HandOrientation("up", fingers)

@@ -615,7 +615,13 @@ def test_the_grasp_faces_the_way_the_words_say(lm_data, lm_run):
     faces that way, and proposals start so; the fallbacks keep where before how."""
     from scipy.spatial.transform import Rotation
 
-    from policies.lm.decode_rules import DecodeRules, _where_tiers, first_frame_misses, rules_for
+    from policies.lm.decode_rules import (
+        DecodeRules,
+        _where_tiers,
+        first_frame_misses,
+        grasp_mask_of,
+        rules_for,
+    )
     from policies.lm.orientation_constraint import HandOrientation, hand_orientations
 
     policy, obj, j, q0, probe = _grasp_setup(lm_data, lm_run)
@@ -643,6 +649,16 @@ def test_the_grasp_faces_the_way_the_words_say(lm_data, lm_run):
             ),
         )  # fmt: skip
         assert misses == [0, 0, 0, 0]
+        # The second pass's mask for a first frame facing another way: the entries that face
+        # the named way with that frame's other tokens.
+        other = probe.clone()
+        other[0] = int(np.flatnonzero(palms != palm)[0])
+        only = DecodeRules(orientation=rules.orientation)
+        assert first_frame_misses(tok, obj, j, q0, [other[None]], only) == [1]
+        again = grasp_mask_of(tok, vocab, obj, j, q0, other, only)
+        assert again is not None
+        again_ids = torch.nonzero(again).squeeze(1) - vocab.offset(0)
+        assert np.array_equal(again_ids.numpy(), np.flatnonzero(palms == palm))
     # The fallback order: where-rules first, the orientation kept with each where it can be.
     t, f = np.array([True, False]), np.array([False, True])
     checks = {"side": t, "region": np.ones(2, bool), "orientation": f, "reach": t}
@@ -650,6 +666,20 @@ def test_the_grasp_faces_the_way_the_words_say(lm_data, lm_run):
     tiers = _where_tiers(checks, rules)
     assert [x.tolist() for x in tiers] == [[False, False], [True, False], [False, True]]
     assert _where_tiers(checks, DecodeRules()) == []
+    # Without an orientation, the tiers are the region rule's: side and region, region, side.
+    c = {"side": np.array([1, 1, 0, 0], bool), "region": np.array([1, 0, 1, 0], bool)}
+    c["orientation"] = np.array([0, 1, 1, 1], bool)
+    as_lists = [x.tolist() for x in _where_tiers(c, DecodeRules(side="left", region="top"))]
+    assert as_lists == [[True, False, False, False], [True, False, True, False],
+                        [True, True, False, False]]  # fmt: skip
+    assert [x.tolist() for x in _where_tiers(c, DecodeRules(side="left"))] == [
+        [True, True, False, False]
+    ]
+    every = DecodeRules(side="left", region="top", orientation=HandOrientation("up"))
+    got = [x.tolist() for x in _where_tiers(c, every)]
+    s, r, o = c["side"], c["region"], c["orientation"]
+    expect = [s & r & o, s & r, r & o, r, s & o, s, o]  # the seven tiers, best first
+    assert got == [x.tolist() for x in expect]
 
 
 def test_fingertips_within_reach_of_the_moved_part(lm_data):

@@ -181,8 +181,8 @@ def register_generate(subparsers) -> None:
     g.add_argument(
         "--free-side",
         action="store_true",
-        help="let the grasp fall on any side and region (default: on the side and at the "
-        "region the instruction names)",
+        help="let the grasp fall on any side and region, facing any way (default: on the side, "
+        "at the region and facing the way the instruction names)",
     )
     g.add_argument(
         "--free-orientation",

@@ -34,7 +34,8 @@ class DecodeRules:
 
     Attributes:
         side: the side the instruction names when the grasp is kept to it, else ``None``.
-        grasp_mask: (V,) bool <g> ids of the first keyframe on that side and at that region,
+        grasp_mask: (V,) bool <g> ids of the first keyframe on that side, at that region and
+            facing that way (or the first fallback tier some entry keeps, :func:`where_mask`),
             or ``None``.
         constraints: the other rules (the stated amount's :class:`JointAmount
             <policies.lm.amount_constraint.JointAmount>`), possibly none.
@@ -290,7 +291,7 @@ def generate_rows_with_rules(
             constraints=sub_constraints,
         )
         again = _misses(tokenizer, new, sub)
-        changed = False
+        changed = False  # a redraw is kept when it breaks fewer rules, each counted once
         for k, o, miss in zip(redo, new, again, strict=True):
             if miss < misses[k]:
                 outs[k], misses[k], changed = o, miss, True

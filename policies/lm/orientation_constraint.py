@@ -96,6 +96,8 @@ def hand_orientations(hand_rot: np.ndarray) -> list[tuple[str, str]]:
         N (palm, fingers) pairs, each one of up, down, front, back, left, right.
     """
     rot = np.asarray(hand_rot, dtype=np.float64).reshape(-1, 3)
+    # The captions are written against the objects' default front (haoi_envs.data.synthesis
+    # passes none), so the hands are read against it too.
     return [wrist_orientation(r) for r in rot]
 
 
