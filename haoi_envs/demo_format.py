@@ -52,7 +52,11 @@ NUM_POINTS_KEY = "haoi_num_points"
 SPEC_KEY = "spec_json"
 """Episode metadata key: the :class:`EpisodeSpec` as JSON."""
 REFERENCE_KEY = "reference"
-"""Episode metadata key: (R, nu) the expert's per-step actuator targets, m and rad."""
+"""Episode metadata key: (R, nu) the expert's per-step actuator targets, m and rad (a long
+episode's in row blocks, :func:`reference_metadata`)."""
+REFERENCE_BLOCK_BYTES = 48_000
+"""The most bytes of the reference in one HDF5 attribute: an attribute must stay under 64 KiB,
+so a longer reference is stored as ``reference/0``, ``reference/1``, ... row blocks."""
 PARTS_DIR = "parts"
 
 
@@ -215,3 +219,25 @@ def metadata_obs_mode(metadata: dict) -> tuple[str, int]:
     ``"state"``; datasets written before the mode was recorded are ``"state"`` ones)."""
     mode = str(metadata.get(OBS_MODE_KEY, "state"))
     return mode, int(metadata.get(NUM_POINTS_KEY, 0)) if mode == "state+points" else 0
+
+
+def reference_metadata(reference: np.ndarray) -> dict[str, np.ndarray]:
+    """Episode metadata entries that store a (R, nu) reference: one array, or row blocks of at
+    most :data:`REFERENCE_BLOCK_BYTES` each under ``reference/<k>`` (which Minari's reader
+    gives back as a dict)."""
+    ref = np.asarray(reference, dtype=np.float64)
+    row_bytes = max(ref[:1].nbytes, 1)
+    rows = max(REFERENCE_BLOCK_BYTES // row_bytes, 1)
+    if len(ref) <= rows:
+        return {REFERENCE_KEY: ref}
+    starts = range(0, len(ref), rows)
+    return {f"{REFERENCE_KEY}/{k}": ref[s : s + rows] for k, s in enumerate(starts)}
+
+
+def read_reference(value) -> np.ndarray:
+    """The (R, nu) reference of an episode's metadata entry (an array, or the row blocks of
+    :func:`reference_metadata` as a ``{"0": ..., "1": ...}`` dict)."""
+    if isinstance(value, dict):
+        blocks = [value[k] for k in sorted(value, key=int)]
+        return np.concatenate([np.asarray(b, dtype=np.float64) for b in blocks])
+    return np.asarray(value, dtype=np.float64)

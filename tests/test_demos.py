@@ -354,3 +354,26 @@ def test_a_build_counts_its_refined_demos_and_resumes_only_with_the_same_refine(
     with pytest.raises(fmt.DemoFormatError, match="built with 0 refinements, not 4"):
         build_demos(cfg, progress=False)
     assert build_demos(dataclasses.replace(cfg, refine=0), progress=False).skipped == {"laptop": 1}
+
+
+def test_a_long_reference_is_stored_in_blocks_and_read_back(tmp_path):
+    """An HDF5 attribute must stay under 64 KiB: a long episode's (R, 26) reference goes into
+    row blocks, which Minari's metadata reader gives back as a dict, and is read back whole."""
+    import h5py
+    from minari.dataset._storages.hdf5_storage import unflatten_dict
+
+    short = np.arange(26 * 10, dtype=np.float64).reshape(10, 26)
+    assert list(fmt.reference_metadata(short)) == [fmt.REFERENCE_KEY]
+    long = np.random.default_rng(0).normal(size=(1000, 26))  # 208 kB, a 33 s episode
+    entries = fmt.reference_metadata(long)
+    assert len(entries) > 1 and all(v.nbytes <= fmt.REFERENCE_BLOCK_BYTES for v in entries.values())
+    with h5py.File(tmp_path / "d.hdf5", "w") as f:
+        g = f.create_group("episode_0")
+        with pytest.raises(Exception, match="too large"):  # one attribute: what the bug was
+            g.attrs.update({fmt.REFERENCE_KEY: long})
+    with h5py.File(tmp_path / "d.hdf5", "a") as f:
+        f["episode_0"].attrs.update(entries)
+    with h5py.File(tmp_path / "d.hdf5", "r") as f:
+        meta = unflatten_dict(dict(f["episode_0"].attrs))
+    np.testing.assert_array_equal(fmt.read_reference(meta[fmt.REFERENCE_KEY]), long)
+    np.testing.assert_array_equal(fmt.read_reference(short), short)  # the one-array form

@@ -130,7 +130,7 @@ def load_category(root: str | os.PathLike, split: str, category: str) -> list[De
                 spec=EpisodeSpec.from_json(str(m[fmt.SPEC_KEY])),
                 observations=_observations(ep.observations, obs_mode, repr(os.fspath(path))),
                 actions=np.asarray(ep.actions, np.float32),
-                reference=np.asarray(m[fmt.REFERENCE_KEY], np.float64),
+                reference=fmt.read_reference(m[fmt.REFERENCE_KEY]),
             )
         )
     return out

@@ -152,7 +152,7 @@ def write_minari(
             storage.update_episodes(buffers)
             storage.update_episode_metadata(
                 [
-                    {fmt.SPEC_KEY: e["spec"].to_json(), fmt.REFERENCE_KEY: e["reference"]}
+                    {fmt.SPEC_KEY: e["spec"].to_json(), **fmt.reference_metadata(e["reference"])}
                     for e in episodes
                 ],
                 range(len(episodes)),
