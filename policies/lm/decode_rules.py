@@ -111,12 +111,12 @@ def rules_for(
         return DecodeRules(None, None, constraints, reach)
     side = parse_instruction(instruction).side
     region = named_region(instruction, obj, obj.joints[joint].part)
-    orientation = named_orientation(instruction) if keep_orientation else None
-    if orientation is not None and not orientation.named:
-        orientation = None
+    said = named_orientation(instruction)
+    orientation = said if keep_orientation and said.named else None
     rules = DecodeRules(side, None, constraints, reach, region, orientation)
-    mask = where_mask(tokenizer, vocab, obj, joint, q0, rules, probe) if rules.where else None
-    return DecodeRules(side, mask, constraints, reach, region, orientation)
+    if not rules.where:
+        return rules
+    return replace(rules, grasp_mask=where_mask(tokenizer, vocab, obj, joint, q0, rules, probe))
 
 
 def where_mask(
