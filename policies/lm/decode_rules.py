@@ -140,19 +140,14 @@ def _where_tiers(checks: dict[str, np.ndarray], rules: DecodeRules) -> list[np.n
     """The sets of entries to fall back through, best first: every where-rule kept, then the
     side and the region, the region, the side (each first with the orientation), then the
     orientation alone; only the rules that apply are named."""
-    where = [("side", "region"), ("region",), ("side",)]
-    active = {
-        name for name in ("side", "region", "orientation") if getattr(rules, name) is not None
-    }
+    active = [n for n in ("side", "region", "orientation") if getattr(rules, n) is not None]
+    facing = ("orientation",) if "orientation" in active else ()
     sets: list[tuple[str, ...]] = []
-    for names in where:
+    for names in (("side", "region"), ("region",), ("side",)):
         kept = tuple(n for n in names if n in active)
-        for extra in (("orientation",), ()) if "orientation" in active else ((),):
-            names_ = kept + extra
-            if names_ and names_ not in sets:
-                sets.append(names_)
-    if "orientation" in active and ("orientation",) not in sets:
-        sets.append(("orientation",))
+        if kept:
+            sets += [kept + facing, kept]
+    sets = list(dict.fromkeys([*sets, *([facing] if facing else [])]))
     return [np.logical_and.reduce([checks[n] for n in names]) for names in sets]
 
 

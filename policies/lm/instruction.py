@@ -186,6 +186,20 @@ def _words_present(text: str, words: tuple[str, ...]) -> bool:
     return any(re.search(rf"\b{re.escape(w)}\b", text) for w in words)
 
 
+def phrases_said(text: str, pairs) -> list:
+    """The keys of ``(phrase, key)`` pairs whose phrase occurs in ``text`` as whole words,
+    each once: the longest phrases are matched first and taken out, so a shorter phrase inside
+    a longer one ("top" in "top edge") is not read again."""
+    said: list = []
+    for phrase, key in sorted(pairs, key=lambda t: -len(t[0])):
+        pattern = rf"\b{re.escape(phrase)}\b"
+        if re.search(pattern, text):
+            if key not in said:
+                said.append(key)
+            text = re.sub(pattern, " ", text)
+    return said
+
+
 def parse_instruction(text: str) -> InstructionFacts:
     """Parses the amount, its form, the direction and the category of an instruction.
 

@@ -15,12 +15,12 @@ way in 84 of 85 test instructions that name one, against 61 with the orientation
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
 import numpy as np
 
 from haoi_envs.data.captions import FINGER_PHRASES, PALM_SHORT, PALM_WITH, wrist_orientation
+from policies.lm.instruction import phrases_said
 
 
 @dataclass(frozen=True)
@@ -51,9 +51,8 @@ def _normalised(instruction: str) -> str:
 
 
 def _phrases(table: dict[str, tuple[str, ...]]) -> list[tuple[str, str]]:
-    """(normalised phrase, direction) pairs, longest first."""
-    pairs = {(_normalised(p), d) for d, ps in table.items() for p in ps}
-    return sorted(pairs, key=lambda t: (-len(t[0]), t[0]))
+    """(normalised phrase, direction) pairs."""
+    return sorted({(_normalised(p), d) for d, ps in table.items() for p in ps})
 
 
 _PALM = _phrases({d: PALM_WITH[d] + PALM_SHORT[d] for d in PALM_WITH})
@@ -62,13 +61,8 @@ _FINGERS = _phrases({d: (p,) for d, p in FINGER_PHRASES.items()})
 
 def _said(low: str, pairs: list[tuple[str, str]]) -> str | None:
     """The one direction whose phrases occur in ``low`` (``None``: none, or several)."""
-    found = set()
-    for phrase, direction in pairs:
-        pattern = rf"\b{re.escape(phrase)}\b"
-        if re.search(pattern, low):
-            found.add(direction)
-            low = re.sub(pattern, " ", low)
-    return found.pop() if len(found) == 1 else None
+    said = phrases_said(low, pairs)
+    return said[0] if len(said) == 1 else None
 
 
 def named_orientation(instruction: str) -> HandOrientation:

@@ -38,6 +38,7 @@ def named_region(instruction: str, obj, part: str) -> str | None:
     temple's "tip near the middle" names the tip, not the "middle").
     """
     from haoi_envs.data.captions import LOCATION_PHRASES
+    from policies.lm.instruction import phrases_said
 
     regions = part_regions(obj, part)
     labels = {g.label for g in regions}
@@ -47,12 +48,7 @@ def named_region(instruction: str, obj, part: str) -> str | None:
     for phrases in LOCATION_PHRASES.values():
         for phrase in sorted(phrases, key=len, reverse=True):
             low = re.sub(rf"\b{re.escape(phrase)}\b", " ", low)
-    said: list[str] = []
-    for label in sorted(labels, key=len, reverse=True):
-        pattern = rf"\b{re.escape(label.lower())}\b"
-        if re.search(pattern, low):
-            said.append(label)
-            low = re.sub(pattern, " ", low)
+    said = phrases_said(low, [(label.lower(), label) for label in sorted(labels)])
     return said[0] if len(said) == 1 else None
 
 
