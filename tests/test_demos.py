@@ -20,7 +20,7 @@ from haoi_envs.data.dataset import HaoiLangDataset
 from haoi_envs.errors import InvalidArgumentError, InvalidChoiceError
 from robots.demos import DemoBuildConfig, build_demos, track_sequence
 from robots.demos.builder import part_path
-from robots.demos.expert import OVERSHOOT_STEPS, resample
+from robots.demos.expert import OVERSHOOT_SPAN, OVERSHOOT_STEPS, resample
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +140,9 @@ def test_a_demo_is_kept_only_when_the_object_followed(built):
     held = track_sequence(
         rec, 0, "train", dataclasses.replace(cfg, overshoot=0.0), retargeter=Frozen()
     )
-    assert len(bad["reference"]) == len(held["reference"]) + OVERSHOOT_STEPS
+    # The tail ramps in at the reference's own pace, over OVERSHOOT_STEPS steps at least.
+    tail = max(OVERSHOOT_STEPS, math.ceil(OVERSHOOT_SPAN * len(held["reference"]) - 1e-9))
+    assert len(bad["reference"]) == len(held["reference"]) + tail
     np.testing.assert_array_equal(bad["reference"][: len(held["reference"])], held["reference"])
     assert not held["spec"].kept
     whole = track_sequence(

@@ -56,18 +56,19 @@ def test_the_loop_stops_at_once_on_reached_targets():
 
 def _hand_near(model, names, wrist_tz: float):
     """The hand at rest, lifted ``wrist_tz`` metres; its collision limit (2 cm detection)."""
+    from robots.retarget.hand_contacts import HandContacts
     from robots.retarget.object_terms import MarginCollisionLimit
 
     data = mujoco.MjData(model)
     data.qpos[model.joint(names.wrist_joint_names[2]).qposadr[0]] = wrist_tz
     mujoco.mj_forward(model, data)
     hand = np.array([model.geom(n).id for n in names.collision_geom_names])
-    return data, MarginCollisionLimit(model, hand, detection=0.02, min_distance=0.001)
+    return data, MarginCollisionLimit(HandContacts(model, hand, 0.02), min_distance=0.001)
 
 
 def _contacts(limit, data) -> list[tuple[tuple[int, int], np.ndarray, float]]:
     """(geom pair, point, signed distance) of each contact within the limit's detection."""
-    idx = limit._contacts(data)
+    idx = limit.contacts.detect(data)
     con = data.contact
     return [
         (tuple(int(g) for g in con.geom[k]), con.pos[k].copy(), float(con.dist[k])) for k in idx
@@ -78,11 +79,11 @@ def _contacts(limit, data) -> list[tuple[tuple[int, int], np.ndarray, float]]:
 def test_contact_gradients_are_the_distances_derivatives(wrist_tz):
     """``contact_gradients`` (the collision limit's and the push-out task's rows) against finite
     differences of the contacts' signed distances; the world body's side contributes nothing."""
-    from robots.retarget.object_terms import contact_gradients
+    from robots.retarget.hand_contacts import contact_gradients
 
     model, names = build_shadow_scene([BOX])
     data, limit = _hand_near(model, names, wrist_tz)
-    idx = limit._contacts(data)
+    idx = limit.contacts.detect(data)
     assert len(idx) >= 10
     grad = contact_gradients(model, data, idx)
     assert grad.shape == (len(idx), model.nv) and np.isfinite(grad).all()
@@ -148,11 +149,11 @@ def test_the_push_out_stops_once_it_stalls_or_is_out(monkeypatch):
 def test_contact_gradients_leave_the_frozen_bodies_out():
     """With the hand's bodies as the moving ones, the gradients are the full ones on the hand's
     dofs and zero on the object's (which the IK freezes)."""
-    from robots.retarget.object_terms import contact_gradients, hand_bodies
+    from robots.retarget.hand_contacts import contact_gradients, hand_bodies
 
     model, names = build_shadow_scene([BOX])
     data, limit = _hand_near(model, names, 0.17)
-    idx = limit._contacts(data)
+    idx = limit.contacts.detect(data)
     hand = np.array([model.geom(n).id for n in names.collision_geom_names])
     moving = hand_bodies(model, hand)
     assert not moving[0] and not moving[model.body("obj/box").id] and moving.sum() >= 15
@@ -162,6 +163,52 @@ def test_contact_gradients_leave_the_frozen_bodies_out():
     keep = np.arange(model.nv) != slide
     np.testing.assert_array_equal(part[:, keep], full[:, keep])
     assert (full[:, slide] != 0).any() and not part[:, slide].any()
+
+
+def test_the_limit_and_the_push_out_share_one_detection_per_configuration(monkeypatch):
+    """``HandContacts`` detects once per ``qpos``: the collision limit's rows and the push-out's
+    overlaps (its contacts closer than 0) come from that one call, and the overlaps' distances
+    are those a collision without margins finds."""
+    from robots.retarget.object_terms import PenetrationTask
+
+    model, names = build_shadow_scene([BOX])
+    data, limit = _hand_near(model, names, 0.02)  # the hand 5 mm into the floor
+    contacts = limit.contacts
+    push = PenetrationTask(contacts, cost=10.0)
+    conf = mink.Configuration(model, data.qpos.copy())
+    calls = []
+    collide = mujoco.mj_collision
+    monkeypatch.setattr(mujoco, "mj_collision", lambda m, d: (calls.append(1), collide(m, d)))
+    dist, grad = contacts.at(conf)
+    over, rows = push.overlaps(conf)
+    G = limit.compute_qp_inequalities(conf, 0.01).G
+    assert len(calls) == 1  # one detection served the three
+    assert (dist < 0).any() and (dist >= 0).any() and len(over) == int((dist < 0).sum())
+    np.testing.assert_array_equal(rows, grad[dist < 0])
+    np.testing.assert_array_equal(G, -grad)
+    jac, res, _ = push.compute_qp_residual(conf)
+    np.testing.assert_array_equal(jac, 10.0 * rows)
+    np.testing.assert_array_equal(res, -10.0 * over)
+    assert len(calls) == 1
+    # Without margins, MuJoCo finds the same overlaps of the hand's geoms.
+    collide(model, conf.data)
+    c = conf.data.contact
+    hand = np.zeros(model.ngeom, dtype=bool)
+    hand[[model.geom(n).id for n in names.collision_geom_names]] = True
+    plain = [float(c.dist[k]) for k in range(conf.data.ncon)
+             if c.dist[k] < 0 and (hand[c.geom[k, 0]] or hand[c.geom[k, 1]])]  # fmt: skip
+    np.testing.assert_allclose(np.sort(over), np.sort(plain), atol=1e-12)
+    # Another configuration: detected again.
+    q = conf.q.copy()
+    q[model.joint(names.wrist_joint_names[2]).qposadr[0]] += 0.05  # lifted off the floor
+    conf.update(q)
+    calls.clear()
+    dist2, _ = contacts.at(conf)
+    assert len(calls) == 1 and len(push.overlaps(conf)[0]) == 0
+    assert contacts.at(conf)[0] is dist2 and len(calls) == 1
+    contacts.forget()
+    contacts.at(conf)
+    assert len(calls) == 2
 
 
 def test_the_overlap_excess_sums_each_pairs_depth_beyond_the_tolerance():
@@ -190,5 +237,5 @@ class _Overlaps:
     def __init__(self, dist):
         self.dist = np.asarray(dist, dtype=np.float64)
 
-    def overlaps(self, configuration, gradients=True):
+    def overlaps(self, configuration):
         return self.dist, np.zeros((len(self.dist), configuration.model.nv))

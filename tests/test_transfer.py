@@ -311,6 +311,14 @@ def test_overshoot_tail_carries_the_hand_with_the_part_past_the_goal():
         rel0 = np.linalg.inv(obj.part_pose(part, np.array([goal]))) @ wrist_pose(ref[-1, :6])
         np.testing.assert_allclose(rel, rel0, atol=1e-9)
     assert np.linalg.norm(out[-1, :3] - ref[-1, :3]) > 0.01  # it moved on by 0.3 rad
+    # A long reference: the tail goes no faster than the reference's pace, (goal - start) / R
+    # per step, so 0.5 of the motion after 100 rows takes 50 steps, to the same end.
+    long_ref = np.repeat(ref[-1:], 100, axis=0)
+    slow = overshoot_tail(u, long_ref, 0, start, goal, span=0.5, steps=10)
+    assert slow.shape == (150, ref.shape[1])
+    np.testing.assert_allclose(slow[-1], out[-1], atol=1e-12)
+    step = np.abs(np.diff(slow[99:, :3], axis=0)).max()
+    assert step < np.abs(np.diff(out[6:, :3], axis=0)).max() / 4
     # Closing onto the lower limit: the hand presses on past the stop (the part stays there).
     shut = overshoot_tail(u, ref, 0, 1.0, float(lo), span=0.2, steps=5)
     q = np.array([float(lo) - 0.2])

@@ -8,6 +8,8 @@ four fingers' flexion targets are squeezed a little so that fingers on the surfa
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -146,7 +148,11 @@ def overshoot_tail(
     task's motion in the task's direction (ramped in over ``steps`` steps), the fingers held as in
     the last row. The env ends an episode on success, so the tail only plays where the part has
     not yet reached the goal; it then pushes on instead of holding. It is not clipped to the
-    joint's range: a lid stalled short of shut is pressed on against its stop.
+    joint's range: a lid stalled short of shut is pressed on against its stop. Nor does it go
+    faster than the reference did on average: for a large motion the ramp takes more than
+    ``steps`` steps, one per ``|goal - start| / R`` of joint motion (R reference rows); a 1.8 rad
+    stapler closing's tail ramped in over 20 steps would carry the wrist 2.3 times as fast as the
+    motion itself, faster than a pinch holding the arm can follow.
 
     Args:
         env: the unwrapped ShadowHand env (its ``obj``).
@@ -156,10 +162,11 @@ def overshoot_tail(
         start: the task's start value of the joint, rad or m.
         goal: its goal value.
         span: how far past the goal, as a fraction of ``|goal - start|`` (0: no tail).
-        steps: tail length, env steps.
+        steps: shortest tail, env steps (longer at the reference's own pace, above).
 
     Returns:
-        (R + steps, nu) targets (``targets`` itself if ``span`` or ``steps`` is 0).
+        (R + n, nu) targets, ``n >= steps`` the tail's length (``targets`` itself if ``span`` or
+        ``steps`` is 0).
     """
     from robots.shadow.wrist_pose import carry_wrist
 
@@ -173,6 +180,8 @@ def overshoot_tail(
     q0 = np.zeros(obj.num_joints)
     q0[joint] = goal
     inv0 = np.linalg.inv(obj.part_pose(part, q0))
+    # As many steps as the reference took for as much joint motion, at least ``steps``.
+    steps = max(int(steps), math.ceil(span * len(t) - 1e-9))
     last = t[-1]
     tail = np.repeat(last[None], steps, axis=0)
     for k in range(steps):

@@ -18,6 +18,7 @@ import numpy as np
 
 from haoi_envs.mjcf import OBJECT_PREFIX
 from robots.retarget.config import RetargetConfig
+from robots.retarget.hand_contacts import HandContacts
 from robots.retarget.hand_index import model_ids
 from robots.retarget.object_terms import (
     ContactTask,
@@ -87,13 +88,13 @@ class ObjectMode:
         (``limits[2]``, when there is one) with MuJoCo's detection."""
         hand_ids = model_ids(model, mujoco.mjtObj.mjOBJ_GEOM, tuple(names.collision_geom_names),
                              "geom")  # fmt: skip
+        # One detection per configuration, shared by the limit and the push-out.
+        contacts = HandContacts(model, hand_ids, config.object_detection_distance)
         if len(limits) > 2:
-            limits[2] = MarginCollisionLimit(
-                model, hand_ids, config.object_detection_distance, config.collision_min_distance
-            )
+            limits[2] = MarginCollisionLimit(contacts, config.collision_min_distance)
         terms = ObjectTerms(model, names, obj, config.contact_distance, config.contact_gap)
         contact = ContactTask(
             model, terms.robot_body, terms.robot_p0, terms.robot_p1, config.contact_weight,
             config.robust_delta,
         )  # fmt: skip
-        return cls(terms, contact, PenetrationTask(model, hand_ids, config.penetration_weight))
+        return cls(terms, contact, PenetrationTask(contacts, config.penetration_weight))

@@ -48,6 +48,7 @@ import numpy as np
 from haoi_envs.mjcf import OBJECT_PREFIX
 from haoi_envs.objects.start_anchor import anchored_to_start
 from robots.retarget.errors import RetargetInputError
+from robots.retarget.hand_contacts import HandContacts
 
 if TYPE_CHECKING:
     from haoi_envs.objects import ArticulatedObject
@@ -442,49 +443,31 @@ class PenetrationTask(mink.Task):
     The collision limit only forbids going deeper: a frame that starts inside the part (the
     first frame after a collision-free convergence, or the part moving into the hand) stays
     inside. MuJoCo's own collision detection (``mj_collision``: broadphase, the model's contact
-    pairs and filters) finds the overlapping pairs that involve a hand geom; each contributes
-    the residual ``e = d(q)`` (m, < 0, the contact's signed distance) with the Jacobian
-    ``d d / d q = n^T (J_2(p) - J_1(p))`` at the contact point ``p`` along its normal ``n``
-    (geom 1 to geom 2), which pushes the pair apart.
+    pairs and filters; shared with the collision limit through
+    :class:`~robots.retarget.hand_contacts.HandContacts`) finds the overlapping pairs that
+    involve a hand geom; each contributes the residual ``e = d(q)`` (m, < 0, the contact's
+    signed distance) with the Jacobian ``d d / d q = n^T (J_2(p) - J_1(p))`` at the contact
+    point ``p`` along its normal ``n`` (geom 1 to geom 2), which pushes the pair apart.
     """
 
-    def __init__(self, model: mujoco.MjModel, hand_geoms: np.ndarray, cost: float):
+    def __init__(self, contacts: HandContacts, cost: float):
         """Creates the task.
 
         Args:
-            model: the MuJoCo model.
-            hand_geoms: (H,) hand collision geom ids.
+            contacts: the hand's contacts (those closer than 0 are the overlaps).
             cost: cost per overlapping pair (1/m).
         """
         super().__init__(cost=np.zeros(1), gain=1.0, lm_damping=0.0)
         self.k = 0
-        self._hand = np.zeros(model.ngeom, dtype=bool)
-        self._hand[np.asarray(hand_geoms, dtype=np.int64)] = True
-        self._moving = hand_bodies(model, hand_geoms)
+        self.contacts = contacts
         self._base = float(cost)
 
-    def overlaps(
-        self, configuration: mink.Configuration, gradients: bool = True
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def overlaps(self, configuration: mink.Configuration) -> tuple[np.ndarray, np.ndarray]:
         """Signed distances (C,) m and their gradients (C, nv) of the overlapping pairs that
-        involve a hand geom (``mj_collision`` at the configuration; its kinematics must be
-        current).
-
-        Args:
-            configuration: the configuration.
-            gradients: False skips the gradients (a (0, nv) array comes back), for a check.
-        """
-        m, d = configuration.model, configuration.data
-        mujoco.mj_collision(m, d)
-        nc = d.ncon
-        if nc == 0:
-            return np.zeros(0), np.zeros((0, m.nv))
-        con = d.contact
-        geom = con.geom[:nc]
-        dist = con.dist[:nc]
-        sel = np.flatnonzero((self._hand[geom[:, 0]] | self._hand[geom[:, 1]]) & (dist < 0.0))
-        rows = contact_gradients(m, d, sel, self._moving) if gradients else np.zeros((0, m.nv))
-        return dist[sel].copy(), rows
+        involve a hand geom, at the configuration (its kinematics must be current)."""
+        dist, grad = self.contacts.at(configuration)
+        sel = dist < 0.0
+        return dist[sel], grad[sel]
 
     def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
         return self.overlaps(configuration)[0]
@@ -506,104 +489,33 @@ class MarginCollisionLimit(mink.Limit):
     The same velocity-damper constraint as ``mink.CollisionAvoidanceLimit`` (for each close pair,
     ``-d'(q) dq <= gain (d - d_min) / dt``, or ``<= 0`` once closer than ``d_min``; ``d`` the
     signed distance, ``d'`` its gradient along the contact normal) over the contacts that
-    ``mj_collision`` finds within ``detection`` of a hand geom: the object and floor geoms (the
+    ``mj_collision`` finds within the detection distance of a hand geom
+    (:class:`~robots.retarget.hand_contacts.HandContacts`): the object and floor geoms (the
     model's collision filters) and the hand's own contact pairs. One C call does the broadphase
     and the narrowphase that mink's limit does pair by pair in Python, which matters when the hand
-    works on the part (tens of pairs within reach at every step). The model's margins are raised
-    to ``detection`` only during the call.
+    works on the part (tens of pairs within reach at every step).
     """
 
-    def __init__(
-        self,
-        model: mujoco.MjModel,
-        hand_geoms: np.ndarray,
-        detection: float,
-        min_distance: float,
-        gain: float = 0.85,
-    ):
+    def __init__(self, contacts: HandContacts, min_distance: float, gain: float = 0.85):
         """Creates the limit.
 
         Args:
-            model: the MuJoCo model.
-            hand_geoms: (H,) hand collision geom ids.
-            detection: pairs closer than this are constrained, m.
+            contacts: the hand's contacts within the detection distance.
             min_distance: clearance kept, m.
             gain: velocity-damper gain, (0, 1].
         """
-        self.model = model
-        self._hand = np.zeros(model.ngeom, dtype=bool)
-        self._hand[np.asarray(hand_geoms, dtype=np.int64)] = True
-        self._moving = hand_bodies(model, hand_geoms)
-        self.detection = float(detection)
+        self.contacts = contacts
         self.min_distance = float(min_distance)
         self.gain = float(gain)
-        self._collide = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
 
-    def _contacts(self, data: mujoco.MjData) -> np.ndarray:
-        m = self.model
-        margin, pair_margin = m.geom_margin.copy(), m.pair_margin.copy()
-        m.geom_margin[self._collide] = self.detection
-        m.pair_margin[:] = self.detection
-        try:
-            mujoco.mj_collision(m, data)
-        finally:
-            m.geom_margin[:], m.pair_margin[:] = margin, pair_margin
-        nc = data.ncon
-        if nc == 0:
-            return np.zeros(0, dtype=np.int64)
-        geom = data.contact.geom[:nc]
-        hand = self._hand[geom[:, 0]] | self._hand[geom[:, 1]]
-        return np.flatnonzero(hand & (data.contact.dist[:nc] < self.detection))
+    @property
+    def detection(self) -> float:
+        """Pairs closer than this are constrained, m."""
+        return self.contacts.detection
 
     def compute_qp_inequalities(
         self, configuration: mink.Configuration, dt: float
     ) -> mink.Constraint:
-        m, d = configuration.model, configuration.data
-        idx = self._contacts(d)
-        g = -contact_gradients(m, d, idx, self._moving)  # -d dist / d q
-        dist = d.contact.dist[idx]
+        dist, grad = self.contacts.at(configuration)
         h = np.where(dist > self.min_distance, self.gain * (dist - self.min_distance) / dt, 0.0)
-        return mink.Constraint(G=g, h=h)
-
-
-def hand_bodies(model: mujoco.MjModel, hand_geoms: np.ndarray) -> np.ndarray:
-    """(nbody,) bool: the bodies of the hand's collision geoms ``hand_geoms`` (the ones whose
-    contact Jacobians :func:`contact_gradients` needs)."""
-    moving = np.zeros(model.nbody, dtype=bool)
-    moving[model.geom_bodyid[np.asarray(hand_geoms, dtype=np.int64)]] = True
-    moving[0] = False
-    return moving
-
-
-def contact_gradients(
-    model: mujoco.MjModel,
-    data: mujoco.MjData,
-    idx: np.ndarray,
-    moving: np.ndarray | None = None,
-) -> np.ndarray:
-    """Gradients of the signed distances of ``data``'s contacts ``idx`` (of the last
-    ``mj_collision``): ``d d / d q = n^T (J_2(p) - J_1(p))`` at each contact point ``p`` along its
-    normal ``n`` (geom 1 to geom 2), ``J_k`` the point Jacobian of geom k's body (zero for the
-    world body, which is skipped).
-
-    Args:
-        model: the model.
-        data: its data, after ``mj_collision``.
-        idx: (C,) contact indices.
-        moving: (nbody,) bool, the bodies whose Jacobians are computed (None: all but the
-            world). The IK freezes every dof but the hand's, so a body that only the frozen
-            dofs move (the object's) adds nothing the QP can use: its columns are left zero.
-
-    Returns:
-        (len(idx), nv) gradients, m per dof unit.
-    """
-    if len(idx) == 0:
-        return np.zeros((0, model.nv))
-    con = data.contact
-    bodies = model.geom_bodyid[con.geom[idx]]  # (C, 2)
-    use = bodies > 0 if moving is None else moving[bodies]
-    pos = con.pos[idx]
-    jac = np.zeros((len(idx), 2, 3, model.nv))
-    for r, k in zip(*np.nonzero(use), strict=True):
-        mujoco.mj_jac(model, data, jac[r, k], None, pos[r], int(bodies[r, k]))
-    return np.einsum("ci,cin->cn", con.frame[idx, :3], jac[:, 1] - jac[:, 0])
+        return mink.Constraint(G=-grad, h=h)  # -grad: -d dist / d q

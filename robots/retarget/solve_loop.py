@@ -146,7 +146,7 @@ class SolveLoop:
         if pen is None:
             self.penetrating = False
             return 0.0
-        dist, _ = pen.overlaps(self.configuration, gradients=False)
+        dist, _ = pen.overlaps(self.configuration)
         excess = float(np.clip(-dist - PENETRATION_TOLERANCE, 0.0, None).sum())
         self.penetrating = excess > 0.0
         return excess
