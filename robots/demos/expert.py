@@ -20,7 +20,8 @@ FLEX_SUFFIXES = tuple(f"{f}J{k}" for f in ("FF", "MF", "RF", "LF") for k in (1, 
 and ``J1`` (the PIP/DIP tendon). ``J3`` is the knuckle's abduction in this model (a +0.2 rad
 "squeeze" there slid every fingertip 2 cm toward the thumb), so it is not squeezed."""
 OVERSHOOT_STEPS = 20
-"""Env steps over which :func:`overshoot_tail` ramps the hand past the reference's end."""
+"""The fewest env steps over which :func:`overshoot_tail` ramps the hand past the reference's
+end (more after a large motion, at the reference's own pace)."""
 OVERSHOOT_SPAN = 0.75
 """How far past the goal :func:`overshoot_tail` carries the hand by default, as a fraction of the
 task's motion: enough to finish a motion that stalled, too little to make one the reference did
@@ -145,14 +146,14 @@ def overshoot_tail(
     can end a few degrees behind the hand, stalled short of the goal (a laptop lid pushed shut
     from far open, an eyeglasses temple). After the last reference row, the hand's wrist is moved
     rigidly with the moved part as if its joint went on from ``goal`` by up to ``span`` times the
-    task's motion in the task's direction (ramped in over ``steps`` steps), the fingers held as in
-    the last row. The env ends an episode on success, so the tail only plays where the part has
-    not yet reached the goal; it then pushes on instead of holding. It is not clipped to the
-    joint's range: a lid stalled short of shut is pressed on against its stop. Nor does it go
+    task's motion in the task's direction (ramped in over at least ``steps`` steps), the fingers
+    held as in the last row. The env ends an episode on success, so the tail only plays where the
+    part has not yet reached the goal; it then pushes on instead of holding. It is not clipped to
+    the joint's range: a lid stalled short of shut is pressed on against its stop. Nor does it go
     faster than the reference did on average: for a large motion the ramp takes more than
-    ``steps`` steps, one per ``|goal - start| / R`` of joint motion (R reference rows); a 1.8 rad
-    stapler closing's tail ramped in over 20 steps would carry the wrist 2.3 times as fast as the
-    motion itself, faster than a pinch holding the arm can follow.
+    ``steps`` steps, one per ``|goal - start| / R`` of joint motion (R reference rows); a 1.83
+    rad stapler closing of 62 rows, its tail ramped in over 20 steps, would carry the wrist 2.3
+    times as fast as the motion itself, faster than a pinch holding the arm can follow.
 
     Args:
         env: the unwrapped ShadowHand env (its ``obj``).

@@ -7,7 +7,8 @@ collision geoms with the scene and with each other, and their gradients, at the 
 configuration: the push-out's overlapping pairs are the limit's pairs closer than 0.
 :class:`HandContacts` runs ``mj_collision`` (with the margins raised to the limit's detection
 distance) and the gradients once per configuration and serves both, and the frame's penetration
-check before its first step, which sees the same configuration as that step: 1.4 detections a
+check before its first step, which sees the same configuration as that step (without the
+solver's velocity prediction, ``RetargetConfig.prediction = 0``, the default): 1.4 detections a
 frame instead of 3.3 (24 test sequences of four categories).
 """
 
@@ -86,7 +87,7 @@ class HandContacts:
         self._hand[np.asarray(hand_geoms, dtype=np.int64)] = True
         self._moving = hand_bodies(model, hand_geoms)
         self._collide = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
-        self._key: bytes | None = None
+        self._key: tuple[int, bytes] | None = None
         self._dist = np.zeros(0)
         self._grad = np.zeros((0, model.nv))
 
@@ -113,15 +114,18 @@ class HandContacts:
         :attr:`detection` at the configuration (:meth:`detect` and :func:`contact_gradients`,
         cached until its ``qpos`` changes; the returned arrays must not be modified)."""
         d = configuration.data
-        key = d.qpos.tobytes()
+        key = (id(d), d.qpos.tobytes())
         if key != self._key:
             idx = self.detect(d)
             self._dist = d.contact.dist[idx].copy()
             self._grad = contact_gradients(self.model, d, idx, self._moving)
+            self._dist.setflags(write=False)
+            self._grad.setflags(write=False)
             self._key = key
         return self._dist, self._grad
 
     def forget(self) -> None:
         """Drops the cached contacts (the next :meth:`at` detects again), e.g. after the model's
-        geometry changed."""
+        geom sizes or positions changed (the colliding geoms and the hand's bodies are read
+        once, when the object is made)."""
         self._key = None
