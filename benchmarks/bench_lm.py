@@ -278,6 +278,13 @@ PHYSICS_ROWS: tuple[tuple[str, str, SamplingConfig, bool, dict], ...] = (
         {"keep_reach": False},
     ),
     (
+        "generated_push_free",
+        "generated, pushing side free",
+        SamplingConfig(),
+        False,
+        {"keep_push": False},
+    ),
+    (
         "generated_orientation_free",
         "generated, orientation free",
         SamplingConfig(),

@@ -64,6 +64,46 @@ def test_a_damaged_model_file_is_named(tmp_path):
         read_manifest(tmp_path)
 
 
+def test_numbers_are_re_recorded_after_a_change_of_the_measuring_code(tmp_path, monkeypatch):
+    from policies.defaults import sample as smp
+    from policies.defaults.verify import record_numbers
+
+    root = tmp_path / "models"
+    shutil.copytree(store.MODELS_DIR, root)
+    before = read_manifest(root)
+    fake = {
+        "tokenizer_mpjpe_mm": 1.5,
+        "lm_physics": {"successes": 13, "n": 14, "per_category": {"laptop": 2}},
+        "policy_success": {"laptop": {"successes": 3, "n": 10}},
+    }
+    seen = {}
+
+    def measure(token_policy, policies, records, specs):
+        seen["categories"] = sorted(policies)
+        return json.loads(json.dumps(fake))
+
+    monkeypatch.setattr(smp, "measure", measure)
+    m = record_numbers(root, reason="a new decoding rule", categories=["laptop"])
+    assert seen["categories"] == ["laptop"]
+    packed = read_manifest(root)["sample"]["packed"]
+    assert packed == m["sample"]["packed"]
+    assert packed["lm_physics"]["successes"] == 13 and packed["tokenizer_mpjpe_mm"] == 1.5
+    assert packed["policy_success"]["laptop"] == {"successes": 3, "n": 10}
+    # Categories not re-measured keep their numbers; the original runs' stay as packed.
+    assert packed["policy_success"]["box"] == before["sample"]["packed"]["policy_success"]["box"]
+    assert m["sample"]["original"] == before["sample"]["original"]
+    assert m["sample"]["recorded"]["reason"] == "a new decoding rule"
+    card = (root / store.CARD_FILE).read_text()
+    assert "re-measured at commit" in card and "a new decoding rule" in card
+    assert "| LM greedy generation, physics successes | 6/14 | 13/14 |" in card
+    assert store.check_files(root) == []  # the rewritten card is checksummed again
+    w = root / "lm" / "latest.json"
+    w.write_text(w.read_text() + " ")
+    with pytest.raises(store.ShippedModelError, match=r"latest\.json"):
+        record_numbers(root)
+    assert read_manifest(root)["sample"]["packed"] == packed  # nothing rewritten
+
+
 def test_every_recipe_command_is_a_valid_haoi_command():
     from haoi_envs.cli.main import build_parser
 

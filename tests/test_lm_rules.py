@@ -44,6 +44,23 @@ def test_targets_of_an_instruction_keep_to_the_range(text, start, expect):
     assert (d is None) if len(expect) != 1 else d == pytest.approx(expect[0] - start)
 
 
+@pytest.mark.parametrize(
+    ("text", "start", "expect"),
+    [
+        ("Open it to 86 degrees.", 0.3, 1.0),
+        ("Close it to 10 degrees.", 1.0, -1.0),
+        ("Close it fully.", 1.0, -1.0),
+        ("Push it by 40 degrees.", 0.1, 1.0),  # only opening fits the range
+        ("Push it by 40 degrees.", 1.0, None),  # either way fits and the verb says neither
+        ("Open it.", 1.0, 1.0),  # no amount: the verb
+        ("Move it.", 1.0, None),
+        ("Open it to 86 degrees.", math.radians(86), 1.0),  # already there: the verb
+    ],
+)
+def test_the_way_an_instruction_moves_the_joint(text, start, expect):
+    assert parse_instruction(text).motion_sign(start, 0.0, 2.0) == expect
+
+
 def test_a_change_that_fits_within_the_tolerance_still_fits():
     # 5 degrees past the limit is within the success tolerance: both ways stay possible.
     start = D40 - math.radians(4)

@@ -701,6 +701,76 @@ def test_fingertips_within_reach_of_the_moved_part(lm_data):
     assert REACH_M == 0.015
 
 
+def _outward_normals(obj, k, points, q, step=1e-4):
+    """(N, 3) unit gradients of part k's signed distance at points (the test's own reading)."""
+    sdf = obj.part_signed_distances
+    g = np.stack([sdf(points + e, q)[k] - sdf(points - e, q)[k] for e in np.eye(3) * step], 1)
+    return g / np.linalg.norm(g, axis=1, keepdims=True)
+
+
+def test_keypoints_on_the_pushing_side_of_the_moved_part(lm_data):
+    from policies.lm.reach_constraint import push_ok, pushing_distances
+
+    ds = HaoiLangDataset(lm_data, "test")
+    obj, item = ds.object(0), ds.raw(0)
+    j = int(item["joint"])
+    spec = obj.joints[j]
+    q = np.asarray(item["start"], dtype=np.float64)
+    k = obj.part_index(spec.part)
+    cloud = obj.sample_point_cloud(512, q=q, seed=0)
+    surface = cloud.points[cloud.part_id == k].astype(np.float64)
+    normal = _outward_normals(obj, k, surface, q)
+    axis = obj.joint_axis_world(j, q)
+    if spec.type == "revolute":
+        vel = np.cross(axis, surface - obj.joint_origin_world(j, q))
+    else:
+        vel = np.broadcast_to(axis, surface.shape)
+    cos = np.einsum("ij,ij->i", normal, vel) / np.linalg.norm(vel, axis=1)
+    # A face the opening motion moves away from (the hand there pushes it open) and one it
+    # moves into.
+    behind, ahead = int(np.argmin(cos)), int(np.argmax(cos))
+    assert cos[behind] < -0.9 and cos[ahead] > 0.9
+    hands = np.zeros((2, 21, 3)) + surface[0] + 0.3  # every keypoint far from the object
+    hands[0, 8] = surface[behind] + 0.005 * normal[behind]  # 5 mm out, on the opening's side
+    hands[1, 8] = surface[ahead] + 0.005 * normal[ahead]
+    opening = pushing_distances(hands, obj, j, q, 1.0)
+    closing = pushing_distances(hands, obj, j, q, -1.0)
+    assert opening[0] == pytest.approx(0.005, abs=1e-3) and opening[1] > 0.2
+    assert closing[1] == pytest.approx(0.005, abs=1e-3) and closing[0] > 0.2
+    assert push_ok(hands, obj, j, q, 1.0).tolist() == [True, False]
+    assert push_ok(hands, obj, j, q, np.array([-1.0, -1.0])).tolist() == [False, True]
+    assert push_ok(hands, obj, j, q, np.array([1.0, -1.0])).tolist() == [True, True]
+    assert push_ok(hands, obj, j, q, 1.0, reach=0.004).tolist() == [False, False]
+
+
+def test_the_pushing_side_follows_the_words_or_the_output(lm_data, lm_run):
+    from policies.lm.decode_rules import DecodeRules, motion_ways, rules_for
+
+    policy, obj, j, q0, probe = _grasp_setup(lm_data, lm_run)
+    vocab, tok = policy.model.vocab, policy.tokenizer
+    lo, hi = (float(v) for v in obj.joint_ranges[j])
+    rules = rules_for(tok, vocab, obj, j, q0, "Open it fully.", probe, 64)
+    assert rules.push and rules.way == 1.0
+    assert not rules_for(tok, vocab, obj, j, q0, "Open it fully.", probe, 64, keep_push=False).push
+    assert not rules_for(tok, vocab, obj, j, q0, "Open it fully.", probe, 64, keep_reach=False).push
+    assert rules_for(tok, vocab, obj, j, q0, "Move it.", probe, 64).way is None
+    # Two outputs whose last keyframe's <j> decodes above and at the start.
+    col = vocab.token_names.index("j")
+    rows = probe.reshape(1, -1).repeat(vocab.codebook_size, 1)
+    rows[:, col] = torch.arange(vocab.codebook_size)
+    axis = obj.joint_axis_world(j, None)
+    values = tok.decode(rows, obj, joint=j).joint_vec.numpy() @ (axis / np.linalg.norm(axis))
+    up = int(np.argmax(values))
+    assert values[up] > q0[j]
+    outputs = [torch.stack([probe, rows[up]]), probe[None]]
+    free = DecodeRules(reach=0.015, push=True)
+    assert motion_ways(tok, obj, j, q0, outputs, free).tolist() == [1.0, 0.0]
+    said = DecodeRules(reach=0.015, push=True, way=-1.0)
+    assert motion_ways(tok, obj, j, q0, outputs, said).tolist() == [-1.0, -1.0]
+    assert motion_ways(tok, obj, j, q0, outputs, DecodeRules(reach=0.015)).tolist() == [0.0, 0.0]
+    assert lo <= q0[j] < hi
+
+
 def test_outputs_out_of_reach_are_drawn_again_with_entries_that_reach(lm_data, lm_run):
     from policies.lm.decode_rules import (
         DecodeRules,

@@ -19,6 +19,16 @@ def _fmt(v) -> str:
     return "-" if v is None else f"{v:.3f}"
 
 
+def _in_order(d: dict) -> list:
+    """The items of a dict keyed by category (or ``"lm"``) in the project's category order, the
+    language model first, so a card reads the same from a manifest read back from disk (sorted
+    keys) as from one built in memory."""
+    from haoi_envs.constants import CATEGORIES
+
+    rank = {c: k for k, c in enumerate(("lm", *CATEGORIES))}
+    return sorted(d.items(), key=lambda kv: (rank.get(kv[0], len(rank)), kv[0]))
+
+
 def model_card(manifest: dict) -> str:
     """Markdown: what ships, how it was made, and its held-out numbers."""
     s = manifest["sample"]
@@ -28,7 +38,7 @@ def model_card(manifest: dict) -> str:
         "Made by the commands of `recipe.json` (data build, training, `haoi models pack`), packed "
         f"at commit `{manifest['packed_at_commit']}` on {manifest['created']}. "
         f"{manifest['bytes'] / 2**20:.1f} MiB in all; large weight matrices in fp16 where that "
-        f"does not move the held-out numbers (fp16: {manifest['fp16']}).",
+        f"does not move the held-out numbers (fp16: {dict(_in_order(manifest['fp16']))}).",
         "",
         "| model | what | where |",
         "|---|---|---|",
@@ -37,7 +47,7 @@ def model_card(manifest: dict) -> str:
         "| language model | small decoder-only transformer, MiniLM instruction prefix, object "
         "point features; generation, prediction, interpolation | `lm/` |",
     ]
-    for c, info in manifest["imitation"].items():
+    for c, info in _in_order(manifest["imitation"]):
         lines.append(
             f"| imitation, {c} | DAgger policy (SB3 ActorCriticPolicy) for "
             f"`{info['env_id']}` | `imitation/{c}/` |"
@@ -45,7 +55,7 @@ def model_card(manifest: dict) -> str:
     lines += [
         "",
         "Held-out means test-split object instances, never seen in training: "
-        + ", ".join(f"{c} {v}" for c, v in manifest["test_instances"].items())
+        + ", ".join(f"{c} {v}" for c, v in _in_order(manifest["test_instances"]))
         + ".",
         "",
         "## Held-out evaluation",
@@ -78,7 +88,7 @@ def model_card(manifest: dict) -> str:
             "| category | success | 95% interval | episodes | tracking expert |",
             "|---|---|---|---|---|",
         ]
-        for c, r in pol.items():
+        for c, r in _in_order(pol):
             lo, hi = r["interval"]
             lines.append(
                 f"| {c} | {r['rate']:.3f} | [{lo:.3f}, {hi:.3f}] | {r['episodes']} | "
@@ -94,13 +104,23 @@ def model_card(manifest: dict) -> str:
         "reproduce these numbers with the packed models within the tolerances "
         f"{s['tolerances']}.",
         "",
+        *(
+            [
+                f"The packed column was re-measured at commit `{s['recorded']['commit']}` on "
+                f"{s['recorded']['at']} (`haoi models verify --record`): "
+                f"{s['recorded']['reason'] or 'no reason given'}.",
+                "",
+            ]
+            if "recorded" in s
+            else []
+        ),
         "| number | original runs | packed |",
         "|---|---|---|",
         f"| tokenizer MPJPE, mm | {o['tokenizer_mpjpe_mm']:.2f} | {p['tokenizer_mpjpe_mm']:.2f} |",
         f"| LM greedy generation, physics successes | {o['lm_physics']['successes']}/"
         f"{o['lm_physics']['n']} | {p['lm_physics']['successes']}/{p['lm_physics']['n']} |",
     ]
-    for c in p["policy_success"]:
+    for c, _ in _in_order(p["policy_success"]):
         a, b = o["policy_success"][c], p["policy_success"][c]
         lines.append(
             f"| imitation {c}, successes | {a['successes']}/{a['n']} | {b['successes']}/{b['n']} |"

@@ -21,6 +21,13 @@ def register(subparsers) -> None:
     )
     v.add_argument("--models", default=None, metavar="DIR", help="models folder (default: shipped)")
     v.add_argument("--files-only", action="store_true", help="checksums and size only")
+    v.add_argument(
+        "--record",
+        default=None,
+        metavar="REASON",
+        help="re-measure the numbers with this code and record them as the packed models' "
+        "(after a change to the code that measures them, not to the models), saying why",
+    )
     v.set_defaults(func=cmd_verify)
     k = sub.add_parser("pack", help="pack trained runs as default models (fp16 where harmless)")
     k.add_argument("--lm", required=True, metavar="RUN", help="a 'haoi train lm' run")
@@ -66,8 +73,15 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 def cmd_verify(args: argparse.Namespace) -> int:
     from policies.defaults import store
-    from policies.defaults.verify import verify
+    from policies.defaults.verify import record_numbers, verify
 
+    if args.record is not None:
+        if args.files_only:
+            from haoi_envs.errors import InvalidArgumentError
+
+            raise InvalidArgumentError("--record measures the numbers; drop --files-only")
+        record_numbers(args.models, reason=args.record)
+        print(f"recorded the numbers measured now in {store.models_dir(args.models)}")
     r = verify(args.models, numbers=not args.files_only)
     print(
         f"files: {'OK' if not r.file_problems else 'FAILED'} ({r.bytes / 2**20:.1f} MiB of at "

@@ -70,3 +70,71 @@ def verify(
         }
         bad = smp.compare(recorded, measured)
     return VerifyReport(problems, size, measured, bad)
+
+
+def record_numbers(
+    root: str | os.PathLike | None = None,
+    reason: str = "",
+    categories: list[str] | None = None,
+) -> dict:
+    """Re-measures the sample's numbers and records them as the packed models' numbers.
+
+    For when the code that turns the models into numbers changes (the decoding rules, the
+    physics check), not the models: the files must match their checksums. The manifest's
+    ``sample.packed`` numbers are replaced by the measured ones, with the commit and the reason
+    (``sample.recorded``), and the model card is rewritten; both files are written atomically.
+    The numbers of the original (unpacked) runs stay as they were measured at packing.
+
+    Args:
+        root: the models folder (default: the package's).
+        reason: why the numbers moved (kept in the manifest and the card).
+        categories: imitation policies to re-measure (default: every shipped one); the others
+            keep their recorded numbers.
+
+    Returns:
+        The new manifest.
+
+    Raises:
+        ShippedModelError: no manifest, or files that fail their checksums.
+    """
+    import json
+    import time
+
+    from policies.checkpoints import sha256_of, write_text_atomic
+    from policies.defaults import default_imitation_policy, default_token_policy
+    from policies.defaults.card import model_card
+    from policies.defaults.pack import _commit
+
+    manifest = store.read_manifest(root)
+    problems = store.check_files(root)
+    if problems:
+        raise store.ShippedModelError(
+            "the models' files do not match their manifest, so their numbers are not "
+            "re-recorded: " + "; ".join(problems)
+        )
+    folder = store.models_dir(root)
+    records = smp.load_records(store.sample_path(store.SAMPLE_SEQUENCES, root))
+    specs = smp.episodes_by_category(
+        smp.load_episodes(store.sample_path(store.SAMPLE_EPISODES, root))
+    )
+    cats = categories if categories is not None else store.imitation_categories(root)
+    pols = {c: default_imitation_policy(c, root) for c in cats}
+    measured = smp.measure(default_token_policy(root=root), pols, records, specs)
+    sample = manifest["sample"]
+    kept = dict(sample["packed"]["policy_success"])
+    kept.update(measured["policy_success"])
+    sample["packed"] = {**measured, "policy_success": kept}
+    sample["recorded"] = {
+        "commit": _commit(),
+        "at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "reason": reason,
+        "categories": sorted(cats),
+    }
+    card = folder / store.CARD_FILE
+    old = manifest["files"].get(store.CARD_FILE, {}).get("bytes", 0)
+    write_text_atomic(card, model_card(manifest))
+    manifest["files"][store.CARD_FILE] = {"sha256": sha256_of(card), "bytes": card.stat().st_size}
+    manifest["bytes"] = manifest["bytes"] - old + card.stat().st_size
+    text = json.dumps(manifest, indent=1, sort_keys=True)
+    write_text_atomic(folder / store.MANIFEST_FILE, text)
+    return manifest

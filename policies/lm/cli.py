@@ -203,6 +203,12 @@ def register_generate(subparsers) -> None:
         "again with <g> entries that reach it)",
     )
     g.add_argument(
+        "--free-push",
+        action="store_true",
+        help="keep grasps with nothing near the moved part's pushing side (default: when the "
+        "words say which way the joint goes, draw those again)",
+    )
+    g.add_argument(
         "--free-grasp",
         action="store_true",
         help="prediction and interpolation: let <g> take any entry (default: the entries of "
@@ -278,6 +284,7 @@ def run_generate(args: argparse.Namespace) -> int:
         keep_grasp=not args.free_grasp,
         follow=not args.free_follow,
         keep_orientation=not args.free_orientation,
+        keep_push=not args.free_push,
     )
     os.makedirs(args.out, exist_ok=True)
     rows = []

@@ -6,8 +6,8 @@ that apply (:class:`DecodeRules`: the grasp's <g> mask of :mod:`policies.lm.side
 :mod:`policies.lm.region_constraint` and :mod:`policies.lm.orientation_constraint`, the <j> rule
 of :mod:`policies.lm.amount_constraint`), draws the n outputs under them, and gives each output
 whose own first keyframe holds the part off the named side or region, faces another way than the
-words say, or holds no fingertip within reach of it (:mod:`policies.lm.reach_constraint`), a
-second draw.
+words say, or holds no fingertip within reach of it or nothing on its pushing side
+(:mod:`policies.lm.reach_constraint`), a second draw.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from policies.lm.model import Conditioning
 from policies.lm.orientation_constraint import HandOrientation
 from policies.lm.prompts import Prompt
 
-GRASP_PASSES = 1
+GRASP_PASSES = 2
 """Draws again at most per output for the grasp rules (each masked with the last draw's own
 first keyframe)."""
 
@@ -45,6 +45,12 @@ class DecodeRules:
             it (:mod:`policies.lm.region_constraint`), else ``None``.
         orientation: the palm and finger directions the instruction names when the grasp is
             kept to them (:mod:`policies.lm.orientation_constraint`), else ``None``.
+        push: with ``reach``, the grasp keyframe must also hold a keypoint within ``reach``
+            on the part's pushing side (:func:`policies.lm.reach_constraint.push_ok`) for the
+            way the joint moves: ``way`` when the words say it, else the output's own decoded
+            motion.
+        way: the way the instruction moves the joint (+1: its value grows, -1: it shrinks;
+            :meth:`~policies.lm.instruction.InstructionFacts.motion_sign`), or ``None``.
     """
 
     side: str | None = None
@@ -53,6 +59,8 @@ class DecodeRules:
     reach: float | None = None
     region: str | None = None
     orientation: HandOrientation | None = None
+    push: bool = False
+    way: float | None = None
 
     @property
     def where(self) -> bool:
@@ -73,6 +81,7 @@ def rules_for(
     keep_amount: bool = True,
     keep_reach: bool = True,
     keep_orientation: bool = True,
+    keep_push: bool = True,
 ) -> DecodeRules:
     """The rules that apply to an instruction (none of a kind that is off or not stated).
 
@@ -91,6 +100,8 @@ def rules_for(
         keep_reach: keep the grasp keyframe's fingertips within reach of the moved part.
         keep_orientation: keep the grasp's palm and fingers facing the way the words say
             (:mod:`policies.lm.orientation_constraint`; only with ``keep_side``).
+        keep_push: with ``keep_reach``, keep a keypoint of the grasp keyframe within reach on
+            the part's pushing side, when the words say which way the joint goes.
     """
     from policies.lm.amount_constraint import amount_constraint
     from policies.lm.instruction import parse_instruction
@@ -106,14 +117,17 @@ def rules_for(
         return DecodeRules(None, None, constraints)
     from policies.lm.reach_constraint import REACH_M
 
+    facts = parse_instruction(instruction)
     reach = REACH_M if keep_reach else None
+    lo, hi = (float(v) for v in obj.joint_ranges[joint])
+    push = keep_reach and keep_push
+    way = facts.motion_sign(float(q0[joint]), lo, hi)
     if not keep_side:
-        return DecodeRules(None, None, constraints, reach)
-    side = parse_instruction(instruction).side
+        return DecodeRules(None, None, constraints, reach, push=push, way=way)
     region = named_region(instruction, obj, obj.joints[joint].part)
     said = named_orientation(instruction)
     orientation = said if keep_orientation and said.named else None
-    rules = DecodeRules(side, None, constraints, reach, region, orientation)
+    rules = DecodeRules(facts.side, None, constraints, reach, region, orientation, push, way)
     if not rules.where:
         return rules
     return replace(rules, grasp_mask=where_mask(tokenizer, vocab, obj, joint, q0, rules, probe))
@@ -261,14 +275,18 @@ def generate_rows_with_rules(
     if all(not r.rules.where and r.rules.reach is None for r in rows):
         return outs
     # Further passes: outputs whose own first keyframe holds the part elsewhere, or with no
-    # fingertip within reach, drawn again with <g> entries that fix it with that frame's tokens.
+    # fingertip within reach or nothing on its pushing side, drawn again with <g> entries that
+    # fix it with that frame's tokens.
     misses = _misses(tokenizer, outs, rows)
     for _ in range(GRASP_PASSES):
         masks = {}
         for k, miss in enumerate(misses):
             if miss:
                 r = rows[k]
-                m = grasp_mask_of(tokenizer, model.vocab, r.obj, r.joint, r.q0, outs[k][0], r.rules)
+                way = motion_ways(tokenizer, r.obj, r.joint, r.q0, [outs[k]], r.rules)[0]
+                m = grasp_mask_of(
+                    tokenizer, model.vocab, r.obj, r.joint, r.q0, outs[k][0], r.rules, way
+                )
                 if m is not None:
                     masks[k] = m
         if not masks:
@@ -295,13 +313,39 @@ def generate_rows_with_rules(
     return outs
 
 
+def motion_ways(
+    tokenizer, obj, joint: int, q0: np.ndarray, outputs, rules: DecodeRules
+) -> np.ndarray:
+    """(N,) the way each output moves the joint, for the pushing side: the instruction's
+    (``rules.way``) when it says, else the sign of the output's own decoded joint change from
+    the start to its last keyframe (0 for an output that does not move it, or with the rule
+    off)."""
+    ways = np.zeros(len(outputs))
+    if not rules.push or rules.reach is None:
+        return ways
+    if rules.way is not None:
+        return np.full(len(outputs), float(rules.way))
+    axis = obj.joint_axis_world(joint, None)
+    axis = axis / np.linalg.norm(axis)
+    for k, out in enumerate(outputs):
+        if len(out) < 2:
+            continue
+        with torch.no_grad():
+            dec = tokenizer.decode(out[-1:], obj, joint=joint)
+        if dec.joint_vec is not None:
+            ways[k] = float(np.sign(float(dec.joint_vec.numpy()[0] @ axis) - float(q0[joint])))
+    return ways
+
+
 def _grasp_checks(
-    tokenizer, obj, joint: int, q0: np.ndarray, rows: torch.Tensor, rules
+    tokenizer, obj, joint: int, q0: np.ndarray, rows: torch.Tensor, rules, ways=None
 ) -> dict[str, np.ndarray]:
     """Which of the frames ``rows`` (R, columns) keep each grasp rule: ``{"side", "reach",
-    "region", "orientation"}`` -> (R,) bool; a rule that is off holds everywhere."""
+    "region", "orientation"}`` -> (R,) bool; a rule that is off holds everywhere. With
+    ``rules.push`` the reach also asks for a keypoint on the pushing side for each row's way
+    of moving (``ways``, (R,) or a scalar: +1, -1, or 0 where it is not known)."""
     from policies.lm.orientation_constraint import orientation_held
-    from policies.lm.reach_constraint import reach_ok
+    from policies.lm.reach_constraint import push_ok, reach_ok
     from policies.lm.region_constraint import hand_regions
     from policies.lm.side_constraint import hand_location
 
@@ -316,6 +360,13 @@ def _grasp_checks(
         else np.asarray([w == rules.side for w in hand_location(kp.mean(1), obj, part, q0)])
     )
     reach = ones if rules.reach is None else reach_ok(kp, obj, part, q0, rules.reach)
+    if rules.reach is not None and rules.push and ways is not None:
+        w = np.broadcast_to(np.asarray(ways, dtype=np.float64), (len(rows),))
+        known = w != 0
+        if known.any():
+            pushed = push_ok(kp[known], obj, joint, q0, w[known], rules.reach)
+            reach = reach.copy()
+            reach[known] &= pushed
     region = (
         ones
         if rules.region is None
@@ -330,13 +381,14 @@ def _grasp_checks(
 
 
 def first_frame_misses(tokenizer, obj, joint: int, q0: np.ndarray, outputs, rules) -> list[int]:
-    """How many of the grasp rules (named side, reach, named region, named orientation) each
-    output's first keyframe breaks (0 for an empty output)."""
+    """How many of the grasp rules (named side, reach and pushing side, named region, named
+    orientation) each output's first keyframe breaks (0 for an empty output)."""
     rows = [k for k, o in enumerate(outputs) if len(o)]
     out = [0] * len(outputs)
     if rows:
         first = torch.stack([outputs[k][0] for k in rows])
-        checks = _grasp_checks(tokenizer, obj, joint, q0, first, rules)
+        ways = motion_ways(tokenizer, obj, joint, q0, [outputs[k] for k in rows], rules)
+        checks = _grasp_checks(tokenizer, obj, joint, q0, first, rules, ways)
         broken = np.sum([~c for c in checks.values()], axis=0)  # (R,) rules each breaks
         for k, b in zip(rows, broken, strict=True):
             out[k] = int(b)
@@ -344,15 +396,23 @@ def first_frame_misses(tokenizer, obj, joint: int, q0: np.ndarray, outputs, rule
 
 
 def grasp_mask_of(
-    tokenizer, vocab, obj, joint: int, q0: np.ndarray, frame: torch.Tensor, rules
+    tokenizer,
+    vocab,
+    obj,
+    joint: int,
+    q0: np.ndarray,
+    frame: torch.Tensor,
+    rules,
+    way: float = 0.0,
 ) -> torch.Tensor | None:
-    """(V,) bool <g> ids that, with ``frame``'s other tokens, keep every grasp rule; where none
-    does, those that keep the where-rules' first tier some entry keeps (:func:`_where_tiers`),
-    or else the reach; ``None`` when no entry helps."""
+    """(V,) bool <g> ids that, with ``frame``'s other tokens, keep every grasp rule (the
+    pushing side for the way ``way`` the output moves the joint, :func:`motion_ways`); where
+    none does, those that keep the where-rules' first tier some entry keeps
+    (:func:`_where_tiers`), or else the reach; ``None`` when no entry helps."""
     col = vocab.token_names.index("g")
     n = vocab.codebook_size
     rows = every_entry(frame, col, n)
-    checks = _grasp_checks(tokenizer, obj, joint, q0, rows, rules)
+    checks = _grasp_checks(tokenizer, obj, joint, q0, rows, rules, way)
     order = [np.logical_and.reduce(list(checks.values()))]
     if rules.where:
         order += _where_tiers(checks, rules)

@@ -176,6 +176,25 @@ class InstructionFacts:
         t = self.targets(start, lo, hi)
         return t[0] - start if len(t) == 1 else None
 
+    def motion_sign(self, start: float, lo: float, hi: float) -> float | None:
+        """Which way the instruction moves the joint from ``start``: +1 (its value grows,
+        opening), -1 (it shrinks, closing), or ``None`` when the words leave it open.
+
+        The one target's side of ``start`` when the amount gives one (:meth:`targets`), else
+        the verb's direction.
+
+        Args:
+            start: the moved joint's current value.
+            lo: its closed limit.
+            hi: its open limit.
+        """
+        ask = self.delta(start, lo, hi)
+        if ask is not None and ask != 0.0:
+            return float(np.sign(ask))
+        if ask is None and self.targets(start, lo, hi):
+            return None  # an amount either way
+        return {"open": 1.0, "close": -1.0}.get(self.direction or "")
+
 
 def tolerance(joint_type: str) -> float:
     """The amount tolerance of a joint type: 5 degrees (revolute) or 1 cm (prismatic)."""

@@ -119,6 +119,7 @@ class TokenPolicy:
         keep_grasp: bool = True,
         follow: bool = True,
         keep_orientation: bool = True,
+        keep_push: bool = True,
     ) -> list[GeneratedSequence]:
         """Proposes n trajectories for an instruction and an object.
 
@@ -159,6 +160,10 @@ class TokenPolicy:
                 (:mod:`policies.lm.join_known`).
             keep_orientation: generation, with ``keep_side``: the grasp's palm and fingers
                 face the way the instruction says (:mod:`policies.lm.orientation_constraint`).
+            keep_push: generation, with ``keep_reach``: when the instruction says which way
+                the joint goes, the grasp keyframe must also hold a keypoint within reach on
+                the part's pushing side, where its surface moves away from the hand
+                (:func:`policies.lm.reach_constraint.push_ok`).
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
@@ -209,7 +214,7 @@ class TokenPolicy:
 
             probe = self._start_tokens(obj, j, q0)[0]
             bound = prompt.length_bounds(cfg)[1]
-            keep = (keep_side, keep_amount, keep_reach, keep_orientation)
+            keep = (keep_side, keep_amount, keep_reach, keep_orientation, keep_push)
             rules = rules_for(self.tokenizer, vocab, obj, j, q0, instruction, probe, bound, *keep)
             outs = generate_with_rules(
                 self.model, self.tokenizer, cond, prompt, sampling, seed, rules, obj, j, q0

@@ -8,6 +8,13 @@ the way it reads the named side (:mod:`policies.lm.side_constraint`): an output 
 keyframe holds no fingertip within :data:`REACH_M` of the part is drawn again with its <g>
 restricted to the entries that, with that keyframe's other tokens, bring one there
 (:func:`reach_ok`, used by :func:`policies.lm.decode_rules.generate_with_rules`).
+
+A fingertip near the part is not enough when it sits where the part's surface moves toward it:
+the hand is carried along the part's path (:mod:`policies.lm.follow_part`), so it moves away
+with the surface and never pushes. Where the instruction says which way the joint goes, the
+grasp keyframe must also hold a hand keypoint within reach on the part's pushing side, where
+the surface moves away from the hand (:func:`push_ok`; the README's language-model section has
+the counts).
 """
 
 from __future__ import annotations
@@ -18,6 +25,11 @@ from haoi_envs.constants import FINGERTIP_KEYPOINTS
 
 REACH_M = 0.015
 """How near the moved part's surface a fingertip of the grasp keyframe must be, m."""
+PUSH_COS = -0.3
+"""A keypoint is on the pushing side when the cosine between the part's outward normal at the
+nearest surface point and that point's velocity (the joint moving the asked way) is below this."""
+NORMAL_STEP_M = 1e-4
+"""Central-difference step of the signed distance's gradient (the surface normal), m."""
 
 
 def fingertip_distances(keypoints: np.ndarray, obj, part: str, q: np.ndarray) -> np.ndarray:
@@ -38,3 +50,56 @@ def fingertip_distances(keypoints: np.ndarray, obj, part: str, q: np.ndarray) ->
 def reach_ok(keypoints: np.ndarray, obj, part: str, q: np.ndarray, reach: float = REACH_M):
     """(N,) bool: a fingertip of each hand lies within ``reach`` m of ``part``."""
     return fingertip_distances(keypoints, obj, part, q) <= reach
+
+
+def pushing_distances(keypoints: np.ndarray, obj, joint: int, q: np.ndarray, sign) -> np.ndarray:
+    """(N,) the nearest keypoint on the moved part's pushing side: its signed distance to the
+    part, m (``inf`` when no keypoint lies on that side).
+
+    A keypoint pushes when the part's surface nearest it moves away from it as the joint turns
+    (or slides) the asked way, so a hand carried along the part's path presses into it:
+    :data:`PUSH_COS` bounds the cosine between the outward normal there and the surface
+    point's velocity.
+
+    Args:
+        keypoints: (N, 21, 3) hand keypoints, object frame, m.
+        obj: the articulated object.
+        joint: the moved joint.
+        q: (J,) the object's joint values.
+        sign: +1 when the joint's value is to grow, -1 when it is to shrink; a scalar, or
+            (N,) one per hand.
+    """
+    kp = np.asarray(keypoints, dtype=np.float64)
+    pts = kp.reshape(-1, 3)  # (N * 21, 3)
+    spec = obj.joints[int(joint)]
+    part = obj.part_index(spec.part)
+    d = obj.part_signed_distances(pts, q)[part]
+    grad = np.empty_like(pts)
+    for a in range(3):
+        step = np.zeros(3)
+        step[a] = NORMAL_STEP_M
+        ahead = obj.part_signed_distances(pts + step, q)[part]
+        behind = obj.part_signed_distances(pts - step, q)[part]
+        grad[:, a] = (ahead - behind) / (2 * NORMAL_STEP_M)
+    normal = grad / np.maximum(np.linalg.norm(grad, axis=1, keepdims=True), 1e-12)
+    surface = pts - d[:, None] * normal
+    axis = obj.joint_axis_world(int(joint), q)
+    axis = axis / np.linalg.norm(axis)
+    if spec.type == "revolute":
+        vel = np.cross(axis, surface - obj.joint_origin_world(int(joint), q))
+    else:
+        vel = np.broadcast_to(axis, surface.shape)
+    ways = np.broadcast_to(np.sign(np.asarray(sign, dtype=np.float64)), (len(kp),))
+    vel = np.repeat(ways, kp.shape[1])[:, None] * vel
+    speed = np.linalg.norm(vel, axis=1)
+    cos = np.einsum("ij,ij->i", normal, vel) / np.maximum(speed, 1e-12)
+    pushing = (cos < PUSH_COS) & (speed > 0)
+    return np.where(pushing, d, np.inf).reshape(len(kp), -1).min(1)
+
+
+def push_ok(
+    keypoints: np.ndarray, obj, joint: int, q: np.ndarray, sign, reach: float = REACH_M
+) -> np.ndarray:
+    """(N,) bool: a keypoint of each hand lies within ``reach`` m of the moved part on its
+    pushing side (:func:`pushing_distances`)."""
+    return pushing_distances(keypoints, obj, joint, q, sign) <= reach
