@@ -35,6 +35,19 @@ class VerifyReport:
         )
 
 
+def _measure(root: str | os.PathLike | None, categories: list[str]) -> dict:
+    """The sample's numbers measured now with the models of ``root`` (those categories'
+    imitation policies)."""
+    from policies.defaults import default_imitation_policy, default_token_policy
+
+    records = smp.load_records(store.sample_path(store.SAMPLE_SEQUENCES, root))
+    specs = smp.episodes_by_category(
+        smp.load_episodes(store.sample_path(store.SAMPLE_EPISODES, root))
+    )
+    pols = {c: default_imitation_policy(c, root) for c in categories}
+    return smp.measure(default_token_policy(root=root), pols, records, specs)
+
+
 def verify(
     root: str | os.PathLike | None = None,
     numbers: bool = True,
@@ -50,20 +63,13 @@ def verify(
     Raises:
         ShippedModelError: no manifest.
     """
-    from policies.defaults import default_imitation_policy, default_token_policy
-
     manifest = store.read_manifest(root)
     problems = store.check_files(root)
     size = store.total_bytes(root)
     measured, bad = None, []
     if numbers and not problems:
-        records = smp.load_records(store.sample_path(store.SAMPLE_SEQUENCES, root))
-        specs = smp.episodes_by_category(
-            smp.load_episodes(store.sample_path(store.SAMPLE_EPISODES, root))
-        )
         cats = categories if categories is not None else store.imitation_categories(root)
-        pols = {c: default_imitation_policy(c, root) for c in cats}
-        measured = smp.measure(default_token_policy(root=root), pols, records, specs)
+        measured = _measure(root, cats)
         recorded = dict(manifest["sample"]["packed"])
         recorded["policy_success"] = {
             c: v for c, v in recorded["policy_success"].items() if c in cats
@@ -101,7 +107,6 @@ def record_numbers(
     import time
 
     from policies.checkpoints import sha256_of, write_text_atomic
-    from policies.defaults import default_imitation_policy, default_token_policy
     from policies.defaults.card import model_card
     from policies.defaults.pack import _commit
 
@@ -113,13 +118,8 @@ def record_numbers(
             "re-recorded: " + "; ".join(problems)
         )
     folder = store.models_dir(root)
-    records = smp.load_records(store.sample_path(store.SAMPLE_SEQUENCES, root))
-    specs = smp.episodes_by_category(
-        smp.load_episodes(store.sample_path(store.SAMPLE_EPISODES, root))
-    )
     cats = categories if categories is not None else store.imitation_categories(root)
-    pols = {c: default_imitation_policy(c, root) for c in cats}
-    measured = smp.measure(default_token_policy(root=root), pols, records, specs)
+    measured = _measure(root, cats)
     sample = manifest["sample"]
     kept = dict(sample["packed"]["policy_success"])
     kept.update(measured["policy_success"])

@@ -9,12 +9,13 @@ keyframe holds no fingertip within :data:`REACH_M` of the part is drawn again wi
 restricted to the entries that, with that keyframe's other tokens, bring one there
 (:func:`reach_ok`, used by :func:`policies.lm.decode_rules.generate_with_rules`).
 
-A fingertip near the part is not enough when it sits where the part's surface moves toward it:
-the hand is carried along the part's path (:mod:`policies.lm.follow_part`), so it moves away
-with the surface and never pushes. Where the instruction says which way the joint goes, the
-grasp keyframe must also hold a hand keypoint within reach on the part's pushing side, where
-the surface moves away from the hand (:func:`push_ok`; the README's language-model section has
-the counts).
+A fingertip near the part is not enough when it sits on the side the part moves toward: the
+hand is carried along the part's planned path (:mod:`policies.lm.follow_part`), while under
+physics the part moves only when pushed, so a hand on that side leaves it behind. The grasp
+keyframe must also hold a hand keypoint within reach on the pushing side, where the part's
+surface moves away from the hand as the joint goes the instruction's way (or, where the words
+leave it open, the output's own decoded way: :func:`policies.lm.decode_rules.motion_ways`);
+:func:`push_ok`, and the README's language-model section has the counts.
 """
 
 from __future__ import annotations
