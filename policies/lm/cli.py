@@ -205,8 +205,8 @@ def register_generate(subparsers) -> None:
     g.add_argument(
         "--free-push",
         action="store_true",
-        help="keep grasps with nothing near the moved part's pushing side (default: when the "
-        "words say which way the joint goes, draw those again)",
+        help="keep grasps with nothing near the moved part's pushing side (default: draw those "
+        "again; the way the joint goes is the words', else the sample's own motion)",
     )
     g.add_argument(
         "--free-grasp",

@@ -101,7 +101,8 @@ def rules_for(
         keep_orientation: keep the grasp's palm and fingers facing the way the words say
             (:mod:`policies.lm.orientation_constraint`; only with ``keep_side``).
         keep_push: with ``keep_reach``, keep a keypoint of the grasp keyframe within reach on
-            the part's pushing side, when the words say which way the joint goes.
+            the part's pushing side for the way the joint goes (the words', else the output's
+            own decoded motion, :func:`motion_ways`).
     """
     from policies.lm.amount_constraint import amount_constraint
     from policies.lm.instruction import parse_instruction

@@ -160,10 +160,11 @@ class TokenPolicy:
                 (:mod:`policies.lm.join_known`).
             keep_orientation: generation, with ``keep_side``: the grasp's palm and fingers
                 face the way the instruction says (:mod:`policies.lm.orientation_constraint`).
-            keep_push: generation, with ``keep_reach``: when the instruction says which way
-                the joint goes, the grasp keyframe must also hold a keypoint within reach on
-                the part's pushing side, where its surface moves away from the hand
-                (:func:`policies.lm.reach_constraint.push_ok`).
+            keep_push: generation, with ``keep_reach``: the grasp keyframe must also hold a
+                keypoint within reach on the part's pushing side, where its surface moves away
+                from the hand as the joint goes the instruction's way (or, where the words
+                leave it open, the output's own decoded way;
+                :func:`policies.lm.reach_constraint.push_ok`).
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
