@@ -71,7 +71,22 @@ def half_state(state: dict[str, torch.Tensor], min_numel: int = HALF_MIN_NUMEL) 
     }
 
 
-def _commit() -> str:
+def write_card_and_manifest(folder: Path, manifest: dict) -> None:
+    """Writes a models folder's card (from ``manifest``) and then its manifest, each atomically;
+    the card's checksum and size join the manifest's ``files`` and its ``bytes`` total."""
+    from policies.checkpoints import sha256_of, write_text_atomic
+    from policies.defaults.card import model_card
+
+    card = folder / store.CARD_FILE
+    write_text_atomic(card, model_card(manifest))
+    files = manifest["files"]
+    files[store.CARD_FILE] = {"sha256": sha256_of(card), "bytes": card.stat().st_size}
+    manifest["bytes"] = sum(f["bytes"] for f in files.values())
+    write_text_atomic(folder / store.MANIFEST_FILE, json.dumps(manifest, indent=1, sort_keys=True))
+
+
+def commit_id() -> str:
+    """The checkout's ``git describe --always --dirty`` (``"unknown"`` outside a checkout)."""
     try:
         root = Path(__file__).resolve().parents[2]
         out = subprocess.run(
@@ -252,7 +267,7 @@ def pack(cfg: PackConfig, progress: bool = True) -> dict:
         "format": store.FORMAT,
         "format_version": store.FORMAT_VERSION,
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "packed_at_commit": _commit(),
+        "packed_at_commit": commit_id(),
         "sources": {
             "lm": os.path.abspath(cfg.lm),
             "imitation": {c: os.path.abspath(r) for c, r in cfg.imitation.items()},
@@ -274,16 +289,7 @@ def pack(cfg: PackConfig, progress: bool = True) -> dict:
         "files": files,
         "seconds": round(time.perf_counter() - t0, 1),
     }
-    from policies.checkpoints import write_text_atomic
-    from policies.defaults.card import model_card
-
-    write_text_atomic(tmp / store.CARD_FILE, model_card(manifest))
-    files[store.CARD_FILE] = {
-        "sha256": sha256_of(tmp / store.CARD_FILE),
-        "bytes": (tmp / store.CARD_FILE).stat().st_size,
-    }
-    manifest["bytes"] = total + files[store.CARD_FILE]["bytes"]
-    write_text_atomic(tmp / store.MANIFEST_FILE, json.dumps(manifest, indent=1, sort_keys=True))
+    write_card_and_manifest(tmp, manifest)
     for p in [tmp, *tmp.rglob("*")]:
         apply_umask(p, directory=p.is_dir())
     old = out.parent / f".{out.name}.old-{os.getpid()}"

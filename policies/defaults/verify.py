@@ -103,12 +103,9 @@ def record_numbers(
     Raises:
         ShippedModelError: no manifest, or files that fail their checksums.
     """
-    import json
     import time
 
-    from policies.checkpoints import sha256_of, write_text_atomic
-    from policies.defaults.card import model_card
-    from policies.defaults.pack import _commit
+    from policies.defaults.pack import commit_id, write_card_and_manifest
 
     manifest = store.read_manifest(root)
     problems = store.check_files(root)
@@ -125,16 +122,10 @@ def record_numbers(
     kept.update(measured["policy_success"])
     sample["packed"] = {**measured, "policy_success": kept}
     sample["recorded"] = {
-        "commit": _commit(),
+        "commit": commit_id(),
         "at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "reason": reason,
         "categories": sorted(cats),
     }
-    card = folder / store.CARD_FILE
-    old = manifest["files"].get(store.CARD_FILE, {}).get("bytes", 0)
-    write_text_atomic(card, model_card(manifest))
-    manifest["files"][store.CARD_FILE] = {"sha256": sha256_of(card), "bytes": card.stat().st_size}
-    manifest["bytes"] = manifest["bytes"] - old + card.stat().st_size
-    text = json.dumps(manifest, indent=1, sort_keys=True)
-    write_text_atomic(folder / store.MANIFEST_FILE, text)
+    write_card_and_manifest(folder, manifest)
     return manifest
