@@ -535,8 +535,16 @@ def _words(
     from haoi_envs.envs.manipulation_task import instruction as task_sentence
     from haoi_envs.objects import make_object
     from policies.lm.instruction import parse_instruction
+    from policies.lm.region_constraint import named_region, region_locations
 
-    stats = {"direction": [0, 0], "amount": [0, 0], "side": [0, 0], "side_real": [0, 0]}
+    stats = {
+        "direction": [0, 0],
+        "amount": [0, 0],
+        "side": [0, 0],
+        "side_real": [0, 0],
+        "side_consistent": [0, 0],
+        "side_contradicting": [0, 0],
+    }
     amount_err = []
     for n_case, i in enumerate(seqs):
         key = test.object_keys[int(test.object_id[i])]
@@ -591,6 +599,13 @@ def _words(
             got = grasp_side(seq.arrays["keypoints"], obj, spec.part, q0)
             stats["side"][0] += int(got == side)
             stats["side"][1] += 1
+            # Words that name a region lying only off this side contradict themselves (the
+            # swap of "the handle near the left end" of a door whose handle is on its left).
+            region = named_region(t, obj, spec.part)
+            agree = region is None or side in region_locations(obj, spec.part, region, q0)
+            row = stats["side_consistent" if agree else "side_contradicting"]
+            row[0] += int(got == side)
+            row[1] += 1
     out = {k: {"ok": v[0], "n": v[1], "rate": v[0] / max(v[1], 1)} for k, v in stats.items()}
     out["amount"]["median_error_deg_or_cm"] = float(np.median(amount_err)) if amount_err else 0.0
     return out
@@ -775,6 +790,11 @@ def main(argv=None) -> int:
                 f"  named side held: {w['side']['ok']}/{w['side']['n']} "
                 f"({w['side']['rate']:.2f}; target 0.90); the measure agrees with the real "
                 f"sequences' instructions in {w['side_real']['ok']}/{w['side_real']['n']}"
+            )
+            a, c = w["side_consistent"], w["side_contradicting"]
+            print(
+                f"    of which words whose named region lies on the side: {a['ok']}/{a['n']}; "
+                f"whose named region lies only off it (no hand holds both): {c['ok']}/{c['n']}"
             )
     if "region" not in args.skip:
         seqs = pick(test, args.region, seed=3)

@@ -338,6 +338,62 @@ def test_token_policy_runs_an_episode_in_a_registered_env(lm_run):
     env.close()
 
 
+class _LineEnv:
+    """A stand-in env whose moved joint sits at the wrist target's x (one actuator per hand
+    coordinate), for the tracking loop alone."""
+
+    def __init__(self, goal: float, tolerance: float):
+        from types import SimpleNamespace
+
+        self.model = SimpleNamespace(opt=SimpleNamespace(timestep=0.01))
+        self.frame_skip, self.wrist_step = 1, np.full(6, 1.0)
+        self.task = SimpleNamespace(instruction="Move it.", tolerance=tolerance)
+        self.goal, self.q, self.unwrapped = goal, 0.0, self
+
+    def reset(self, seed=None, options=None):
+        self.q = float(options["hand_qpos"][0])
+        return None, {}
+
+    def actuator_targets(self, qpos):
+        return np.asarray(qpos, dtype=np.float64)
+
+    def tracking_action(self, target):
+        return np.asarray(target)
+
+    def wrist_lag(self, target):
+        return 0.0
+
+    def step(self, action):
+        self.q = float(action[0])
+        err = abs(self.q - self.goal)
+        return None, 0.0, False, False, {"success": err <= self.task.tolerance, "joint_error": err}
+
+
+def test_the_plan_stops_at_the_goal_and_holds():
+    """A plan that ends past the goal (inside the tolerance) stops once the joint is well within
+    it; with ``stop_at_goal=False`` every frame is tracked."""
+    from types import SimpleNamespace
+
+    from haoi_envs.data.schema import HAND_QPOS, TIMESTEP
+    from policies.lm.tracking import STOP_FRACTION, track_plan
+
+    qpos = np.zeros((23, 6))
+    qpos[:, 0] = np.linspace(0.0, 1.1, 23)  # 0.05 per frame, ending 0.1 past the goal 1.0
+    plan = SimpleNamespace(arrays={HAND_QPOS: qpos}, meta={TIMESTEP: 0.01})
+    tol = 0.15
+    env = _LineEnv(goal=1.0, tolerance=tol)
+    full = track_plan(env, plan, 0, None, hold_steps=5, stop_at_goal=False)
+    assert env.q == pytest.approx(1.1) and full["success"]
+    stopped = track_plan(env, plan, 0, None, hold_steps=5)
+    assert abs(env.q - 1.0) <= STOP_FRACTION * tol and stopped["success"]
+    assert stopped["steps"] < full["steps"]
+    assert stopped["joint_error"] == pytest.approx(abs(env.q - 1.0))
+    # A plan that never comes near the goal is tracked to its end either way.
+    far = _LineEnv(goal=5.0, tolerance=tol)
+    assert track_plan(far, plan, 0, None, 5)["steps"] == full["steps"]
+    assert far.q == pytest.approx(1.1)
+
+
 def _generate_args(run, out, *extra):
     from policies.lm.cli import register_generate
 
@@ -680,6 +736,81 @@ def test_the_grasp_faces_the_way_the_words_say(lm_data, lm_run):
     s, r, o = c["side"], c["region"], c["orientation"]
     expect = [s & r & o, s & r, r & o, r, s & o, s, o]  # the seven tiers, best first
     assert got == [x.tolist() for x in expect]
+
+
+def test_words_whose_region_lies_off_the_named_side_keep_the_side(lm_data, lm_run):
+    """A region that lies only off the named side ("the handle on the left" of a door whose
+    handle is on its right) contradicts the words' side: the side is kept, the region dropped."""
+    from haoi_envs.objects import make_object
+    from policies.lm.decode_rules import rules_for
+    from policies.lm.region_constraint import region_locations
+
+    laptop = make_object("laptop", 0)
+    q = np.asarray(laptop.joint_ranges)[:, 0]
+    assert region_locations(laptop, "screen", "corner", q) == {"left", "right"}  # one each side
+    assert region_locations(laptop, "screen", "front edge", q) == {"left", "right", "centre"}
+    assert region_locations(laptop, "screen", "hinge", q) == set()  # no such region
+    policy, *_ = _grasp_setup(lm_data, lm_run)
+    tok, vocab = policy.tokenizer, policy.model.vocab
+    door = make_object("cabinet", 0)
+    q0 = np.asarray(door.joint_ranges)[:, 0].copy()
+    probe = policy._start_tokens(door, 0, q0)[0]
+    at = region_locations(door, "door", "handle", q0)
+    assert len(at) == 1  # a door's handle is at one of its edges
+    on = next(iter(at))
+    off = "left" if on == "right" else "right"
+    for side, region in ((on, "handle"), (off, None)):
+        text = f"Grab the door's handle {LOCATION[side]} and open it by 20 degrees."
+        rules = rules_for(tok, vocab, door, 0, q0, text, probe, 64)
+        assert (rules.side, rules.region) == (side, region)
+        free = rules_for(tok, vocab, door, 0, q0, text, probe, 64, keep_side=False)
+        assert (free.side, free.region) == (None, None)
+
+
+def test_a_redraw_that_breaks_a_less_important_rule_is_kept(lm_data, lm_run):
+    """Outputs breaking as many grasp rules are ranked by which (RULE_ORDER): on the named side
+    facing the wrong way beats facing the named way on the other side."""
+    from scipy.spatial.transform import Rotation
+
+    from policies.lm.decode_rules import (
+        RULE_ORDER,
+        DecodeRules,
+        RowRules,
+        _misses,
+        first_frame_broken,
+    )
+    from policies.lm.orientation_constraint import HandOrientation, hand_orientations
+    from policies.lm.side_constraint import hand_location
+
+    policy, obj, j, q0, probe = _grasp_setup(lm_data, lm_run)
+    vocab = policy.model.vocab
+    rots = Rotation.random(vocab.codebook_size, random_state=3).as_rotvec()
+    tok = _TurnedTokenizer(policy.tokenizer, rots)
+    palms = np.asarray([p for p, _ in hand_orientations(rots)])
+    rows = probe.reshape(1, -1).repeat(vocab.codebook_size, 1)
+    rows[:, 0] = torch.arange(vocab.codebook_size)
+    kp = tok.decode(rows, obj, joint=j).keypoints.numpy()
+    where = np.asarray(hand_location(kp.mean(1), obj, obj.joints[j].part, q0))
+    side, palm = next(
+        (s, p)
+        for s in ("left", "right", "centre")
+        for p in sorted(set(palms))
+        if ((where == s) & (palms != p)).any() and ((where != s) & (palms == p)).any()
+    )
+    a = int(np.flatnonzero((where == side) & (palms != palm))[0])  # the side, the wrong way
+    b = int(np.flatnonzero((where != side) & (palms == palm))[0])  # the named way, elsewhere
+    rules = DecodeRules(side=side, orientation=HandOrientation(palm))
+    outs = [rows[a][None], rows[b][None], rows[a][:0]]  # the last is empty
+    broken = first_frame_broken(tok, obj, j, q0, outs, rules)
+    assert broken.shape == (3, len(RULE_ORDER))
+    at = {n: k for k, n in enumerate(RULE_ORDER)}
+    assert np.flatnonzero(broken[0]).tolist() == [at["orientation"]]
+    assert np.flatnonzero(broken[1]).tolist() == [at["side"]]
+    assert not broken[2].any()
+    row = RowRules(rules, obj, j, q0)
+    miss_a, miss_b, miss_empty = _misses(tok, outs, [row] * 3)
+    assert miss_a[0] == miss_b[0] == 1 and miss_empty[0] == 0
+    assert miss_empty < miss_a < miss_b  # the redraw of b onto a's grasp would be kept
 
 
 def test_fingertips_within_reach_of_the_moved_part(lm_data):

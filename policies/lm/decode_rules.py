@@ -26,6 +26,11 @@ from policies.lm.prompts import Prompt
 GRASP_PASSES = 2
 """Draws again at most per output for the grasp rules (each masked with the last draw's own
 first keyframe)."""
+RULE_ORDER: tuple[str, ...] = ("reach", "side", "region", "orientation")
+"""The grasp rules, the most important first: a redraw that breaks as many rules as the output
+it would replace is kept when what it breaks comes later here (a hand on the named side facing
+the wrong way beats one facing the named way on the other side; a hand within reach beats
+either)."""
 
 
 @dataclass(frozen=True)
@@ -95,7 +100,9 @@ def rules_for(
         probe: (columns,) tokens of a frame at the start state.
         max_frames: the output's length bound (frames).
         keep_side: keep the grasp where the words say: on the named side, at the named region
-            (:mod:`policies.lm.region_constraint`).
+            (:mod:`policies.lm.region_constraint`). Words that name a region lying only off
+            the named side (:func:`~policies.lm.region_constraint.region_locations`) keep the
+            side and drop the region.
         keep_amount: keep the joint's tokens to the stated amount.
         keep_reach: keep the grasp keyframe's fingertips within reach of the moved part.
         keep_orientation: keep the grasp's palm and fingers facing the way the words say
@@ -107,7 +114,7 @@ def rules_for(
     from policies.lm.amount_constraint import amount_constraint
     from policies.lm.instruction import parse_instruction
     from policies.lm.orientation_constraint import named_orientation
-    from policies.lm.region_constraint import named_region
+    from policies.lm.region_constraint import named_region, region_locations
 
     constraints: list[DecodeConstraint] = []
     if keep_amount:
@@ -125,7 +132,11 @@ def rules_for(
     way = facts.motion_sign(float(q0[joint]), lo, hi)
     if not keep_side:
         return DecodeRules(None, None, constraints, reach, push=push, way=way)
-    region = named_region(instruction, obj, obj.joints[joint].part)
+    part = obj.joints[joint].part
+    region = named_region(instruction, obj, part)
+    if region is not None and facts.side is not None:
+        if facts.side not in region_locations(obj, part, region, q0):
+            region = None  # words that contradict themselves: the side is kept, not the region
     said = named_orientation(instruction)
     orientation = said if keep_orientation and said.named else None
     rules = DecodeRules(facts.side, None, constraints, reach, region, orientation, push, way)
@@ -233,17 +244,22 @@ def _batch_rules(rows: list[RowRules], vocab) -> tuple[torch.Tensor | None, list
     return mask, [RowConstraints(per_rule)] if per_rule else []
 
 
-def _misses(tokenizer, outs: list[torch.Tensor], rows: list[RowRules]) -> list[int]:
-    """:func:`first_frame_misses` of every output under its own row's rules."""
-    misses = [0] * len(outs)
+Miss = tuple[int, tuple[bool, ...]]
+"""How badly an output's first keyframe misses the grasp rules: the number it breaks, then
+which (in :data:`RULE_ORDER`); the smaller is the better (tuple order)."""
+
+
+def _misses(tokenizer, outs: list[torch.Tensor], rows: list[RowRules]) -> list[Miss]:
+    """:func:`first_frame_broken` of every output under its own row's rules, as :data:`Miss`."""
+    misses: list[Miss] = [(0, ())] * len(outs)
     groups: dict[int, list[int]] = {}
     for k, r in enumerate(rows):
         groups.setdefault(id(r), []).append(k)
     for ks in groups.values():
         r = rows[ks[0]]
-        got = first_frame_misses(tokenizer, r.obj, r.joint, r.q0, [outs[k] for k in ks], r.rules)
-        for k, m in zip(ks, got, strict=True):
-            misses[k] = m
+        got = first_frame_broken(tokenizer, r.obj, r.joint, r.q0, [outs[k] for k in ks], r.rules)
+        for k, b in zip(ks, got, strict=True):
+            misses[k] = (int(b.sum()), tuple(bool(x) for x in b))
     return misses
 
 
@@ -282,7 +298,7 @@ def generate_rows_with_rules(
     for _ in range(GRASP_PASSES):
         masks = {}
         for k, miss in enumerate(misses):
-            if miss:
+            if miss[0]:
                 r = rows[k]
                 way = motion_ways(tokenizer, r.obj, r.joint, r.q0, [outs[k]], r.rules)[0]
                 m = grasp_mask_of(
@@ -305,7 +321,7 @@ def generate_rows_with_rules(
             constraints=sub_constraints,
         )
         again = _misses(tokenizer, new, sub)
-        changed = False  # a redraw is kept when it breaks fewer rules, each counted once
+        changed = False  # a redraw is kept when it breaks fewer rules, or as many less important
         for k, o, miss in zip(redo, new, again, strict=True):
             if miss < misses[k]:
                 outs[k], misses[k], changed = o, miss, True
@@ -381,19 +397,24 @@ def _grasp_checks(
     return {"side": side, "reach": reach, "region": region, "orientation": orientation}
 
 
-def first_frame_misses(tokenizer, obj, joint: int, q0: np.ndarray, outputs, rules) -> list[int]:
-    """How many of the grasp rules (named side, reach and pushing side, named region, named
-    orientation) each output's first keyframe breaks (0 for an empty output)."""
+def first_frame_broken(tokenizer, obj, joint: int, q0: np.ndarray, outputs, rules) -> np.ndarray:
+    """(N, 4) bool: which grasp rules of :data:`RULE_ORDER` (reach and pushing side, named side,
+    named region, named orientation) each output's first keyframe breaks (none for an empty
+    output)."""
     rows = [k for k, o in enumerate(outputs) if len(o)]
-    out = [0] * len(outputs)
+    out = np.zeros((len(outputs), len(RULE_ORDER)), dtype=bool)
     if rows:
         first = torch.stack([outputs[k][0] for k in rows])
         ways = motion_ways(tokenizer, obj, joint, q0, [outputs[k] for k in rows], rules)
         checks = _grasp_checks(tokenizer, obj, joint, q0, first, rules, ways)
-        broken = np.sum([~c for c in checks.values()], axis=0)  # (R,) rules each breaks
-        for k, b in zip(rows, broken, strict=True):
-            out[k] = int(b)
+        out[rows] = ~np.stack([checks[n] for n in RULE_ORDER], axis=1)
     return out
+
+
+def first_frame_misses(tokenizer, obj, joint: int, q0: np.ndarray, outputs, rules) -> list[int]:
+    """How many of the grasp rules each output's first keyframe breaks (0 for an empty output;
+    :func:`first_frame_broken`)."""
+    return [int(b) for b in first_frame_broken(tokenizer, obj, joint, q0, outputs, rules).sum(1)]
 
 
 def grasp_mask_of(

@@ -313,6 +313,7 @@ class TokenPolicy:
         hold_steps: int = 15,
         sampling: SamplingConfig = PLAN_SAMPLING,
         rerank: int = 1,
+        stop_at_goal: bool = True,
     ) -> dict:
         """Runs one episode: plan from the env's instruction, reset with the hand at the plan's
         first frame, track the plan.
@@ -325,7 +326,9 @@ class TokenPolicy:
         (``env.actuator_targets``) and into actions (``env.tracking_action``); the plan advances
         one frame per env step at its own rate (frames are resampled to the env's control
         period), waiting while the wrist lags by more than two steps' travel, then holds its last
-        frame for ``hold_steps`` steps.
+        frame for ``hold_steps`` steps. With ``stop_at_goal`` the plan stops once the moved
+        joint is well within the task's tolerance of its goal (the env's ``joint_error``): its
+        current frame is then held (:func:`policies.lm.tracking.track_plan`).
 
         Returns:
             ``success`` (bool: the task holds at the episode's last step), ``steps``,
@@ -336,4 +339,4 @@ class TokenPolicy:
 
         env.reset(seed=seed)
         plan = self.plan_for_env(env, seed=seed, sampling=sampling, rerank=rerank)[0]
-        return track_plan(env, plan, seed, max_steps, hold_steps)
+        return track_plan(env, plan, seed, max_steps, hold_steps, stop_at_goal)

@@ -52,6 +52,38 @@ def named_region(instruction: str, obj, part: str) -> str | None:
     return said[0] if len(said) == 1 else None
 
 
+def region_locations(obj, part: str, label: str, q: np.ndarray) -> set[str]:
+    """Where across ``part`` its regions labelled ``label`` lie: the locations
+    (:func:`haoi_envs.data.captions.location_of`) of their boxes' centres, corners and the
+    points between (a 3 x 3 x 3 grid each), posed at ``q``.
+
+    An instruction that names a side this set lacks ("the handle near the right end" of a door
+    whose handle is on its left) names a place no hand can hold.
+
+    Args:
+        obj: the articulated object.
+        part: the part's name.
+        label: a region label of the part (:func:`named_region`).
+        q: (J,) the object's joint values.
+
+    Returns:
+        a subset of ``{"left", "right", "centre"}`` (empty when the part has no such region).
+    """
+    from haoi_envs.data.captions import location_of
+
+    pose = obj.part_pose(part, q)  # (4, 4) part frame to object frame
+    bounds = obj.meshes(q)[obj.part_index(part)].bounds  # (2, 3), object frame, m
+    grid = np.stack(np.meshgrid(*([(-1.0, 0.0, 1.0)] * 3), indexing="ij"), -1).reshape(-1, 3)
+    out: set[str] = set()
+    for g in part_regions(obj, part):
+        if g.label != label:
+            continue
+        local = np.asarray(g.center) + (grid * np.asarray(g.half_extents)) @ g.rotation.T
+        points = local @ pose[:3, :3].T + pose[:3, 3]  # (27, 3)
+        out.update(location_of(p, bounds) for p in points)
+    return out
+
+
 def hand_regions(keypoints: np.ndarray, obj, joint: int, q: np.ndarray) -> list[str]:
     """The region label of the moved part each hand holds: the label of the region whose centre
     (posed at ``q``) is nearest the hand's grasp point.

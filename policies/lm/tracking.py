@@ -8,6 +8,9 @@ import numpy as np
 
 LAG_STEPS = 2.0
 """The plan waits while the wrist target lags its frame by more than this many steps' travel."""
+STOP_FRACTION = 0.5
+"""Once the moved joint is within this fraction of the task's tolerance of its goal, the rest of
+the plan is dropped and its current frame held (:func:`track_plan`'s ``stop_at_goal``)."""
 
 
 def _within_step_limits(targets: np.ndarray, wrist_step: np.ndarray) -> np.ndarray:
@@ -55,6 +58,10 @@ class PlanTracker:
         """Frames of the plan at the env's control rate."""
         return len(self.targets)
 
+    def stop(self) -> None:
+        """Drops the rest of the plan: the current frame becomes the last, held from now on."""
+        self.targets = self.targets[: self.index + 1]
+
     @property
     def done(self) -> bool:
         """Whether the plan's last frame is the current target."""
@@ -73,9 +80,22 @@ class PlanTracker:
         return a
 
 
-def track_plan(env, plan, seed: int | None, max_steps: int | None, hold_steps: int) -> dict:
+def track_plan(
+    env,
+    plan,
+    seed: int | None,
+    max_steps: int | None,
+    hold_steps: int,
+    stop_at_goal: bool = True,
+) -> dict:
     """Tracks a plan in a MANO-like environment from its first frame (see
     :meth:`TokenPolicy.run_episode <policies.lm.policy.TokenPolicy.run_episode>`).
+
+    The tracking closes the loop on the task: with ``stop_at_goal``, once the moved joint is
+    within :data:`STOP_FRACTION` of the tolerance of its goal (the env's ``joint_error``), the
+    plan's remaining frames are dropped and the current one is held for ``hold_steps``, so a
+    plan that ends past the goal (within its tolerance, where the part's follow-through would
+    carry it out) stops at it.
 
     Args:
         env: the environment the plan was made for (reset with ``seed`` again here, the hand
@@ -84,6 +104,8 @@ def track_plan(env, plan, seed: int | None, max_steps: int | None, hold_steps: i
         seed: the episode's seed.
         max_steps: the step limit (``None``: three steps per target plus the hold).
         hold_steps: steps the last frame is held.
+        stop_at_goal: stop the plan once the joint is at the goal (above); ``False``: track
+            every frame of the plan.
 
     Returns:
         ``success``, ``steps``, ``joint_error`` (rad or m), ``instruction``, ``plan``.
@@ -95,12 +117,15 @@ def track_plan(env, plan, seed: int | None, max_steps: int | None, hold_steps: i
     env.reset(seed=seed, options={"hand_qpos": plan.arrays[HAND_QPOS][0]})
     tracker = PlanTracker(env.unwrapped, plan.arrays[HAND_QPOS], plan.meta[TIMESTEP])
     limit = max_steps or (tracker.num_targets * 3 + hold_steps)
+    near = STOP_FRACTION * float(env.unwrapped.task.tolerance)  # rad or m
     info: dict = {}
     steps = 0
     for steps in range(1, limit + 1):  # noqa: B007
         _, _, terminated, truncated, info = env.step(tracker.action())
         if terminated or truncated or (tracker.done and tracker.held >= hold_steps):
             break
+        if stop_at_goal and not tracker.done and float(info.get("joint_error", np.inf)) <= near:
+            tracker.stop()
     return {
         "success": bool(info.get("success", False)),
         "steps": steps,
