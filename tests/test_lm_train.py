@@ -666,11 +666,25 @@ class _TurnedTokenizer:
         return getattr(self._tok, name)
 
 
+def _turned_setup(lm_data, lm_run, install: bool):
+    """:func:`_grasp_setup` with a :class:`_TurnedTokenizer` of random wrist rotations (set as
+    the policy's with ``install``): (policy, obj, joint, q0, probe, tokenizer, (V,) palms)."""
+    from scipy.spatial.transform import Rotation
+
+    from policies.lm.orientation_constraint import hand_orientations
+
+    policy, obj, j, q0, probe = _grasp_setup(lm_data, lm_run)
+    rots = Rotation.random(policy.model.vocab.codebook_size, random_state=3).as_rotvec()
+    tok = _TurnedTokenizer(policy.tokenizer, rots)
+    if install:
+        policy.tokenizer = tok
+    palms = np.asarray([p for p, _ in hand_orientations(rots)])
+    return policy, obj, j, q0, probe, tok, palms
+
+
 def test_the_grasp_faces_the_way_the_words_say(lm_data, lm_run):
     """With a palm direction named, the grasp's <g> mask allows the entries whose decoded hand
     faces that way, and proposals start so; the fallbacks keep where before how."""
-    from scipy.spatial.transform import Rotation
-
     from policies.lm.decode_rules import (
         DecodeRules,
         _where_tiers,
@@ -678,13 +692,10 @@ def test_the_grasp_faces_the_way_the_words_say(lm_data, lm_run):
         grasp_mask_of,
         rules_for,
     )
-    from policies.lm.orientation_constraint import HandOrientation, hand_orientations
+    from policies.lm.orientation_constraint import HandOrientation
 
-    policy, obj, j, q0, probe = _grasp_setup(lm_data, lm_run)
+    policy, obj, j, q0, probe, tok, palms = _turned_setup(lm_data, lm_run, install=True)
     vocab = policy.model.vocab
-    rots = Rotation.random(vocab.codebook_size, random_state=3).as_rotvec()
-    tok = policy.tokenizer = _TurnedTokenizer(policy.tokenizer, rots)
-    palms = np.asarray([p for p, _ in hand_orientations(rots)])
     for palm, phrase in (("up", "palm up"), ("back", "palm facing the object")):
         assert 0 < (palms == palm).sum() < len(palms)
         text = f"With the {phrase}, open it by 20 degrees."
@@ -770,23 +781,12 @@ def test_words_whose_region_lies_off_the_named_side_keep_the_side(lm_data, lm_ru
 def test_a_redraw_that_breaks_a_less_important_rule_is_kept(lm_data, lm_run):
     """Outputs breaking as many grasp rules are ranked by which (RULE_ORDER): on the named side
     facing the wrong way beats facing the named way on the other side."""
-    from scipy.spatial.transform import Rotation
-
-    from policies.lm.decode_rules import (
-        RULE_ORDER,
-        DecodeRules,
-        RowRules,
-        _misses,
-        first_frame_broken,
-    )
-    from policies.lm.orientation_constraint import HandOrientation, hand_orientations
+    from policies.lm import decode_rules as dr
+    from policies.lm.orientation_constraint import HandOrientation
     from policies.lm.side_constraint import hand_location
 
-    policy, obj, j, q0, probe = _grasp_setup(lm_data, lm_run)
+    policy, obj, j, q0, probe, tok, palms = _turned_setup(lm_data, lm_run, install=False)
     vocab = policy.model.vocab
-    rots = Rotation.random(vocab.codebook_size, random_state=3).as_rotvec()
-    tok = _TurnedTokenizer(policy.tokenizer, rots)
-    palms = np.asarray([p for p, _ in hand_orientations(rots)])
     rows = probe.reshape(1, -1).repeat(vocab.codebook_size, 1)
     rows[:, 0] = torch.arange(vocab.codebook_size)
     kp = tok.decode(rows, obj, joint=j).keypoints.numpy()
@@ -799,16 +799,16 @@ def test_a_redraw_that_breaks_a_less_important_rule_is_kept(lm_data, lm_run):
     )
     a = int(np.flatnonzero((where == side) & (palms != palm))[0])  # the side, the wrong way
     b = int(np.flatnonzero((where != side) & (palms == palm))[0])  # the named way, elsewhere
-    rules = DecodeRules(side=side, orientation=HandOrientation(palm))
+    rules = dr.DecodeRules(side=side, orientation=HandOrientation(palm))
     outs = [rows[a][None], rows[b][None], rows[a][:0]]  # the last is empty
-    broken = first_frame_broken(tok, obj, j, q0, outs, rules)
-    assert broken.shape == (3, len(RULE_ORDER))
-    at = {n: k for k, n in enumerate(RULE_ORDER)}
+    broken = dr.first_frame_broken(tok, obj, j, q0, outs, rules)
+    assert broken.shape == (3, len(dr.RULE_ORDER))
+    at = {n: k for k, n in enumerate(dr.RULE_ORDER)}
     assert np.flatnonzero(broken[0]).tolist() == [at["orientation"]]
     assert np.flatnonzero(broken[1]).tolist() == [at["side"]]
     assert not broken[2].any()
-    row = RowRules(rules, obj, j, q0)
-    miss_a, miss_b, miss_empty = _misses(tok, outs, [row] * 3)
+    row = dr.RowRules(rules, obj, j, q0)
+    miss_a, miss_b, miss_empty = dr._misses(tok, outs, [row] * 3)
     assert miss_a[0] == miss_b[0] == 1 and miss_empty[0] == 0
     assert miss_empty < miss_a < miss_b  # the redraw of b onto a's grasp would be kept
 
