@@ -300,7 +300,8 @@ DRAW_SEED_STRIDE = 1000
 
 
 def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8, draws: int = 4) -> dict:
-    """Physics success per category (counts of each row's successes, ``n`` cases).
+    """Physics success per category (counts of each row's successes, ``n`` cases; ``cases``:
+    each case's test index and whether each row passed).
 
     The default decoding's one sample (``"generated"``, seed ``i`` for case ``i``) is drawn
     ``draws`` times in all (the others, ``"draw1"``, ... with seeds ``i + k``
@@ -378,6 +379,10 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8, draws: int = 
             row[name] += int(c.success)
         row["right_way"] += int(checks["generated"].moved_right_way)
         row["n"] += 1
+        # Each case's outcomes, so two runs compare case by case (a paired sign test).
+        row.setdefault("cases", []).append(
+            {"index": int(i), **{name: bool(c.success) for name, c in checks.items()}}
+        )
     for env in envs.values():
         env.close()
     return out
