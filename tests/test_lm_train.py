@@ -749,12 +749,13 @@ def test_the_grasp_faces_the_way_the_words_say(lm_data, lm_run):
     assert got == [x.tolist() for x in expect]
 
 
-def test_words_whose_region_lies_off_the_named_side_keep_the_side(lm_data, lm_run):
+def test_words_whose_region_lies_off_the_named_side_keep_the_side(lm_data, lm_run, monkeypatch):
     """A region that lies only off the named side ("the handle on the left" of a door whose
     handle is on its right) contradicts the words' side: the side is kept, the region dropped."""
     from haoi_envs.objects import make_object
     from policies.lm.decode_rules import rules_for
     from policies.lm.region_constraint import region_locations
+    from policies.lm.side_constraint import part_locations
 
     laptop = make_object("laptop", 0)
     q = np.asarray(laptop.joint_ranges)[:, 0]
@@ -776,9 +777,17 @@ def test_words_whose_region_lies_off_the_named_side_keep_the_side(lm_data, lm_ru
         assert (rules.side, rules.region) == (side, region)
         free = rules_for(tok, vocab, door, 0, q0, text, probe, 64, keep_side=False)
         assert (free.side, free.region) == (None, None)
+    # A side the part itself lacks (too narrow to have sides) cannot be held: the region stays.
+    from policies.lm import side_constraint
+
+    assert part_locations(door, "door", q0) >= {"left", "right"}
+    monkeypatch.setattr(side_constraint, "part_locations", lambda *a: {"centre"})
+    text = f"Grab the door's handle {LOCATION[off]} and open it by 20 degrees."
+    kept = rules_for(tok, vocab, door, 0, q0, text, probe, 64)
+    assert (kept.side, kept.region) == (off, "handle")
 
 
-def test_a_redraw_that_breaks_a_less_important_rule_is_kept(lm_data, lm_run):
+def test_a_redraw_that_breaks_a_less_important_rule_is_kept(lm_data, lm_run, monkeypatch):
     """Outputs breaking as many grasp rules are ranked by which (RULE_ORDER): on the named side
     facing the wrong way beats facing the named way on the other side."""
     from policies.lm import decode_rules as dr
@@ -791,12 +800,17 @@ def test_a_redraw_that_breaks_a_less_important_rule_is_kept(lm_data, lm_run):
     rows[:, 0] = torch.arange(vocab.codebook_size)
     kp = tok.decode(rows, obj, joint=j).keypoints.numpy()
     where = np.asarray(hand_location(kp.mean(1), obj, obj.joints[j].part, q0))
-    side, palm = next(
-        (s, p)
-        for s in ("left", "right", "centre")
-        for p in sorted(set(palms))
-        if ((where == s) & (palms != p)).any() and ((where != s) & (palms == p)).any()
+    pair = next(
+        (
+            (s, p)
+            for s in ("left", "right", "centre")
+            for p in sorted(set(palms))
+            if ((where == s) & (palms != p)).any() and ((where != s) & (palms == p)).any()
+        ),
+        None,
     )
+    assert pair is not None, "no <g> entries on one side facing one way and elsewhere the other"
+    side, palm = pair
     a = int(np.flatnonzero((where == side) & (palms != palm))[0])  # the side, the wrong way
     b = int(np.flatnonzero((where != side) & (palms == palm))[0])  # the named way, elsewhere
     rules = dr.DecodeRules(side=side, orientation=HandOrientation(palm))
@@ -809,8 +823,26 @@ def test_a_redraw_that_breaks_a_less_important_rule_is_kept(lm_data, lm_run):
     assert not broken[2].any()
     row = dr.RowRules(rules, obj, j, q0)
     miss_a, miss_b, miss_empty = dr._misses(tok, outs, [row] * 3)
-    assert miss_a[0] == miss_b[0] == 1 and miss_empty[0] == 0
-    assert miss_empty < miss_a < miss_b  # the redraw of b onto a's grasp would be kept
+    assert miss_a[0] == miss_b[0] == 1
+    assert miss_a < miss_b < miss_empty  # an empty output is never kept over one with frames
+    # The loop itself: the first draw is b; its redraw, a, breaks as many rules but a less
+    # important one, and is kept (a count alone would keep b).
+    from types import SimpleNamespace
+
+    from policies.lm.generate import SamplingConfig
+
+    draws = iter([[rows[b][None]], [rows[a][None]], [rows[a][None]]])
+    masks = []
+
+    def fake_generate(model, cond, prompts, sampling, seed, grasp_mask=None, constraints=None):
+        masks.append(grasp_mask)
+        return next(draws)
+
+    monkeypatch.setattr(dr, "generate", fake_generate)
+    cond = SimpleNamespace(take=lambda idx: cond)
+    got = dr.generate_rows_with_rules(policy.model, tok, cond, [None], SamplingConfig(), 0, [row])
+    assert torch.equal(got[0], rows[a][None])
+    assert len(masks) >= 2 and masks[0] is None and masks[1] is not None  # the redraw masked
 
 
 def test_fingertips_within_reach_of_the_moved_part(lm_data):

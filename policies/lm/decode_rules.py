@@ -13,6 +13,7 @@ words say, or holds no fingertip within reach of it or nothing on its pushing si
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import TypeAlias
 
 import numpy as np
 import torch
@@ -115,6 +116,7 @@ def rules_for(
     from policies.lm.instruction import parse_instruction
     from policies.lm.orientation_constraint import named_orientation
     from policies.lm.region_constraint import named_region, region_locations
+    from policies.lm.side_constraint import part_locations
 
     constraints: list[DecodeConstraint] = []
     if keep_amount:
@@ -135,7 +137,8 @@ def rules_for(
     part = obj.joints[joint].part
     region = named_region(instruction, obj, part)
     if region is not None and facts.side is not None:
-        if facts.side not in region_locations(obj, part, region, q0):
+        on_side = region_locations(obj, part, region, q0)
+        if facts.side not in on_side and facts.side in part_locations(obj, part, q0):
             region = None  # words that contradict themselves: the side is kept, not the region
     said = named_orientation(instruction)
     orientation = said if keep_orientation and said.named else None
@@ -244,9 +247,12 @@ def _batch_rules(rows: list[RowRules], vocab) -> tuple[torch.Tensor | None, list
     return mask, [RowConstraints(per_rule)] if per_rule else []
 
 
-Miss = tuple[int, tuple[bool, ...]]
+Miss: TypeAlias = tuple[int, tuple[bool, ...]]
 """How badly an output's first keyframe misses the grasp rules: the number it breaks, then
-which (in :data:`RULE_ORDER`); the smaller is the better (tuple order)."""
+which (in :data:`RULE_ORDER`); the smaller is the better (tuple order). An empty output ranks
+below every other (:data:`EMPTY_MISS`)."""
+EMPTY_MISS: Miss = (len(RULE_ORDER) + 1, ())
+"""The :data:`Miss` of an output with no keyframe: never kept over one that has some."""
 
 
 def _misses(tokenizer, outs: list[torch.Tensor], rows: list[RowRules]) -> list[Miss]:
@@ -259,7 +265,7 @@ def _misses(tokenizer, outs: list[torch.Tensor], rows: list[RowRules]) -> list[M
         r = rows[ks[0]]
         got = first_frame_broken(tokenizer, r.obj, r.joint, r.q0, [outs[k] for k in ks], r.rules)
         for k, b in zip(ks, got, strict=True):
-            misses[k] = (int(b.sum()), tuple(bool(x) for x in b))
+            misses[k] = (int(b.sum()), tuple(bool(x) for x in b)) if len(outs[k]) else EMPTY_MISS
     return misses
 
 
@@ -298,7 +304,7 @@ def generate_rows_with_rules(
     for _ in range(GRASP_PASSES):
         masks = {}
         for k, miss in enumerate(misses):
-            if miss[0]:
+            if miss[0] and len(outs[k]):  # an empty output has no frame to build a mask on
                 r = rows[k]
                 way = motion_ways(tokenizer, r.obj, r.joint, r.q0, [outs[k]], r.rules)[0]
                 m = grasp_mask_of(

@@ -328,7 +328,7 @@ class TokenPolicy:
         period), waiting while the wrist lags by more than two steps' travel, then holds its last
         frame for ``hold_steps`` steps. With ``stop_at_goal`` the plan stops once the moved
         joint is well within the task's tolerance of its goal (the env's ``joint_error``): its
-        current frame is then held (:func:`policies.lm.tracking.track_plan`).
+        next frame is then held (:func:`policies.lm.tracking.track_plan`).
 
         Returns:
             ``success`` (bool: the task holds at the episode's last step), ``steps``,

@@ -41,6 +41,16 @@ def part_surface(obj, part: str, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return pc.points[pc.part_id == k], obj.meshes(q)[k].bounds
 
 
+def part_locations(obj, part: str, q: np.ndarray) -> set[str]:
+    """Where across ``part`` its surface lies at joint values ``q``: the locations
+    (:func:`haoi_envs.data.captions.location_of`) of its :func:`part_surface` points, a subset of
+    :data:`SIDES` (only ``{"centre"}`` for a part too narrow to have sides)."""
+    from haoi_envs.data.captions import location_of
+
+    pts, bounds = part_surface(obj, part, q)
+    return {location_of(p, bounds) for p in pts}
+
+
 def hand_location(centroids: np.ndarray, obj, part: str, q: np.ndarray) -> list[str]:
     """Where across ``part`` each hand holds it: the location of the part's surface point
     nearest each hand centroid.

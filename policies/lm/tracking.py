@@ -10,7 +10,7 @@ LAG_STEPS = 2.0
 """The plan waits while the wrist target lags its frame by more than this many steps' travel."""
 STOP_FRACTION = 0.5
 """Once the moved joint is within this fraction of the task's tolerance of its goal, the rest of
-the plan is dropped and its current frame held (:func:`track_plan`'s ``stop_at_goal``)."""
+the plan is dropped and its next frame held (:func:`track_plan`'s ``stop_at_goal``)."""
 
 
 def _within_step_limits(targets: np.ndarray, wrist_step: np.ndarray) -> np.ndarray:
@@ -59,7 +59,8 @@ class PlanTracker:
         return len(self.targets)
 
     def stop(self) -> None:
-        """Drops the rest of the plan: the current frame becomes the last, held from now on."""
+        """Drops the rest of the plan: the frame the next action tracks (the one after the last
+        tracked while the plan advances) becomes the last, held from now on."""
         self.targets = self.targets[: self.index + 1]
 
     @property
@@ -93,7 +94,8 @@ def track_plan(
 
     The tracking closes the loop on the task: with ``stop_at_goal``, once the moved joint is
     within :data:`STOP_FRACTION` of the tolerance of its goal (the env's ``joint_error``), the
-    plan's remaining frames are dropped and the current one is held for ``hold_steps``, so a
+    plan's remaining frames are dropped and the next one (:meth:`PlanTracker.stop`) is held for
+    ``hold_steps``, so a
     plan that ends past the goal (within its tolerance, where the part's follow-through would
     carry it out) stops at it.
 
