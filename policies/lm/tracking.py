@@ -95,9 +95,8 @@ def track_plan(
     The tracking closes the loop on the task: with ``stop_at_goal``, once the moved joint is
     within :data:`STOP_FRACTION` of the tolerance of its goal (the env's ``joint_error``), the
     plan's remaining frames are dropped and the next one (:meth:`PlanTracker.stop`) is held for
-    ``hold_steps``, so a
-    plan that ends past the goal (within its tolerance, where the part's follow-through would
-    carry it out) stops at it.
+    ``hold_steps``, so a plan that ends past the goal (within its tolerance, where the part's
+    follow-through would carry it out) stops at it.
 
     Args:
         env: the environment the plan was made for (reset with ``seed`` again here, the hand
