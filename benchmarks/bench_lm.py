@@ -291,6 +291,13 @@ PHYSICS_ROWS: tuple[tuple[str, str, SamplingConfig, bool, dict], ...] = (
         False,
         {"keep_orientation": False},
     ),
+    (
+        "generated_touch_free",
+        "generated, grasp as decoded (no touch)",
+        SamplingConfig(),
+        False,
+        {"keep_touch": False},
+    ),
 )
 """The physics table's proposal rows: the default decoding, and each rule left out."""
 

@@ -209,6 +209,47 @@ def test_generated_motions_start_where_the_object_is():
     np.testing.assert_allclose(d["object_q"][-1], f["object_q"][-1], atol=1e-6)
 
 
+def test_a_generated_grasp_is_brought_onto_the_part():
+    """With the touch (the default) a proposal's grasp keyframe ends on the moved part's
+    pushing side where it decoded off it; the tokens and fingers are the draw's own."""
+    import torch
+
+    from policies.lm.contact_closure import closing_shift
+    from policies.lm.policy import TokenPolicy
+
+    policy = TokenPolicy.load("policies/defaults/models/lm")
+    obj = make_object("box", 13)
+    j = 0
+    moved_part = obj.part_index(obj.joints[j].part)
+    text = "Open the box's lid by 40 degrees."
+    hand = policy.tokenizer.model.hand
+    moved = 0
+    for seed in range(6):
+        (on,) = policy.propose(text, obj, joint=j, seed=seed)
+        (off,) = policy.propose(text, obj, joint=j, seed=seed, keep_touch=False)
+        a, b = on.as_dict(), off.as_dict()
+        assert torch.equal(on.tokens, off.tokens)
+        np.testing.assert_array_equal(a["hand_pose"], b["hand_pose"])
+        np.testing.assert_array_equal(a["object_q"], b["object_q"])
+        q0 = a["object_q"][0].astype(np.float64)
+        way = float(np.sign(a["object_q"][-1, j] - q0[j]))
+        skin = []
+        for d in (a, b):
+            with torch.no_grad():
+                args = (torch.as_tensor(d[k][:1]) for k in ("hand_rot", "hand_pose", "hand_trans"))
+                out = hand(*args)
+            skin.append(out.vertices[0].numpy().astype(np.float64))
+        shift = b["hand_trans"][0].astype(np.float64) - a["hand_trans"][0]
+        expected = closing_shift(skin[1], obj, j, q0, way)
+        np.testing.assert_allclose(-shift, expected, atol=2e-6)
+        if np.any(expected):
+            moved += 1
+            # The pushing-side skin point nearest the part now touches it.
+            assert not closing_shift(skin[0], obj, j, q0, way, max_gap=1.0).any()
+            assert obj.part_signed_distances(skin[0], q0)[moved_part].min() <= 1e-3
+    assert moved >= 1
+
+
 def policy_greedy():
     from policies.lm.generate import SamplingConfig
 

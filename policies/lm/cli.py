@@ -220,6 +220,12 @@ def register_generate(subparsers) -> None:
         help="generation: keep the wrist as decoded (default: carried with the moved part by "
         "the decoded joint's change from the grasp keyframe on)",
     )
+    g.add_argument(
+        "--free-touch",
+        action="store_true",
+        help="generation: keep a carried grasp where it decoded (default: a hand left a little "
+        "off the moved part's pushing side is moved onto it)",
+    )
     g.add_argument("--out", required=True, metavar="DIR", help="output directory")
     g.add_argument("--overwrite", action="store_true", help="replace existing sample files")
     g.add_argument("--video", action="store_true", help="render each sample with the object")
@@ -285,6 +291,7 @@ def run_generate(args: argparse.Namespace) -> int:
         follow=not args.free_follow,
         keep_orientation=not args.free_orientation,
         keep_push=not args.free_push,
+        keep_touch=not args.free_touch,
     )
     os.makedirs(args.out, exist_ok=True)
     rows = []

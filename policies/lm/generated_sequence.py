@@ -115,6 +115,7 @@ def decode_sequence(
     follow_from: int | None = None,
     device: str | torch.device = "cpu",
     known: KnownFrames | None = None,
+    touch: bool = False,
 ) -> GeneratedSequence:
     """Decodes keyframe tokens into a full-rate dataset-format sequence.
 
@@ -139,6 +140,9 @@ def decode_sequence(
         known: a completion's known keyframes: the output keeps them and joins its generated
             keyframes to them (:func:`policies.lm.join_known.join_known`); ``None``: every
             keyframe as decoded.
+        touch: with ``follow_from``: a hand left a little off the moved part's pushing side
+            at that frame is moved onto it
+            (:func:`policies.lm.contact_closure.close_contact_gap`).
     """
     from haoi_envs.hand.mjcf import continuous_wrist_angles, params_to_qpos
     from policies.lm.motion_timing import decoded_timestep
@@ -168,6 +172,12 @@ def decode_sequence(
         q_full[:, joint] = np.clip(anchored_joint(q_full[:, joint], float(q0[joint])), lo, hi)
         rot, trans = follow_part(rot, trans, obj, joint, q_full, follow_from, q_ref=decoded)
     hand = tokenizer.model.hand
+    if follow_from is not None and touch:
+        from policies.lm.contact_closure import close_contact_gap
+
+        rot, trans = close_contact_gap(
+            rot, pose, trans, hand, obj, joint, q_full, follow_from, shape, device
+        )
     sh = (
         None
         if shape is None

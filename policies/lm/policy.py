@@ -120,6 +120,7 @@ class TokenPolicy:
         follow: bool = True,
         keep_orientation: bool = True,
         keep_push: bool = True,
+        keep_touch: bool = True,
     ) -> list[GeneratedSequence]:
         """Proposes n trajectories for an instruction and an object.
 
@@ -165,6 +166,9 @@ class TokenPolicy:
                 from the hand as the joint goes the instruction's way (or, where the words
                 leave it open, the output's own decoded way;
                 :func:`policies.lm.reach_constraint.push_ok`).
+            keep_touch: generation, with ``follow``: a grasp left a little off the moved
+                part's pushing side is moved onto it before it is carried
+                (:mod:`policies.lm.contact_closure`).
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
@@ -239,7 +243,9 @@ class TokenPolicy:
                 out = full
             if len(out) < 2:
                 out = torch.cat([out, out])[:2] if len(out) else ctx[:1].repeat(2, 1)
-            seq = self.to_sequence(out, obj, j, q0, instruction, task, shape, carry, joined)
+            seq = self.to_sequence(
+                out, obj, j, q0, instruction, task, shape, carry, joined, keep_touch
+            )
             result.append(seq)
         if rerank > 1:
             from policies.lm.rerank import instruction_score
@@ -263,6 +269,7 @@ class TokenPolicy:
         shape=None,
         follow_from: int | None = None,
         known: KnownFrames | None = None,
+        touch: bool = False,
     ) -> GeneratedSequence:
         """Decodes keyframe tokens into a full-rate dataset-format sequence
         (:func:`policies.lm.generated_sequence.decode_sequence`)."""
@@ -279,6 +286,7 @@ class TokenPolicy:
             follow_from,
             self.device,
             known,
+            touch,
         )
 
     # ------------------------------------------------------------------ environments
