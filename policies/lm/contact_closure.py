@@ -11,11 +11,12 @@ contact).
 
 :func:`closing_shift` moves the hand, whole, along the part's outward normal at its nearest
 pushing-side skin point (a hand vertex whose nearest part surface moves away from it as the
-joint goes the motion's way) until that point lies :data:`PRESS_M` inside the part. It leaves
-the hand alone when that point already lies there or deeper (to :data:`TOUCH_TOL_M`), when the
-gap is wider than :data:`MAX_GAP_M` (not a grasp of that part), when no vertex lies on the
-pushing side, and when the move would put any skin point deeper than :data:`MAX_DEPTH_M` into a
-part (deeper than it already lay).
+joint goes the motion's way: :func:`policies.lm.reach_constraint.pushing_side`) until that
+point lies :data:`PRESS_M` inside the part. It leaves the hand alone when that point already
+lies there or deeper (to :data:`TOUCH_TOL_M`), when the gap is wider than :data:`MAX_GAP_M`
+(not a grasp of that part), when no vertex lies on the pushing side, and when the move would
+put any skin point deeper than :data:`MAX_DEPTH_M` into a part (and deeper than the deepest
+already lay).
 :func:`close_contact_gap` applies it to a carried generated motion.
 
 Measured by ``benchmarks/bench_lm.py`` (physics rows; the README's language-model section):
@@ -27,6 +28,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from policies.lm.reach_constraint import pushing_side
+
 PRESS_M = 0.0
 """How far inside the moved part the nearest pushing skin point is put, m (0: touching)."""
 MAX_GAP_M = 0.02
@@ -34,26 +37,8 @@ MAX_GAP_M = 0.02
 MAX_DEPTH_M = 0.002
 """No skin point may end deeper than this inside any part after the move (unless it was
 already), m."""
-PUSH_COS = -0.3
-"""A skin point pushes when the cosine between the part's outward normal at its nearest surface
-point and that point's velocity is below this (as in :mod:`policies.lm.reach_constraint`)."""
-NORMAL_STEP_M = 1e-4
-"""Central-difference step of the signed distance's gradient, m."""
 TOUCH_TOL_M = 1e-4
 """A gap this small counts as touching already, m."""
-
-
-def _distances_and_normals(obj, part: int, pts: np.ndarray, q: np.ndarray):
-    """(N,) signed distances of points to one part, m, and (N, 3) its outward unit normals."""
-    d = obj.part_signed_distances(pts, q)[part]
-    grad = np.empty_like(pts)
-    for a in range(3):
-        step = np.zeros(3)
-        step[a] = NORMAL_STEP_M
-        ahead = obj.part_signed_distances(pts + step, q)[part]
-        behind = obj.part_signed_distances(pts - step, q)[part]
-        grad[:, a] = (ahead - behind) / (2 * NORMAL_STEP_M)
-    return d, grad / np.maximum(np.linalg.norm(grad, axis=1, keepdims=True), 1e-12)
 
 
 def closing_shift(
@@ -86,19 +71,7 @@ def closing_shift(
     zero = np.zeros(3)
     if sign == 0:
         return zero
-    spec = obj.joints[int(joint)]
-    d, normal = _distances_and_normals(obj, obj.part_index(spec.part), pts, q)
-    surface = pts - d[:, None] * normal
-    axis = obj.joint_axis_world(int(joint), q)
-    axis = axis / np.linalg.norm(axis)
-    if spec.type == "revolute":
-        vel = np.cross(axis, surface - obj.joint_origin_world(int(joint), q))
-    else:
-        vel = np.broadcast_to(axis, surface.shape)
-    vel = np.sign(sign) * vel
-    speed = np.linalg.norm(vel, axis=1)
-    cos = np.einsum("ij,ij->i", normal, vel) / np.maximum(speed, 1e-12)
-    pushing = (cos < PUSH_COS) & (speed > 1e-9)
+    d, normal, pushing = pushing_side(pts, obj, joint, q, sign)
     if not pushing.any():
         return zero
     k = int(np.flatnonzero(pushing)[np.argmin(d[pushing])])

@@ -53,25 +53,27 @@ def reach_ok(keypoints: np.ndarray, obj, part: str, q: np.ndarray, reach: float 
     return fingertip_distances(keypoints, obj, part, q) <= reach
 
 
-def pushing_distances(keypoints: np.ndarray, obj, joint: int, q: np.ndarray, sign) -> np.ndarray:
-    """(N,) the nearest keypoint on the moved part's pushing side: its signed distance to the
-    part, m (``inf`` when no keypoint lies on that side).
+def pushing_side(points: np.ndarray, obj, joint: int, q: np.ndarray, sign):
+    """Where points lie about the moved part, and which of them push it the asked way.
 
-    A keypoint pushes when the part's surface nearest it moves away from it as the joint turns
+    A point pushes when the part's surface nearest it moves away from it as the joint turns
     (or slides) the asked way, so a hand carried along the part's path presses into it:
     :data:`PUSH_COS` bounds the cosine between the outward normal there and the surface
     point's velocity.
 
     Args:
-        keypoints: (N, 21, 3) hand keypoints, object frame, m.
+        points: (P, 3) object frame, m.
         obj: the articulated object.
         joint: the moved joint.
         q: (J,) the object's joint values.
         sign: +1 when the joint's value is to grow, -1 when it is to shrink; a scalar, or
-            (N,) one per hand.
+            (P,) one per point.
+
+    Returns:
+        ``d`` (P,) signed distances to the part, m (negative inside); ``normal`` (P, 3) its
+        outward unit normals at the nearest surface points; ``pushing`` (P,) bool.
     """
-    kp = np.asarray(keypoints, dtype=np.float64)
-    pts = kp.reshape(-1, 3)  # (N * 21, 3)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     spec = obj.joints[int(joint)]
     part = obj.part_index(spec.part)
     d = obj.part_signed_distances(pts, q)[part]
@@ -90,11 +92,28 @@ def pushing_distances(keypoints: np.ndarray, obj, joint: int, q: np.ndarray, sig
         vel = np.cross(axis, surface - obj.joint_origin_world(int(joint), q))
     else:
         vel = np.broadcast_to(axis, surface.shape)
-    ways = np.broadcast_to(np.sign(np.asarray(sign, dtype=np.float64)), (len(kp),))
-    vel = np.repeat(ways, kp.shape[1])[:, None] * vel
+    ways = np.broadcast_to(np.sign(np.asarray(sign, dtype=np.float64)), (len(pts),))
+    vel = ways[:, None] * vel
     speed = np.linalg.norm(vel, axis=1)
     cos = np.einsum("ij,ij->i", normal, vel) / np.maximum(speed, 1e-12)
-    pushing = (cos < PUSH_COS) & (speed > 0)
+    return d, normal, (cos < PUSH_COS) & (speed > 0)
+
+
+def pushing_distances(keypoints: np.ndarray, obj, joint: int, q: np.ndarray, sign) -> np.ndarray:
+    """(N,) the nearest keypoint on the moved part's pushing side: its signed distance to the
+    part, m (``inf`` when no keypoint lies on that side; :func:`pushing_side`).
+
+    Args:
+        keypoints: (N, 21, 3) hand keypoints, object frame, m.
+        obj: the articulated object.
+        joint: the moved joint.
+        q: (J,) the object's joint values.
+        sign: +1 when the joint's value is to grow, -1 when it is to shrink; a scalar, or
+            (N,) one per hand.
+    """
+    kp = np.asarray(keypoints, dtype=np.float64)
+    ways = np.broadcast_to(np.asarray(sign, dtype=np.float64), (len(kp),))
+    d, _, pushing = pushing_side(kp.reshape(-1, 3), obj, joint, q, np.repeat(ways, kp.shape[1]))
     return np.where(pushing, d, np.inf).reshape(len(kp), -1).min(1)
 
 
