@@ -306,14 +306,17 @@ DRAW_SEED_STRIDE = 1000
 """The physics check's extra draws of a case's one sample use seeds ``i + k * stride``."""
 
 
-def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8, draws: int = 4) -> dict:
+def bench_physics(
+    policy, test, seqs: np.ndarray, rerank: int = 8, draws: int = 4, quick: bool = False
+) -> dict:
     """Physics success per category (counts of each row's successes, ``n`` cases; ``cases``:
     each case's test index and whether each row passed).
 
     The default decoding's one sample (``"generated"``, seed ``i`` for case ``i``) is drawn
     ``draws`` times in all (the others, ``"draw1"``, ... with seeds ``i + k``
     :data:`DRAW_SEED_STRIDE`): one draw per case swings by several cases of 70 from seed to
-    seed, so the rate of one sample is the mean over the draws."""
+    seed, so the rate of one sample is the mean over the draws. ``quick``: those draws and the
+    real sequence only (no other row, no demo stage, no real tokens; about 8 of 58 minutes)."""
     import gymnasium as gym
 
     from haoi_envs.data import HaoiLangDataset
@@ -333,7 +336,7 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8, draws: int = 
         target = float(item["goal"][j])
         q0 = np.asarray(item["start"])
         checks = {}
-        for name, _, sampling, reranked, switches in PHYSICS_ROWS:
+        for name, _, sampling, reranked, switches in PHYSICS_ROWS[:1] if quick else PHYSICS_ROWS:
             seq = policy.propose(
                 item["instruction"],
                 env.obj,
@@ -354,6 +357,9 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8, draws: int = 
             )[0]  # fmt: skip
             checks[f"draw{k}"] = physics_check(seq.as_dict(), *key, target=target, env=env)
         checks["real"] = physics_check(item, *key, target=target, env=env)
+        if quick:
+            _count_case(out, key[0], int(i), checks)
+            continue
         # The main job's stage (haoi demo): proposals sampled and reranked as it does, the
         # first that passes the physics check kept; a success when one passes.
         pool = policy.propose(
@@ -381,42 +387,54 @@ def bench_physics(policy, test, seqs: np.ndarray, rerank: int = 8, draws: int = 
                 follow_from=carry,
             )
             checks[name] = physics_check(own.as_dict(), *key, target=target, env=env)
-        row = out.setdefault(key[0], {name: 0 for name in (*checks, "right_way", "n")})
-        for name, c in checks.items():
-            row[name] += int(c.success)
-        row["right_way"] += int(checks["generated"].moved_right_way)
-        row["n"] += 1
-        # Each case's outcomes, so two runs compare case by case (a paired sign test).
-        row.setdefault("cases", []).append(
-            {"index": int(i), **{name: bool(c.success) for name, c in checks.items()}}
-        )
+        _count_case(out, key[0], int(i), checks)
     for env in envs.values():
         env.close()
     return out
 
 
+def _count_case(out: dict, category: str, index: int, checks: dict) -> None:
+    """Adds one case's physics checks to its category's counts."""
+    row = out.setdefault(category, {name: 0 for name in (*checks, "right_way", "n")})
+    for name, c in checks.items():
+        row[name] += int(c.success)
+    row["right_way"] += int(checks["generated"].moved_right_way)
+    row["n"] += 1
+    # Each case's outcomes, so two runs compare case by case (a paired sign test).
+    row.setdefault("cases", []).append(
+        {"index": index, **{name: bool(c.success) for name, c in checks.items()}}
+    )
+
+
 def print_physics(phy: dict, rerank: int) -> None:
     """The physics table: real, through the tokens, the default decoding (one draw, and the mean
     of the draws), each rule left out."""
-    cols = [(k, c.format(rerank=rerank)) for k, c, *_ in PHYSICS_ROWS]
     first = next(iter(phy.values()), {})
+    cols = [(k, c.format(rerank=rerank)) for k, c, *_ in PHYSICS_ROWS if k in first]
     draws = 1 + sum(1 for k in first if re.fullmatch(r"draw\d+", k))
+    names = {
+        "real": "real",
+        "tokenised": "real, through the tokens",
+        "tokenised_follow": "real, through the tokens, wrist carried",
+        "generated": "generated",
+    }
+    keys = [k for k in names if k in first]
+    rest = [k for k, _ in cols if k != "generated"] + (["verified"] if "verified" in first else [])
     head = [
-        "real",
-        "real, through the tokens",
-        "real, through the tokens, wrist carried",
-        "generated",
+        *[names[k] for k in keys],
         "95% interval",
         "moved the right way",
         "generated / real",
         f"generated, mean of {draws} draws (of real)",
         *[c for k, c in cols if k != "generated"],
-        f"haoi demo's stage (first of {DemoRequest.proposals} that passes)",
+        *(
+            [f"haoi demo's stage (first of {DemoRequest.proposals} that passes)"]
+            if "verified" in first
+            else []
+        ),
     ]
     print("| category | " + " | ".join(head) + " |")
     print("|---" * (len(head) + 1) + "|")
-    keys = ["real", "tokenised", "tokenised_follow", "generated"]
-    rest = [k for k, _ in cols if k != "generated"] + ["verified"]
     extra = [f"draw{k}" for k in range(1, draws)]
     total = {k: sum(r[k] for r in phy.values()) for k in (*keys, *rest, *extra, "right_way", "n")}
     for c, r in [*phy.items(), ("all", total)]:
@@ -704,6 +722,17 @@ def main(argv=None) -> int:
         help="samples per proposal of the reranked rows (physics, words)",
     )
     p.add_argument(
+        "--physics-quick",
+        action="store_true",
+        help="physics: only the default decoding's draws and the real sequences (8 of 58 min)",
+    )
+    p.add_argument(
+        "--physics-seed",
+        type=int,
+        default=1,
+        help="seed of the physics check's choice of test sequences",
+    )
+    p.add_argument(
         "--physics-draws",
         type=int,
         default=4,
@@ -770,8 +799,10 @@ def main(argv=None) -> int:
                     f"{'met' if max(row['ade'] / base, row['fde'] / basef) <= 0.8 else 'MISSED'})"
                 )
     if "physics" not in args.skip:
-        seqs = pick(test, args.physics, seed=1)
-        report["physics"] = phy = bench_physics(policy, test, seqs, args.rerank, args.physics_draws)
+        seqs = pick(test, args.physics, seed=args.physics_seed)
+        report["physics"] = phy = bench_physics(
+            policy, test, seqs, args.rerank, args.physics_draws, args.physics_quick
+        )
         print("\n## Physics: joint reaches the instructed target, object moved only by contact")
         print_physics(phy, args.rerank)
     if "env" not in args.skip:
