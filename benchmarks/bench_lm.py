@@ -375,7 +375,8 @@ def bench_physics(
         k, verified = first_passing(pool, env.obj, target, env)
         checks["verified"] = verified[k]
         # The ceiling of any token model: the real sequence's own keyframe tokens, decoded
-        # (wrist as decoded, and carried with the part as generated motions are).
+        # (wrist as decoded, and carried with the part as generated motions are, without the
+        # touch: the tokens' own grasp).
         for name, carry in (("tokenised", None), ("tokenised_follow", 0)):
             own = policy.to_sequence(
                 test.sequence_tokens(int(i)),
@@ -409,7 +410,10 @@ def _count_case(out: dict, category: str, index: int, checks: dict) -> None:
 def print_physics(phy: dict, rerank: int) -> None:
     """The physics table: real, through the tokens, the default decoding (one draw, and the mean
     of the draws), each rule left out."""
-    first = next(iter(phy.values()), {})
+    if not phy:
+        print("no physics cases")
+        return
+    first = next(iter(phy.values()))
     cols = [(k, c.format(rerank=rerank)) for k, c, *_ in PHYSICS_ROWS if k in first]
     draws = 1 + sum(1 for k in first if re.fullmatch(r"draw\d+", k))
     names = {

@@ -140,3 +140,30 @@ def test_a_carried_motion_is_moved_onto_the_part_and_stays_on_it(lid):
     )
     np.testing.assert_allclose(same_trans, trans, atol=1e-7)
     np.testing.assert_allclose(same_rot, rot, atol=1e-7)
+
+
+def test_frames_before_the_grasp_frame_are_kept_and_the_shape_reaches_the_hand(lid):
+    obj, j, q_mid, surface, normal, behind, _ = lid
+    k = obj.part_index(obj.joints[j].part)
+    T, f = 8, 3
+    q = np.repeat(q_mid[None], T, 0)
+    q[f:, j] = q_mid[j] + np.linspace(0.0, 0.3, T - f)
+    wrist = surface[behind] + 0.03 * normal[behind]
+    offsets = (_blob(surface[behind], normal[behind], 0.005) - wrist).astype(np.float32)
+    from policies.lm.follow_part import follow_part
+
+    rot, trans = follow_part(np.zeros((T, 3)), np.repeat(wrist[None], T, 0), obj, j, q, f)
+    seen = []
+
+    def hand(rot_, pose_, trans_, shape=None):
+        seen.append(None if shape is None else shape.numpy())
+        return SimpleNamespace(vertices=trans_[:, None, :] + torch.as_tensor(offsets)[None])
+
+    shape = np.linspace(-1, 1, 10)
+    new_rot, new_trans = close_contact_gap(rot, np.zeros((T, 45)), trans, hand, obj, j, q, f, shape)
+    np.testing.assert_allclose(seen[0], shape[None], atol=1e-6)  # (1, 10), the given shape
+    np.testing.assert_allclose(new_trans[:f], trans[:f], atol=1e-7)  # before the grasp: kept
+    np.testing.assert_allclose(new_rot[:f], rot[:f], atol=1e-7)
+    assert np.linalg.norm(new_trans[f] - trans[f]) == pytest.approx(0.005, abs=5e-4)
+    skin = new_trans[f] + offsets
+    assert obj.part_signed_distances(skin, q[f])[k].min() == pytest.approx(0.0, abs=5e-4)

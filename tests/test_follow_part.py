@@ -214,7 +214,7 @@ def test_a_generated_grasp_is_brought_onto_the_part():
     pushing side where it decoded off it; the tokens and fingers are the draw's own."""
     import torch
 
-    from policies.lm.contact_closure import closing_shift
+    from policies.lm.contact_closure import MAX_DEPTH_M, closing_shift
     from policies.lm.policy import TokenPolicy
 
     policy = TokenPolicy.load("policies/defaults/models/lm")
@@ -245,8 +245,9 @@ def test_a_generated_grasp_is_brought_onto_the_part():
         if np.any(expected):
             moved += 1
             # The pushing-side skin point nearest the part now touches it.
-            assert not closing_shift(skin[0], obj, j, q0, way, max_gap=1.0).any()
-            assert obj.part_signed_distances(skin[0], q0)[moved_part].min() <= 1e-3
+            assert not closing_shift(skin[0], obj, j, q0, way, max_gap=1.0, max_depth=1.0).any()
+            deepest = obj.part_signed_distances(skin[0], q0)[moved_part].min()
+            assert -MAX_DEPTH_M - 5e-4 <= deepest <= 1e-3
     assert moved >= 1
 
 

@@ -309,7 +309,8 @@ class TokenModelRow:
 
     def _joined(self, rot, pose, trans, obj, joint: int, motions: MotionSet, n: int, value, join):
         """(rot, pose, trans, keypoints, joint values) of one decoded motion (K keyframes) with
-        its wrist carried with the part (``join`` None) or joined to the real known keyframes."""
+        its wrist carried with the part and its grasp brought onto it (``join`` None:
+        :mod:`policies.lm.contact_closure`) or joined to the real known keyframes."""
         from policies.lm.follow_part import follow_part
         from policies.lm.join_known import KnownFrames, join_known
 
@@ -317,16 +318,21 @@ class TokenModelRow:
         q0 = np.asarray(motions.start[n, : obj.num_joints], dtype=np.float64)  # zero-padded
         q = np.repeat(q0[None], len(rot), 0)
         q[:, joint] = value
-        if join is None:
+        hand = self.policy.tokenizer.model.hand
+        dev = next(self.policy.tokenizer.model.parameters()).device
+        if join is None:  # as propose does: carried, and the grasp brought onto the part
+            from policies.lm.contact_closure import close_contact_gap
+
             rot, trans = follow_part(rot, trans, obj, joint, q)
+            rot, trans = close_contact_gap(
+                rot, pose, trans, hand, obj, joint, q, 0, real_shape, dev
+            )
         else:
             known = np.ones(len(rot), dtype=bool)
             known[scored_frames(join, len(rot), self.policy.config)] = False
             real_value = motions.start[n, joint] + motions.joint_delta[n]
             real = KnownFrames(real_rot, real_pose, real_trans, known, real_value)
             rot, pose, trans, value = join_known(rot, pose, trans, q, obj, joint, real)
-        hand = self.policy.tokenizer.model.hand
-        dev = next(self.policy.tokenizer.model.parameters()).device
         shape = torch.as_tensor(real_shape, dtype=torch.float32)[None]
         kp = hand(
             *(torch.as_tensor(a, dtype=torch.float32).to(dev) for a in (rot, pose, trans)),

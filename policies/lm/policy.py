@@ -167,8 +167,8 @@ class TokenPolicy:
                 leave it open, the output's own decoded way;
                 :func:`policies.lm.reach_constraint.push_ok`).
             keep_touch: generation, with ``follow``: a grasp left a little off the moved
-                part's pushing side is moved onto it before it is carried
-                (:mod:`policies.lm.contact_closure`).
+                part's pushing side at the start is moved onto it, and carried with the part
+                from there (:mod:`policies.lm.contact_closure`).
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
