@@ -22,8 +22,11 @@ Prints (and writes as JSON with ``--json FILE``):
    per case, default 4, since one draw swings by several cases from seed to seed); with the
    stated amount kept at decoding
    (:mod:`policies.lm.amount_constraint`), the grasp within reach of the part
-   (:mod:`policies.lm.reach_constraint`) and the wrist carried with the part
-   (:mod:`policies.lm.follow_part`), and with each left free;
+   (:mod:`policies.lm.reach_constraint`), the wrist carried with the part
+   (:mod:`policies.lm.follow_part`), the grasp brought onto it
+   (:mod:`policies.lm.contact_closure`), the fingers held at the grasp
+   (:mod:`policies.lm.finger_hold`) and the motion ended on the stated amount
+   (:func:`policies.lm.amount_constraint.stated_end`), and with each left free;
 4. the token policy's episodes in the registered MANO-like environments (test instances);
 5. does the motion do what the words say: on test objects, instructions whose direction, amount
    and side are varied while the rest stays: the joint moves the instructed way, ends within
@@ -297,6 +300,20 @@ PHYSICS_ROWS: tuple[tuple[str, str, SamplingConfig, bool, dict], ...] = (
         SamplingConfig(),
         False,
         {"keep_touch": False},
+    ),
+    (
+        "generated_fingers_free",
+        "generated, fingers as decoded",
+        SamplingConfig(),
+        False,
+        {"keep_fingers": False},
+    ),
+    (
+        "generated_end_free",
+        "generated, end as decoded",
+        SamplingConfig(),
+        False,
+        {"keep_end": False},
     ),
 )
 """The physics table's proposal rows: the default decoding, and each rule left out."""

@@ -205,8 +205,14 @@ def test_generated_motions_start_where_the_object_is():
                              sampling=policy_greedy(), follow=False)  # fmt: skip
     f = free.as_dict()
     assert abs(f["object_q"][0, 0] - q0[0]) > 0.005  # as decoded: the codebook's value
-    # the same tokens: the end (the amount) is the decoded one either way
-    np.testing.assert_allclose(d["object_q"][-1], f["object_q"][-1], atol=1e-6)
+    # the same tokens: with the end as decoded, the end (the amount) is the decoded one either
+    # way; by default the carried motion ends on the stated amount (test_amount_end.py)
+    (kept,) = policy.propose("Open the scissors by 20 degrees.", obj, q_start=q0, seed=0,
+                             sampling=policy_greedy(), keep_end=False)  # fmt: skip
+    k = kept.as_dict()
+    np.testing.assert_allclose(k["object_q"][0], q0, atol=1e-6)
+    np.testing.assert_allclose(k["object_q"][-1], f["object_q"][-1], atol=1e-6)
+    np.testing.assert_allclose(d["object_q"][-1, 0], q0[0] + np.radians(20.0), atol=1e-5)
 
 
 def test_a_generated_grasp_is_brought_onto_the_part():

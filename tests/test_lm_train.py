@@ -989,7 +989,8 @@ def test_generated_wrist_is_carried_with_the_part(lm_data, lm_run):
 
     policy, obj, j, q0, _ = _grasp_setup(lm_data, lm_run)
     text = "Open it by 40 degrees."
-    kept = policy.propose(text, obj, n=2, seed=3, joint=j)
+    # the carry alone: the fingers and the end as decoded (test_finger_hold, test_amount_end)
+    kept = policy.propose(text, obj, n=2, seed=3, joint=j, keep_fingers=False, keep_end=False)
     free = policy.propose(text, obj, n=2, seed=3, joint=j, follow=False)
     part = obj.joints[j].part
 

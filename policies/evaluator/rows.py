@@ -309,7 +309,8 @@ class TokenModelRow:
 
     def _joined(self, rot, pose, trans, obj, joint: int, motions: MotionSet, n: int, value, join):
         """(rot, pose, trans, keypoints, joint values) of one decoded motion (K keyframes) with
-        its wrist carried with the part and its grasp brought onto it (``join`` None:
+        its wrist carried with the part, its fingers held at the grasp and its grasp brought
+        onto it (``join`` None: :mod:`policies.lm.finger_hold`,
         :mod:`policies.lm.contact_closure`) or joined to the real known keyframes."""
         from policies.lm.follow_part import follow_part
         from policies.lm.join_known import KnownFrames, join_known
@@ -322,8 +323,10 @@ class TokenModelRow:
         dev = next(self.policy.tokenizer.model.parameters()).device
         if join is None:  # as propose does: carried, and the grasp brought onto the part
             from policies.lm.contact_closure import close_contact_gap
+            from policies.lm.finger_hold import hold_fingers
 
             rot, trans = follow_part(rot, trans, obj, joint, q)
+            pose = hold_fingers(pose)  # the fingers held at the grasp, as propose holds them
             rot, trans = close_contact_gap(
                 rot, pose, trans, hand, obj, joint, q, 0, real_shape, dev
             )

@@ -15,6 +15,13 @@ and returns a :class:`JointAmount` rule for :func:`policies.lm.generate.generate
 An instruction with no amount, or a joint no <j> entry brings within the tolerance of its
 target, leaves the decoding free. ``benchmarks/bench_lm.py`` prints the amounts and the physics
 check's pass rates with the rule and without it (``keep_amount=False``).
+
+The rule brings the last <j> within the tolerance of the amount, not onto it: a <j> entry is a
+codebook's value, and the physics check's tolerance is also 5 degrees (2 cm), so a motion
+planned to end 4 degrees off ends outside it as often as not. :func:`stated_end` gives the
+value a decoded motion is to end on, and :func:`policies.lm.generated_sequence.anchored_joint`
+eases the carried motion onto it, as it eases the start onto the object's start state
+(``keep_end=False``: the end as decoded).
 """
 
 from __future__ import annotations
@@ -44,6 +51,29 @@ def joint_values(tokenizer, vocab: Vocabulary, obj, joint: int, probe: torch.Ten
     axis = np.asarray(obj.joint_axis_world(joint, None), dtype=np.float64)
     lo, hi = (float(v) for v in obj.joint_ranges[joint])
     return np.clip(jv.numpy().astype(np.float64) @ (axis / np.linalg.norm(axis)), lo, hi)
+
+
+END_SNAP_TOLERANCES = 2.0
+"""A decoded end this many success tolerances or nearer a stated value is moved onto it
+(:func:`stated_end`); a farther one (the rule off, or out of reach) is kept."""
+
+
+def stated_end(end: float, targets, joint_type: str) -> float | None:
+    """The stated value a decoded motion ending at ``end`` is to end on: the nearest of
+    ``targets`` within :data:`END_SNAP_TOLERANCES` tolerances of it, else ``None``.
+
+    Args:
+        end: the decoded motion's last joint value, rad or m.
+        targets: the values the instruction's amount means (:attr:`JointAmount.targets`).
+        joint_type: ``"revolute"`` or ``"prismatic"`` (the tolerance's unit).
+    """
+    from policies.lm.instruction import tolerance
+
+    values = [float(t) for t in targets]
+    if not values:
+        return None
+    nearest = min(values, key=lambda t: abs(t - end))
+    return nearest if abs(nearest - end) <= END_SNAP_TOLERANCES * tolerance(joint_type) else None
 
 
 class JointAmount(DecodeConstraint):

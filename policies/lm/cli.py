@@ -226,6 +226,18 @@ def register_generate(subparsers) -> None:
         help="generation: keep a carried grasp where it decoded (default: a hand left a little "
         "off the moved part's pushing side is moved onto it)",
     )
+    g.add_argument(
+        "--free-fingers",
+        action="store_true",
+        help="generation: keep every keyframe's fingers as decoded (default: a carried hand's "
+        "fingers keep the grasp keyframe's articulation)",
+    )
+    g.add_argument(
+        "--free-end",
+        action="store_true",
+        help="generation: end the joint's motion where its last token decodes (default: on "
+        "the stated amount, where the instruction states one)",
+    )
     g.add_argument("--out", required=True, metavar="DIR", help="output directory")
     g.add_argument("--overwrite", action="store_true", help="replace existing sample files")
     g.add_argument("--video", action="store_true", help="render each sample with the object")
@@ -292,6 +304,8 @@ def run_generate(args: argparse.Namespace) -> int:
         keep_orientation=not args.free_orientation,
         keep_push=not args.free_push,
         keep_touch=not args.free_touch,
+        keep_fingers=not args.free_fingers,
+        keep_end=not args.free_end,
     )
     os.makedirs(args.out, exist_ok=True)
     rows = []

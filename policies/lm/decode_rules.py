@@ -69,6 +69,17 @@ class DecodeRules:
     way: float | None = None
 
     @property
+    def amount(self) -> tuple[float, ...]:
+        """The values the instruction's stated amount means (rad or m; the :class:`JointAmount
+        <policies.lm.amount_constraint.JointAmount>` rule's targets), empty without that rule."""
+        from policies.lm.amount_constraint import JointAmount
+
+        for c in self.constraints:
+            if isinstance(c, JointAmount):
+                return tuple(float(t) for t in c.targets.tolist())
+        return ()
+
+    @property
     def where(self) -> bool:
         """Whether a rule of where or how to hold (side, region, orientation) applies."""
         return self.side is not None or self.region is not None or self.orientation is not None

@@ -89,17 +89,27 @@ def load_sequence(path: str | os.PathLike) -> dict:
         ) from None
 
 
-def anchored_joint(values: np.ndarray, start: float) -> np.ndarray:
+def anchored_joint(values: np.ndarray, start: float, end: float | None = None) -> np.ndarray:
     """A decoded joint trajectory moved to begin at the object's start state, float32: the
     offset fades out with the joint's progress and the decoded end (the amount) is kept; one
     that does not move is shifted whole
-    (:func:`haoi_envs.objects.start_anchor.anchored_to_start`).
+    (:func:`haoi_envs.objects.start_anchor.anchored_to_start`). With ``end``, the trajectory
+    also ends there: the end's offset fades in with the same progress, so it stays monotonic
+    where it was (a still one is left as shifted).
 
     Args:
         values: (T,) decoded joint values, rad or m.
         start: the object's joint value at the start.
+        end: the value to end on (the instruction's stated amount,
+            :func:`policies.lm.amount_constraint.stated_end`), or ``None``: the decoded end.
     """
-    return anchored_to_start(values, start, shift_still=True).astype(np.float32)
+    v = np.asarray(values, dtype=np.float64)
+    out = anchored_to_start(v, start, shift_still=True)
+    span = v[-1] - v[0]
+    if end is not None and abs(span) > 1e-9:
+        progress = np.clip((v - v[0]) / span, 0.0, 1.0)
+        out = out + (float(end) - v[-1]) * progress
+    return out.astype(np.float32)
 
 
 def decode_sequence(
@@ -116,6 +126,8 @@ def decode_sequence(
     device: str | torch.device = "cpu",
     known: KnownFrames | None = None,
     touch: bool = False,
+    hold: bool = False,
+    amount: tuple[float, ...] = (),
 ) -> GeneratedSequence:
     """Decodes keyframe tokens into a full-rate dataset-format sequence.
 
@@ -143,6 +155,13 @@ def decode_sequence(
         touch: with ``follow_from``: a hand left a little off the moved part's pushing side
             at that frame is moved onto it
             (:func:`policies.lm.contact_closure.close_contact_gap`).
+        hold: with ``follow_from``: the fingers keep that frame's articulation from there on
+            (:func:`policies.lm.finger_hold.hold_fingers`).
+        amount: with ``follow_from``: the values the instruction's stated amount means (rad or
+            m; :attr:`JointAmount.targets <policies.lm.amount_constraint.JointAmount>`); the
+            anchored joint trajectory ends on the one nearest its decoded end where that lies
+            within :data:`~policies.lm.amount_constraint.END_SNAP_TOLERANCES` tolerances of
+            it (:func:`policies.lm.amount_constraint.stated_end`). Empty: the decoded end.
     """
     from haoi_envs.hand.mjcf import continuous_wrist_angles, params_to_qpos
     from policies.lm.motion_timing import decoded_timestep
@@ -166,11 +185,19 @@ def decode_sequence(
     q_full = extra["q"].astype(np.float32)
     q_full[:, joint] = np.clip(q_full[:, joint], lo, hi)
     if follow_from is not None:
+        from policies.lm.amount_constraint import stated_end
         from policies.lm.follow_part import follow_part
 
         decoded = float(q_full[follow_from, joint])
-        q_full[:, joint] = np.clip(anchored_joint(q_full[:, joint], float(q0[joint])), lo, hi)
+        kind = obj.joints[joint].type
+        end = stated_end(float(q_full[-1, joint]), amount, kind) if amount else None
+        anchored = anchored_joint(q_full[:, joint], float(q0[joint]), end)
+        q_full[:, joint] = np.clip(anchored, lo, hi)
         rot, trans = follow_part(rot, trans, obj, joint, q_full, follow_from, q_ref=decoded)
+        if hold:
+            from policies.lm.finger_hold import hold_fingers
+
+            pose = hold_fingers(pose, follow_from)
     hand = tokenizer.model.hand
     if follow_from is not None and touch:
         from policies.lm.contact_closure import close_contact_gap

@@ -121,6 +121,8 @@ class TokenPolicy:
         keep_orientation: bool = True,
         keep_push: bool = True,
         keep_touch: bool = True,
+        keep_fingers: bool = True,
+        keep_end: bool = True,
     ) -> list[GeneratedSequence]:
         """Proposes n trajectories for an instruction and an object.
 
@@ -169,6 +171,13 @@ class TokenPolicy:
             keep_touch: generation, with ``follow``: a grasp left a little off the moved
                 part's pushing side at the start is moved onto it, and carried with the part
                 from there (:mod:`policies.lm.contact_closure`).
+            keep_fingers: generation, with ``follow``: the fingers keep the grasp keyframe's
+                articulation while the hand is carried (:mod:`policies.lm.finger_hold`);
+                ``False``: every keyframe's fingers as decoded.
+            keep_end: generation, with ``keep_amount`` and ``follow``: the joint's planned
+                motion ends on the stated amount (the <j> rule brings its last keyframe only
+                within the tolerance of it; :func:`policies.lm.amount_constraint.stated_end`);
+                ``False``: it ends where its last <j> decodes.
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
@@ -212,6 +221,7 @@ class TokenPolicy:
             prompt = build_prompt(task, ctx, vocab, known=known, gap=gap)
             known_tokens = ctx
         joined = None if task == "generation" or not follow else context_frames(cfg, context, task)
+        amount: tuple[float, ...] = ()
         carry = 0 if follow and task == "generation" else None  # the wrist from the grasp on
         cond = conditioning([oi] * n, [instruction] * n, self.encoder, cfg)
         if task == "generation":
@@ -224,6 +234,8 @@ class TokenPolicy:
             outs = generate_with_rules(
                 self.model, self.tokenizer, cond, prompt, sampling, seed, rules, obj, j, q0
             )
+            if keep_end and follow:
+                amount = rules.amount
         else:
             from policies.lm.constraint import known_grasp
             from policies.lm.prompts import known_frames
@@ -244,7 +256,18 @@ class TokenPolicy:
             if len(out) < 2:
                 out = torch.cat([out, out])[:2] if len(out) else ctx[:1].repeat(2, 1)
             seq = self.to_sequence(
-                out, obj, j, q0, instruction, task, shape, carry, joined, keep_touch
+                out,
+                obj,
+                j,
+                q0,
+                instruction,
+                task,
+                shape,
+                carry,
+                joined,
+                keep_touch,
+                keep_fingers,
+                amount,
             )
             result.append(seq)
         if rerank > 1:
@@ -270,6 +293,8 @@ class TokenPolicy:
         follow_from: int | None = None,
         known: KnownFrames | None = None,
         touch: bool = False,
+        hold: bool = False,
+        amount: tuple[float, ...] = (),
     ) -> GeneratedSequence:
         """Decodes keyframe tokens into a full-rate dataset-format sequence
         (:func:`policies.lm.generated_sequence.decode_sequence`)."""
@@ -287,6 +312,8 @@ class TokenPolicy:
             self.device,
             known,
             touch,
+            hold,
+            amount,
         )
 
     # ------------------------------------------------------------------ environments
