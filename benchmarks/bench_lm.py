@@ -393,7 +393,7 @@ def bench_physics(
         checks["verified"] = verified[k]
         # The ceiling of any token model: the real sequence's own keyframe tokens, decoded
         # (wrist as decoded, and carried with the part as generated motions are, without the
-        # touch: the tokens' own grasp).
+        # touch, the finger hold or the end on the amount: the tokens' own grasp and motion).
         for name, carry in (("tokenised", None), ("tokenised_follow", 0)):
             own = policy.to_sequence(
                 test.sequence_tokens(int(i)),
@@ -616,9 +616,11 @@ def _words(
             q0 = np.asarray(obj.joint_ranges)[:, 0].copy()
             q0[j] = start
             text = task_sentence(obj, kind, j, target, lo)
+            # The end as its last <j> decodes: with ``keep_end`` (propose's default) a motion
+            # the amount rule brings near the target ends on it, true by construction.
             seq = policy.propose(
                 text, obj, n=1, seed=n_case, joint=j, q_start=q0, sampling=sampling,
-                rerank=rerank, keep_side=keep_side, keep_amount=keep_amount,
+                rerank=rerank, keep_side=keep_side, keep_amount=keep_amount, keep_end=False,
             )[0]  # fmt: skip
             end = float(seq.arrays["object_q"][-1, j])
             stats["direction"][0] += int((end - start) * (target - start) > 0)

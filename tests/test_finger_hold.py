@@ -19,7 +19,9 @@ def test_the_fingers_are_held_from_the_grasp_frame_on():
     np.testing.assert_array_equal(held[4:], np.repeat(pose[4:5], 8, 0))
     np.testing.assert_array_equal(hold_fingers(pose)[7], pose[0])
     assert not np.array_equal(pose[5], pose[4])  # the input is left alone
-    np.testing.assert_array_equal(hold_fingers(pose, 11), np.concatenate([pose[:11], pose[11:]]))
+    last = hold_fingers(pose, 11)  # held from the last frame: nothing before it changes
+    np.testing.assert_array_equal(last, pose)
+    assert not np.array_equal(hold_fingers(pose, 10)[11], pose[11])
 
 
 @pytest.mark.parametrize(
@@ -60,3 +62,17 @@ def test_a_generated_motion_keeps_its_grasp_fingers():
         np.testing.assert_allclose(hinges, np.repeat(hinges[:1], T, 0), atol=1e-6)
         wandered += int(np.abs(b["hand_pose"] - b["hand_pose"][:1]).max() > 1e-3)
     assert wandered >= 1  # the decoded fingers do move, so the hold changed something
+    # Not carried (``follow=False``): neither the hold nor the end on the amount applies.
+    (a,) = policy.propose(text, obj, joint=0, seed=0, follow=False)
+    (b,) = policy.propose(
+        text, obj, joint=0, seed=0, follow=False, keep_fingers=False, keep_end=False
+    )
+    for key in ("hand_pose", "object_q", "hand_trans"):
+        np.testing.assert_array_equal(a.as_dict()[key], b.as_dict()[key])
+    assert np.abs(a.as_dict()["hand_pose"] - a.as_dict()["hand_pose"][:1]).max() > 0
+    # A completion is not carried either: its fingers are its keyframes' own.
+    (p,) = policy.propose(text, obj, "prediction", context=held.as_dict(), joint=0, seed=0)
+    (q,) = policy.propose(
+        text, obj, "prediction", context=held.as_dict(), joint=0, seed=0, keep_fingers=False
+    )
+    np.testing.assert_array_equal(p.as_dict()["hand_pose"], q.as_dict()["hand_pose"])

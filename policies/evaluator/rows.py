@@ -97,9 +97,13 @@ class TokenModelRow:
             order as the motions the row is called with (``corpus.index``).
         sampling: how ids are drawn (default: temperature 1, top-p 0.95).
         follow: generation: carry the first keyframe's wrist with the moved part by the decoded
-            joint's change; prediction and interpolation: join the generated keyframes to the
-            real known ones; as :meth:`~policies.lm.policy.TokenPolicy.propose` does
-            (:mod:`policies.lm.follow_part`, :mod:`policies.lm.join_known`).
+            joint's change, hold its fingers at the grasp and bring the grasp onto the part;
+            prediction and interpolation: join the generated keyframes to the real known ones;
+            as :meth:`~policies.lm.policy.TokenPolicy.propose` does
+            (:mod:`policies.lm.follow_part`, :mod:`policies.lm.finger_hold`,
+            :mod:`policies.lm.contact_closure`, :mod:`policies.lm.join_known`), except that
+            the joint is left as decoded (``propose`` anchors it to the start state and ends it
+            on the stated amount).
         rules: decode under the instruction's rules as
             :meth:`~policies.lm.policy.TokenPolicy.propose` does: generation with the named
             side, the stated amount and the grasp's reach (:mod:`policies.lm.decode_rules`), a
@@ -327,6 +331,7 @@ class TokenModelRow:
 
             rot, trans = follow_part(rot, trans, obj, joint, q)
             pose = hold_fingers(pose)  # the fingers held at the grasp, as propose holds them
+            # (the joint values stay as decoded: no start anchoring, no end on the amount)
             rot, trans = close_contact_gap(
                 rot, pose, trans, hand, obj, joint, q, 0, real_shape, dev
             )

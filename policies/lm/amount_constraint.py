@@ -17,11 +17,12 @@ target, leaves the decoding free. ``benchmarks/bench_lm.py`` prints the amounts 
 check's pass rates with the rule and without it (``keep_amount=False``).
 
 The rule brings the last <j> within the tolerance of the amount, not onto it: a <j> entry is a
-codebook's value, and the physics check's tolerance is also 5 degrees (2 cm), so a motion
-planned to end 4 degrees off ends outside it as often as not. :func:`stated_end` gives the
-value a decoded motion is to end on, and :func:`policies.lm.generated_sequence.anchored_joint`
-eases the carried motion onto it, as it eases the start onto the object's start state
-(``keep_end=False``: the end as decoded).
+codebook's value decoded with a probe frame's other tokens (:func:`joint_values`), so the
+output's own decode lands a little elsewhere, and a hinge's physics tolerance is the same 5
+degrees: a motion planned to end 4 degrees off ends outside it about as often as not.
+:func:`stated_end` gives the value a decoded motion is to end on, and
+:func:`policies.lm.generated_sequence.anchored_joint` eases the carried motion onto it, as it
+eases the start onto the object's start state (``keep_end=False``: the end as decoded).
 """
 
 from __future__ import annotations
@@ -54,8 +55,8 @@ def joint_values(tokenizer, vocab: Vocabulary, obj, joint: int, probe: torch.Ten
 
 
 END_SNAP_TOLERANCES = 2.0
-"""A decoded end this many success tolerances or nearer a stated value is moved onto it
-(:func:`stated_end`); a farther one (the rule off, or out of reach) is kept."""
+"""A decoded end this many of the rule's tolerances (5 degrees, 1 cm) or nearer a stated value
+is moved onto it (:func:`stated_end`); a farther one is kept."""
 
 
 def stated_end(end: float, targets, joint_type: str) -> float | None:

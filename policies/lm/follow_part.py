@@ -9,10 +9,13 @@ and a hand that drifts off the part stops carrying it.
 
 :func:`follow_part` restores the data's relation: from a chosen frame on, the wrist is the
 wrist of that frame carried rigidly with the part by the decoded joint's change, while the
-fingers keep their decoded articulation. The joint values, and so every reading of the amount,
-are unchanged. :meth:`TokenPolicy.propose <policies.lm.policy.TokenPolicy.propose>` applies it
-to generated motions (``follow=False``, ``haoi generate --free-follow`` turn it off);
-``benchmarks/bench_lm.py`` reports the physics check with and without it.
+fingers keep their decoded articulation; the joint values are unchanged (``propose`` also
+anchors them to the start state and, by default, ends them on the stated amount and holds the
+fingers at the grasp: :func:`policies.lm.generated_sequence.anchored_joint`,
+:mod:`policies.lm.finger_hold`). :meth:`TokenPolicy.propose
+<policies.lm.policy.TokenPolicy.propose>` applies it to generated motions (``follow=False``,
+``haoi generate --free-follow`` turn it off); ``benchmarks/bench_lm.py`` reports the physics
+check with and without it.
 """
 
 from __future__ import annotations

@@ -95,7 +95,8 @@ def anchored_joint(values: np.ndarray, start: float, end: float | None = None) -
     that does not move is shifted whole
     (:func:`haoi_envs.objects.start_anchor.anchored_to_start`). With ``end``, the trajectory
     also ends there: the end's offset fades in with the same progress, so it stays monotonic
-    where it was (a still one is left as shifted).
+    where it was. A trajectory that ends where it began (a still one, or one that goes and
+    comes back) has no progress to ease along: it is shifted whole and ``end`` is ignored.
 
     Args:
         values: (T,) decoded joint values, rad or m.

@@ -157,10 +157,10 @@ class TokenPolicy:
             keep_grasp: prediction and interpolation: draw <g> among the entries the known
                 frames use (:func:`policies.lm.constraint.known_grasp`).
             follow: generation: carry the grasp keyframe's wrist with the moved part by the
-                decoded joint's change (:mod:`policies.lm.follow_part`; the fingers keep their
-                decoded articulation). Prediction and interpolation with a context of frames:
-                keep the context's known keyframes and join the generated ones to them
-                (:mod:`policies.lm.join_known`).
+                decoded joint's change (:mod:`policies.lm.follow_part`; the fingers as
+                ``keep_fingers`` says, the joint's end as ``keep_end`` says). Prediction and
+                interpolation with a context of frames: keep the context's known keyframes and
+                join the generated ones to them (:mod:`policies.lm.join_known`).
             keep_orientation: generation, with ``keep_side``: the grasp's palm and fingers
                 face the way the instruction says (:mod:`policies.lm.orientation_constraint`).
             keep_push: generation, with ``keep_reach``: the grasp keyframe must also hold a
@@ -174,10 +174,12 @@ class TokenPolicy:
             keep_fingers: generation, with ``follow``: the fingers keep the grasp keyframe's
                 articulation while the hand is carried (:mod:`policies.lm.finger_hold`);
                 ``False``: every keyframe's fingers as decoded.
-            keep_end: generation, with ``keep_amount`` and ``follow``: the joint's planned
-                motion ends on the stated amount (the <j> rule brings its last keyframe only
-                within the tolerance of it; :func:`policies.lm.amount_constraint.stated_end`);
-                ``False``: it ends where its last <j> decodes.
+            keep_end: generation, with ``keep_amount`` and ``follow``: where the stated
+                amount's <j> rule applies, the joint's planned motion ends on the stated value
+                nearest its decoded end when that lies within two of the rule's tolerances
+                (the rule brings its last keyframe only within one of it;
+                :func:`policies.lm.amount_constraint.stated_end`); ``False``: it ends where its
+                last <j> decodes.
 
         Raises:
             LMInputError: an empty instruction, an unknown task, a missing or ill-shaped context,
