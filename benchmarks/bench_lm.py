@@ -52,7 +52,7 @@ import numpy as np
 import torch
 
 from haoi_envs.constants import CATEGORIES
-from haoi_envs.data.schema import HAND_POSE, HAND_ROT, HAND_TRANS
+from haoi_envs.data.schema import HAND_POSE, HAND_ROT, HAND_TRANS, motion_start
 from haoi_envs.demo_stages import DemoRequest
 from policies.lm.batches import BatchMaker, batch_sequences
 from policies.lm.checkpoint import tokenizer_checksum
@@ -219,7 +219,7 @@ def bench_completion(policy, train, test, seqs: np.ndarray, encoder) -> dict:
                             full,
                             obj,
                             j,
-                            np.asarray(item["start"]),
+                            motion_start(item),
                             test.instruction[i],
                             task,
                             test.shape[i],
@@ -351,7 +351,7 @@ def bench_physics(
         env = envs[key]
         j = int(item["joint"])
         target = float(item["goal"][j])
-        q0 = np.asarray(item["start"])
+        q0 = motion_start(item)  # the state the instruction describes the motion from
         checks = {}
         for name, _, sampling, reranked, switches in PHYSICS_ROWS[:1] if quick else PHYSICS_ROWS:
             seq = policy.propose(
@@ -517,7 +517,7 @@ def bench_region(policy, test, seqs: np.ndarray) -> dict:
         item = ds.raw(int(test.index[i]))
         c = str(item["category"])
         obj = make_object(c, int(item["instance"]), variant=str(item["variant"]) or None)
-        j, q0 = int(item["joint"]), np.asarray(item["start"], dtype=np.float64)
+        j, q0 = int(item["joint"]), motion_start(item)
         text = str(item["instruction"])
         label = named_region(text, obj, obj.joints[j].part)
         facing = named_orientation(text)

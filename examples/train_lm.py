@@ -16,6 +16,7 @@ from dataclasses import replace
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from haoi_envs.data import HaoiLangDataset
+from haoi_envs.data.schema import motion_start
 from policies.lm import LMConfig, LMTrainConfig, TokenPolicy, physics_check, train_lm
 from policies.tokenizer import TokenizerConfig, TrainConfig, train_tokenizer
 
@@ -62,7 +63,7 @@ def main() -> None:
     for task in ("generation", "prediction", "interpolation"):
         context = None if task == "generation" else item
         seq = policy.propose(item["instruction"], obj, task, context=context, n=1, seed=0,
-                             joint=int(item["joint"]), q_start=item["start"])[0]  # fmt: skip
+                             joint=int(item["joint"]), q_start=motion_start(item))[0]  # fmt: skip
         q = seq.arrays["object_q"][:, int(item["joint"])]
         path = seq.save(os.path.join(args.out, f"{task}.npz"))
         print(f"{task}: {len(seq.tokens)} keyframes, {len(q)} frames, joint {q[0]:.2f} -> "

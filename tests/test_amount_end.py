@@ -42,6 +42,24 @@ def test_a_decoded_joint_is_eased_onto_both_ends():
     assert (np.diff(fall) <= 1e-7).all()
 
 
+def test_the_shared_anchoring_eases_each_joint_onto_its_end():
+    """Per joint of a (T, J) trajectory: a moving one begins at its start and ends on its end;
+    a still one is kept (or shifted to its start) and never moved to its end."""
+    from haoi_envs.objects.start_anchor import anchored_to_start
+
+    v = np.array([[0.1, 0.5], [0.2, 0.5], [0.4, 0.5]])
+    out = anchored_to_start(v, start=[0.0, 0.3], end=[0.5, 0.9])
+    np.testing.assert_allclose(
+        out[:, 0], [0.0, 0.2 - 0.1 * 2 / 3 + 0.1 / 3, 0.5]
+    )  # start's offset out, end's in
+    np.testing.assert_allclose(out[:, 1], 0.5)  # still: as recorded, the end ignored
+    shifted = anchored_to_start(v, start=[0.0, 0.3], shift_still=True, end=[0.5, 0.9])
+    np.testing.assert_allclose(shifted[:, 1], 0.3)
+    np.testing.assert_allclose(
+        anchored_to_start(v, [0.0, 0.3], end=v[-1]), anchored_to_start(v, [0.0, 0.3])
+    )
+
+
 def test_a_generated_motion_ends_on_the_stated_amount():
     """With ``keep_end`` (the default) a proposal's joint ends on the amount the instruction
     states; without it where its last <j> decodes (within the rule's tolerance of it). The

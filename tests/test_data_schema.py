@@ -147,3 +147,17 @@ def test_rejected_attempt_validates_reason():
     RejectedAttempt("penetration", 3, "open", 0, "edge", "3.1 mm")
     with pytest.raises(InvalidChoiceError, match="rejection reason"):
         RejectedAttempt("too_slow", 3, "open", 0)
+
+
+def test_the_motion_starts_at_the_first_joint_state_not_the_set_start():
+    """``motion_start`` is ``object_q[0]``, for a record and for its raw mapping alike, and
+    differs from :data:`START` where the grasp moved the part before the motion began."""
+    q = np.linspace(0.3, 1.0, 7)[:, None] * np.ones((1, 2))
+    rec = SequenceRecord(**record_kwargs(J=2, object_q=q, start=np.zeros(2)))
+    first = schema.motion_start(rec)
+    assert first.dtype == np.float64 and first.shape == (2,)
+    np.testing.assert_allclose(first, 0.3)
+    np.testing.assert_allclose(schema.motion_start(rec.to_dict()), first)
+    assert not np.allclose(first, rec.start)
+    first[0] = 9.0  # a copy: the record is untouched
+    assert rec.object_q[0, 0] == pytest.approx(0.3)

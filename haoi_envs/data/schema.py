@@ -12,6 +12,7 @@ tests never spell a key twice. :data:`FRAME_FIELDS` lists the per-frame arrays,
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -117,7 +118,13 @@ FRAME_FIELDS: tuple[FieldSpec, ...] = (
 
 SEQUENCE_FIELDS: tuple[FieldSpec, ...] = (
     FieldSpec(HAND_SHAPE, (NUM_HAND_SHAPE,), "float32", "MANO shape parameters"),
-    FieldSpec(START, ("J",), "float64", "object joint values at the start, rad or m"),
+    FieldSpec(
+        START,
+        ("J",),
+        "float64",
+        "object joint values the synthesis set before the hand closed on the part, rad or m "
+        "(the recorded motion begins at object_q[0]: motion_start)",
+    ),
     FieldSpec(GOAL, ("J",), "float64", "goal joint values, rad or m"),
     FieldSpec(GRASP_POINT, (3,), "float64", "grasp point on the part surface at the start, m"),
     FieldSpec(GRASP_DIR, (3,), "float64", "grasp direction D = p - g (centre of mass), m"),
@@ -314,6 +321,23 @@ def joint_vector(axis: np.ndarray, q: np.ndarray) -> np.ndarray:
     a = np.asarray(axis, dtype=np.float64)
     a = a / np.linalg.norm(a)
     return np.asarray(q, dtype=np.float64)[:, None] * a[None, :]
+
+
+def motion_start(record) -> np.ndarray:
+    """(J,) the object's joint values when a recorded motion begins, rad or m, float64.
+
+    This is ``object_q[0]``, the state the caption and the instruction describe the motion from
+    ("by 9 degrees" is ``object_q[-1] - object_q[0]``). :data:`START` is the state the synthesis
+    set before the hand closed on the part, and closing the grasp may move the part: in the
+    default build by up to 0.6 rad on scissors and 0.4 rad on eyeglasses. Anything that asks for
+    a recorded instruction's motion again (the language model's benchmarks, its verification)
+    starts the object here.
+
+    Args:
+        record: a :class:`SequenceRecord` or a mapping of its keys (``HaoiLangDataset.raw``).
+    """
+    q = record[OBJECT_Q] if isinstance(record, Mapping) else record.object_q
+    return np.asarray(q[0], dtype=np.float64).copy()
 
 
 def check_joint_type(joint_type: str) -> None:

@@ -88,11 +88,13 @@ def tokenizer_mpjpe_mm(tokenizer, records: Sequence[SequenceRecord]) -> float:
 
 
 def lm_physics(policy, records: Sequence[SequenceRecord]) -> dict:
-    """Greedy generation for each sequence's instruction, object and start, checked with physics.
+    """Greedy generation for each sequence's instruction, object and motion start
+    (:func:`haoi_envs.data.schema.motion_start`), checked with physics.
 
     Returns:
         ``successes``, ``n``, and ``per_category`` successes.
     """
+    from haoi_envs.data.schema import motion_start
     from policies.lm.physics_check import physics_check
     from policies.lm.policy import PLAN_SAMPLING
 
@@ -106,7 +108,7 @@ def lm_physics(policy, records: Sequence[SequenceRecord]) -> dict:
             n=1,
             seed=0,
             joint=j,
-            q_start=np.asarray(r.start),
+            q_start=motion_start(r),  # the state its instruction describes the motion from
             sampling=PLAN_SAMPLING,
         )[0]
         check = physics_check(

@@ -104,13 +104,7 @@ def anchored_joint(values: np.ndarray, start: float, end: float | None = None) -
         end: the value to end on (the instruction's stated amount,
             :func:`policies.lm.amount_constraint.stated_end`), or ``None``: the decoded end.
     """
-    v = np.asarray(values, dtype=np.float64)
-    out = anchored_to_start(v, start, shift_still=True)
-    span = v[-1] - v[0]
-    if end is not None and abs(span) > 1e-9:
-        progress = np.clip((v - v[0]) / span, 0.0, 1.0)
-        out = out + (float(end) - v[-1]) * progress
-    return out.astype(np.float32)
+    return anchored_to_start(values, start, shift_still=True, end=end).astype(np.float32)
 
 
 def decode_sequence(
