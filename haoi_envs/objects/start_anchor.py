@@ -18,8 +18,8 @@ def anchored_to_start(values: np.ndarray, start, shift_still: bool = False, end=
     ``p_t = clip((values[t] - values[0]) / (values[-1] - values[0]), 0, 1)`` per joint: the
     trajectory begins at ``start``, ends where it ended, and stays monotonic where it was.
     With ``end``, it also ends there: ``+ (end - values[-1]) p_t``, the same progress easing
-    in the end's offset as it eases out the start's (a joint that does not move keeps its end
-    offset out: it has no progress to ease along).
+    in the end's offset as it eases out the start's (a joint that does not move is never moved
+    to ``end``: it has no progress to ease along).
 
     Args:
         values: (T,) or (T, J) joint values, rad or m.
