@@ -184,8 +184,7 @@ def decode_sequence(
         from policies.lm.follow_part import follow_part
 
         decoded = float(q_full[follow_from, joint])
-        kind = obj.joints[joint].type
-        end = stated_end(float(q_full[-1, joint]), amount, kind) if amount else None
+        end = stated_end(float(q_full[-1, joint]), amount, obj.joints[joint].type)
         anchored = anchored_joint(q_full[:, joint], float(q0[joint]), end)
         q_full[:, joint] = np.clip(anchored, lo, hi)
         rot, trans = follow_part(rot, trans, obj, joint, q_full, follow_from, q_ref=decoded)
