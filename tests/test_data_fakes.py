@@ -18,8 +18,14 @@ JOINTS = {"eyeglasses": 2}
 REASONS = ("goal_not_reached", "penetration", "lost_contact")
 
 
-def fake_record(category: str, instance: int, k: int, seed: int, frames: int) -> SequenceRecord:
-    """A valid record whose length varies with k (frames - k % 3)."""
+def fake_record(
+    category: str, instance: int, k: int, seed: int, frames: int, start_offset: float = 0.0
+) -> SequenceRecord:
+    """A valid record whose length varies with k (frames - k % 3).
+
+    ``start_offset`` (rad) sets ``start`` that far from ``object_q[0]``, as when closing the
+    grasp moved the part.
+    """
     rng = np.random.default_rng([seed, instance, k])
     T = frames - (k % 3)
     J = JOINTS.get(category, 1)
@@ -48,7 +54,7 @@ def fake_record(category: str, instance: int, k: int, seed: int, frames: int) ->
         variant="default",
         joint=0,
         task=task,
-        start=q[0],
+        start=q[0] + start_offset,
         goal=q[-1],
         grasp_point=gp,
         grasp_part="lid",
@@ -68,7 +74,7 @@ def fake_generator(unit, config) -> UnitResult:
 
     Options: ``fail_instances`` (raise ValueError); ``interrupt_instance`` (raise
     KeyboardInterrupt while the file ``interrupt_flag`` exists); ``calls_dir`` (touch a file per
-    call, to count them).
+    call, to count them); ``start_offset`` (see :func:`fake_record`).
     """
     opts = config.options
     calls = opts.get("calls_dir")
@@ -87,5 +93,14 @@ def fake_generator(unit, config) -> UnitResult:
         if k % 4 == 3:
             rejected.append(RejectedAttempt(REASONS[k % 3], seed * 1000 + k, "open", 0, "edge"))
         else:
-            records.append(fake_record(unit.category, unit.instance, k, seed, config.frames))
+            records.append(
+                fake_record(
+                    unit.category,
+                    unit.instance,
+                    k,
+                    seed,
+                    config.frames,
+                    opts.get("start_offset", 0.0),
+                )
+            )
     return UnitResult(tuple(records), tuple(rejected), {"joint_names": ["hinge"]}, 0.0)

@@ -116,3 +116,83 @@ def test_every_recipe_command_is_a_valid_haoi_command():
         for name, values in step.get("for_each", {"_": ["_"]}).items():
             args = parser.parse_args([a.replace(name, values[0]) for a in argv[1:]])
             assert callable(args.func), shlex.join(argv)
+
+
+def test_a_retrained_language_model_is_packed_beside_the_kept_policies(tmp_path):
+    """``haoi models pack --keep-policies``: the new LM is packed and measured, the policies,
+    their episodes and numbers are kept byte for byte, the old LM's evaluation is not."""
+    from test_lm_train import _cfg, lm_config
+    from test_tokenizer_fixtures import build_fake_dataset, tiny_config
+
+    from haoi_envs.cli.main import build_parser
+    from haoi_envs.errors import InvalidArgumentError
+    from policies.checkpoints import sha256_of
+    from policies.defaults.pack import PackConfig, pack
+    from policies.lm.trainer import train_lm
+    from policies.tokenizer import Tokenizer
+
+    data = build_fake_dataset(tmp_path / "data")
+    tok = tmp_path / "tok"
+    Tokenizer.from_config(tiny_config(), seed=0).save(tok)
+    lm = tmp_path / "lm"
+    train_lm(_cfg(data, str(tok), lm, steps=2, val_every=2), lm_config())
+    old = tmp_path / "old"
+    shutil.copytree(store.MODELS_DIR, old)
+    before = read_manifest(old)
+    out = tmp_path / "models"
+    recipe = str(old / store.RECIPE_FILE)
+    m = pack(
+        PackConfig(
+            str(lm),
+            {},
+            data,
+            None,
+            str(out),
+            recipe,
+            sequences_per_category=1,
+            keep_policies=str(old),
+        ),
+        progress=False,
+    )
+    assert store.check_files(out) == [] and m == read_manifest(out)
+    kept = {k: v for k, v in before["files"].items() if k.startswith(store.IMITATION_DIR + "/")}
+    assert len(kept) == 2 * len(before["imitation"])
+    assert {k: m["files"][k] for k in kept} == kept
+    assert m["sample"]["episodes"] == before["sample"]["episodes"]
+    assert (out / "sample" / "episodes.jsonl").read_bytes() == (
+        old / "sample" / "episodes.jsonl"
+    ).read_bytes()
+    for k in ("original", "packed"):
+        assert m["sample"][k]["policy_success"] == before["sample"][k]["policy_success"]
+    assert m["held_out"]["imitation"] == before["held_out"]["imitation"]
+    assert m["held_out"]["lm"] == {}  # the old model's evaluation does not describe this one
+    assert m["sample"]["sequences"] == 2 and m["sample"]["packed"]["lm_physics"]["n"] == 2
+    assert set(m["sample"]["packed"]["lm_physics"]["per_category"]) <= {"laptop", "box"}
+    assert m["sources"]["policies_kept_from"]["packed_at_commit"] == before["packed_at_commit"]
+    assert m["fp16"]["laptop"] == before["fp16"]["laptop"]
+    card = (out / store.CARD_FILE).read_text()
+    assert "haoi eval generation` on" in (old / store.CARD_FILE).read_text()
+    assert "haoi eval generation` on" not in card
+    assert sha256_of(out / "lm" / "tokenizer" / "model.safetensors") != sha256_of(
+        old / "lm" / "tokenizer" / "model.safetensors"
+    )
+    r = verify(out, categories=[])  # the new LM's numbers reproduce from the packed files
+    assert r.ok, (r.file_problems, r.number_problems)
+    # bad input: the policies given twice or not at all; a damaged kept folder
+    parser = build_parser()
+    base = ["models", "pack", "--lm", str(lm), "--data", data, "--recipe", recipe]
+    for extra, match in (
+        (["--keep-policies", str(old), "--imitation", f"laptop={old}"], "not both"),
+        ([], "not neither"),
+        (["--imitation", f"laptop={old}"], "needs --demos"),
+    ):
+        args = parser.parse_args([*base, *extra, "--out", str(tmp_path / "x")])
+        with pytest.raises(InvalidArgumentError, match=match):
+            args.func(args)
+    assert not (tmp_path / "x").exists()
+    (old / store.IMITATION_DIR / "box" / "policy.json").write_text("{}")
+    with pytest.raises(store.ShippedModelError, match=r"box/policy\.json"):
+        pack(
+            PackConfig(str(lm), {}, data, None, str(tmp_path / "y"), recipe, keep_policies=str(old))
+        )
+    assert not (tmp_path / "y").exists()

@@ -111,6 +111,35 @@ def test_corpus_tokenises_keyframes_and_caches(lm_data, tok_run, tmp_path):
     assert side in ("left", "right", "centre")
 
 
+def test_the_corpus_reads_the_object_where_the_motion_begins(tok_run, tmp_path):
+    """The prompt's object inputs are read at ``object_q[0]``, not at the synthesis's ``start``."""
+    from test_tokenizer_fixtures import build_moved_start_dataset
+
+    from haoi_envs.data.schema import motion_start
+    from policies.lm.conditioning import object_inputs
+    from policies.lm.instruction import facts_vector, parse_instruction
+
+    data = build_moved_start_dataset(tmp_path / "data", 0.2)
+    tok = Tokenizer.load(tok_run)
+    _, sha = tokenizer_checksum(tok_run)
+    cfg = lm_config()
+    c = load_corpus(data, "train", tok, sha, cfg, None)
+    ds = HaoiLangDataset(data, "train")
+    assert len(c) == len(ds) > 0
+    for i in range(len(ds)):
+        d, j = ds.raw(i), int(c.joint[i])
+        q0 = motion_start(d)
+        assert abs(float(d["start"][j]) - q0[j]) == pytest.approx(0.2)
+        assert c.start[i] == pytest.approx(q0[j])
+        oi = object_inputs(ds.object(i), j, q0, cfg.object_points)
+        np.testing.assert_allclose(c.points[i], oi.points, atol=1e-6)
+        np.testing.assert_allclose(c.joint_feats[i], oi.joint, atol=1e-6)
+    # a target's signed change, the facts the model reads, is counted from object_q[0]
+    facts = parse_instruction("open the lid to 80 degrees")
+    v = facts_vector(facts, float(c.start[0]), float(c.lo[0]), float(c.hi[0]), True)
+    assert v[2] == pytest.approx(np.deg2rad(80.0) - motion_start(ds.raw(0))[int(c.joint[0])])
+
+
 def test_training_runs_logs_and_checkpoints(lm_run):
     out, res = lm_run
     assert res.step == 6 and len(res.losses) == 6 and all(np.isfinite(res.losses))
@@ -1054,3 +1083,13 @@ def test_generated_demo_sources_greedy_and_sampled(lm_data, lm_run, tmp_path):
         assert not np.array_equal(z1["hand_pose"], za["hand_pose"])
     assert len(GeneratedSource(tmp_path / "g", "laptop")) == 3
     ds.close()
+    # A source whose grasp moved the part: the proposal starts where its motion starts.
+    from test_tokenizer_fixtures import build_moved_start_dataset
+
+    moved = build_moved_start_dataset(tmp_path / "moved", 0.2)
+    (f,) = write_generated(lm_run[0], moved, "train", "laptop", [0], str(tmp_path / "m"))
+    r = HaoiLangDataset(moved, "train").raw(0)
+    with np.load(f) as z:
+        np.testing.assert_allclose(z["start"], r["object_q"][0])
+        assert abs(float(z["start"][0]) - float(r["start"][0])) == pytest.approx(0.2)
+        np.testing.assert_allclose(z["object_q"][0], r["object_q"][0], atol=1e-6)

@@ -27,3 +27,15 @@ def build_fake_dataset(out) -> str:
         progress=False,
     )  # fmt: skip
     return str(out)
+
+
+def build_moved_start_dataset(out, start_offset: float = 0.2) -> str:
+    """Laptops (3 instances, one per split) whose ``start`` lies ``start_offset`` rad from
+    ``object_q[0]``, as when closing the grasp moved the part."""
+    build_dataset(
+        BuildConfig(out=str(out), categories=("laptop",), instances_per_category=3,
+                    grasps_per_instance=4, frames=5, seed=5, generator=FAKE_GENERATOR,
+                    options={"start_offset": start_offset}),
+        progress=False,
+    )  # fmt: skip
+    return str(out)

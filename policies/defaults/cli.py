@@ -39,7 +39,16 @@ def register(subparsers) -> None:
         help="'haoi imitate' runs, one per category",
     )
     k.add_argument("--data", required=True, metavar="DIR", help="the build they were trained on")
-    k.add_argument("--demos", required=True, metavar="DEMOS", help="the policies' demos root")
+    k.add_argument(
+        "--demos", default=None, metavar="DEMOS", help="the policies' demos root (with --imitation)"
+    )
+    k.add_argument(
+        "--keep-policies",
+        default=None,
+        metavar="MODELS",
+        help="keep the imitation policies of this packed models folder as they are (files, "
+        "sample episodes, numbers): pack a retrained language model only",
+    )
     k.add_argument("--recipe", required=True, metavar="JSON", help="the recipe file to ship")
     k.add_argument(
         "--eval-report",
@@ -110,6 +119,14 @@ def cmd_pack(args: argparse.Namespace) -> int:
 
     if os.path.exists(args.out) and not args.overwrite:
         raise InvalidArgumentError(f"--out {args.out!r} exists; pass --overwrite to replace it")
+    if (args.keep_policies is None) == (not args.imitation):
+        raise InvalidArgumentError(
+            "give the policies either as --imitation CATEGORY=RUN ... (with --demos) or as "
+            "--keep-policies MODELS, not "
+            + ("both" if args.keep_policies is not None else "neither")
+        )
+    if args.imitation and args.demos is None:
+        raise InvalidArgumentError("--imitation needs --demos, the demos root they were trained on")
     runs = {}
     for item in args.imitation:
         if "=" not in item:
@@ -130,6 +147,7 @@ def cmd_pack(args: argparse.Namespace) -> int:
         eval_report=args.eval_report,
         eval_row=args.eval_row,
         half=not args.fp32,
+        keep_policies=args.keep_policies,
     )
     m = pack(cfg)
     s = m["sample"]

@@ -46,12 +46,16 @@ class PackConfig:
         episodes_per_category: sample imitation episodes per category.
         policy_eval_episodes: held-out episodes per category of the card's policy evaluation.
         half: try fp16 storage.
+        keep_policies: a packed models folder whose imitation policies are kept as they are
+            (their files, sample episodes, numbers and held-out evaluation), so that a retrained
+            language model replaces only the shipped one; ``imitation`` and ``demos`` are then
+            unused.
     """
 
     lm: str
     imitation: dict[str, str]
     data: str
-    demos: str
+    demos: str | None
     out: str
     recipe: str
     eval_report: str | None = None
@@ -60,6 +64,7 @@ class PackConfig:
     episodes_per_category: int = 10
     policy_eval_episodes: int = 100
     half: bool = True
+    keep_policies: str | None = None
     extra: dict = field(default_factory=dict)
 
 
@@ -146,6 +151,9 @@ def _sample(cfg: PackConfig, categories: list[str]):
         n = len(ds)
         idx = sorted({round(float(x)) for x in np.linspace(0, n - 1, cfg.sequences_per_category)})
         records += [ds.record(i) for i in idx]
+    if cfg.keep_policies is not None:
+        kept = smp.load_episodes(store.sample_path(store.SAMPLE_EPISODES, cfg.keep_policies))
+        return records, smp.episodes_by_category(kept)
     specs = {
         c: episode_specs(cfg.demos, "test", c, cfg.episodes_per_category) for c in cfg.imitation
     }
@@ -184,12 +192,43 @@ def _eval_rows(report: str | None, row: str | None) -> dict:
     return out
 
 
+def _kept(cfg: PackConfig) -> dict | None:
+    """The manifest of ``cfg.keep_policies`` once its files check out (``None`` without one).
+
+    Raises:
+        ShippedModelError: no manifest there, or files that fail their checksums.
+        InvalidArgumentError: ``imitation`` runs given as well.
+    """
+    if cfg.keep_policies is None:
+        return None
+    from haoi_envs.errors import InvalidArgumentError
+
+    if cfg.imitation:
+        raise InvalidArgumentError(
+            "keep_policies keeps the policies of a packed models folder; give it or imitation "
+            f"runs, not both (imitation: {sorted(cfg.imitation)})"
+        )
+    manifest = store.read_manifest(cfg.keep_policies)
+    problems = store.check_files(cfg.keep_policies)
+    if problems:
+        raise store.ShippedModelError(
+            f"the models folder {cfg.keep_policies!r} does not match its manifest, so its "
+            "policies are not kept: " + "; ".join(problems)
+        )
+    return manifest
+
+
 def pack(cfg: PackConfig, progress: bool = True) -> dict:
     """Packs the runs into ``cfg.out``; returns the manifest.
 
+    With ``cfg.keep_policies`` the imitation policies are copied byte for byte from that
+    models folder with their sample episodes, their numbers and their held-out evaluation (the
+    files are checked against its manifest first); only the language model and its tokenizer
+    are packed and measured.
+
     Raises:
         ShippedModelError: the packed models exceed the size limit
-            (:data:`~policies.defaults.store.SIZE_LIMIT_BYTES`).
+            (:data:`~policies.defaults.store.SIZE_LIMIT_BYTES`), or the kept folder is damaged.
     """
     from tqdm import tqdm
 
@@ -198,36 +237,58 @@ def pack(cfg: PackConfig, progress: bool = True) -> dict:
     from policies.imitation.evaluate import evaluate
 
     t0 = time.perf_counter()
-    cats = list(cfg.imitation)
+    kept = _kept(cfg)
+    cats = list(kept["imitation"]) if kept is not None else list(cfg.imitation)
     out = Path(cfg.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     splits = load_manifest(cfg.data).splits
     records, specs = _sample(cfg, list(splits))
     steps = tqdm(total=5, desc="pack", unit="step", disable=not progress)
-    # 1. the original runs' numbers
+    # 1. the original runs' numbers (a kept policy's are those recorded with it)
     from policies.imitation.checkpoint import load_policy
     from policies.lm.policy import TokenPolicy
 
     src_tp = TokenPolicy.load(cfg.lm)
-    src_pols = {c: load_policy(r)[0] for c, r in cfg.imitation.items()}
-    original = smp.measure(src_tp, src_pols, records, specs)
+    if kept is None:
+        src_pols = {c: load_policy(r)[0] for c, r in cfg.imitation.items()}
+        original = smp.measure(src_tp, src_pols, records, specs)
+    else:
+        original = smp.measure(src_tp, {}, records, specs)
+        original["policy_success"] = kept["sample"]["original"]["policy_success"]
     steps.update()
     # 2. packed copies, fp16 first
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
-    half = {"lm": cfg.half, **{c: cfg.half for c in cats}}
+    if kept is None:
+        half = {"lm": cfg.half, **{c: cfg.half for c in cats}}
+    else:
+        half = {**kept["fp16"], "lm": cfg.half}
     _write_lm(cfg.lm, tmp / store.LM_DIR, half["lm"])
-    for c, r in cfg.imitation.items():
-        _write_policy(r, tmp / store.IMITATION_DIR / c, half[c])
+    if kept is None:
+        for c, r in cfg.imitation.items():
+            _write_policy(r, tmp / store.IMITATION_DIR / c, half[c])
+    else:
+        shutil.copytree(
+            store.models_dir(cfg.keep_policies) / store.IMITATION_DIR, tmp / store.IMITATION_DIR
+        )
     (tmp / store.SAMPLE_DIR).mkdir()
     smp.save_records(tmp / store.SAMPLE_DIR / store.SAMPLE_SEQUENCES, records)
-    smp.save_episodes(
-        tmp / store.SAMPLE_DIR / store.SAMPLE_EPISODES, [s for c in cats for s in specs[c]]
-    )
+    episodes = tmp / store.SAMPLE_DIR / store.SAMPLE_EPISODES
+    if kept is None:
+        smp.save_episodes(episodes, [s for c in cats for s in specs[c]])
+    else:
+        shutil.copyfile(store.sample_path(store.SAMPLE_EPISODES, cfg.keep_policies), episodes)
     shutil.copyfile(cfg.recipe, tmp / store.RECIPE_FILE)
-    tp, pols = _load(tmp, cats)
-    packed = smp.measure(tp, pols, records, specs)
+
+    def measure_packed() -> tuple[dict, dict]:
+        tp, pols = _load(tmp, cats if kept is None else [])
+        m = smp.measure(tp, pols, records, specs)
+        if kept is not None:
+            m["policy_success"] = kept["sample"]["packed"]["policy_success"]
+        return m, pols
+
+    packed, pols = measure_packed()
     steps.update()
     # 3. a model whose numbers moved beyond tolerance keeps fp32
     moved = smp.compare(original, packed)
@@ -236,17 +297,19 @@ def pack(cfg: PackConfig, progress: bool = True) -> dict:
             shutil.rmtree(tmp / store.LM_DIR)
             _write_lm(cfg.lm, tmp / store.LM_DIR, False)
             half["lm"] = False
-        for c in cats:
+        for c in cats if kept is None else []:
             if any(m.startswith(f"imitation policy {c}:") for m in moved):
                 _write_policy(cfg.imitation[c], tmp / store.IMITATION_DIR / c, False)
                 half[c] = False
-        tp, pols = _load(tmp, cats)
-        packed = smp.measure(tp, pols, records, specs)
+        packed, pols = measure_packed()
     steps.update()
     # 4. the held-out evaluation of the packed policies (the card's numbers)
     held_out: dict[str, dict] = {}
-    for row in evaluate_policies(pols, cfg.demos, cfg.policy_eval_episodes, evaluate):
-        held_out[row["category"]] = row
+    if kept is None:
+        for row in evaluate_policies(pols, cfg.demos, cfg.policy_eval_episodes, evaluate):
+            held_out[row["category"]] = row
+    else:
+        held_out = kept["held_out"]["imitation"]
     steps.update()
     # 5. manifest and card
     files: dict[str, dict[str, Any]] = {}
@@ -263,17 +326,26 @@ def pack(cfg: PackConfig, progress: bool = True) -> dict:
             f"the packed models weigh {total / 2**20:.1f} MiB, over the "
             f"{store.SIZE_LIMIT_BYTES / 2**20:.0f} MiB limit"
         )
+    if kept is None:
+        sources = {
+            "imitation": {c: os.path.abspath(r) for c, r in cfg.imitation.items()},
+            "demos": os.path.abspath(cfg.demos),
+        }
+    else:
+        sources = {
+            "imitation": kept["sources"]["imitation"],
+            "demos": kept["sources"]["demos"],
+            "policies_kept_from": {
+                "folder": os.path.abspath(cfg.keep_policies),
+                "packed_at_commit": kept["packed_at_commit"],
+            },
+        }
     manifest = {
         "format": store.FORMAT,
         "format_version": store.FORMAT_VERSION,
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "packed_at_commit": commit_id(),
-        "sources": {
-            "lm": os.path.abspath(cfg.lm),
-            "imitation": {c: os.path.abspath(r) for c, r in cfg.imitation.items()},
-            "data": os.path.abspath(cfg.data),
-            "demos": os.path.abspath(cfg.demos),
-        },
+        "sources": {"lm": os.path.abspath(cfg.lm), "data": os.path.abspath(cfg.data), **sources},
         "fp16": half,
         "imitation": {c: {"env_id": _env_id(c)} for c in cats},
         "test_instances": {c: s["test"] for c, s in splits.items()},

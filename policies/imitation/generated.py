@@ -1,8 +1,10 @@
 """Generated sequences for demonstrations: the language model's proposals for dataset tasks.
 
 For each chosen sequence of a split, the token policy proposes one sequence from the same
-instruction, object and start joint state (greedy decoding by default, the plans a controller
-executes; a sampling configuration gives varied sequences, one seed per source index),
+instruction and object, starting where the source's motion starts
+(:func:`haoi_envs.data.schema.motion_start`, the state its instruction describes; greedy
+decoding by default, the plans a controller executes; a sampling configuration gives varied
+sequences, one seed per source index),
 written as ``<out>/<category>_<index>.npz`` in the format ``haoi demos build --generated`` reads
 (:mod:`robots.demos.generated`: the dataset-format arrays and meta, plus ``task``, ``start`` and
 ``goal`` of the source, the instructed target).
@@ -68,6 +70,7 @@ def write_generated(
         The files, one per index.
     """
     from haoi_envs.data.dataset import HaoiLangDataset
+    from haoi_envs.data.schema import motion_start
     from haoi_envs.objects import make_object
     from policies.lm.generate import DEFAULT_SAMPLING
     from policies.lm.policy import PLAN_SAMPLING, TokenPolicy
@@ -87,14 +90,15 @@ def write_generated(
             policy = TokenPolicy.load(run, device="cpu")
         r = ds.raw(i)
         obj = make_object(category, int(r["instance"]), variant=str(r["variant"]) or None)
+        start = motion_start(r)
         (seq,) = policy.propose(
             str(r["instruction"]), obj, "generation", n=1, seed=int(i) + RETRY_SEED * attempt,
-            joint=int(r["joint"]), q_start=np.asarray(r["start"], np.float64), sampling=sampling,
+            joint=int(r["joint"]), q_start=start, sampling=sampling,
         )  # fmt: skip
         meta = {k: np.asarray(v) for k, v in seq.meta.items()}
         facts = {
             "task": np.asarray(str(r["task"])),
-            "start": np.asarray(r["start"], np.float64),
+            "start": start,
             "goal": np.asarray(r["goal"], np.float64),
             "source_index": np.asarray(int(i)),
         }

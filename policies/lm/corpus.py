@@ -33,10 +33,10 @@ from haoi_envs.data.schema import (
     KEYPOINTS,
     OBJECT_J,
     OBJECT_Q,
-    START,
     TASK,
     TIMESTEP,
     VARIANT,
+    motion_start,
 )
 from haoi_envs.envs.manipulation_task import instruction as task_sentence
 from policies.lm.conditioning import object_inputs
@@ -44,7 +44,9 @@ from policies.lm.config import LMConfig
 from policies.lm.errors import LMInputError
 from policies.lm.sequences import keyframe_indices
 
-CORPUS_VERSION = 1
+CORPUS_VERSION = 2
+"""2: the object cloud, joint features and instruction facts read at ``object_q[0]`` (1: at
+the synthesis's ``start``)."""
 TOKENIZE_CHUNK = 128
 """Sequences tokenised per tokenizer call."""
 
@@ -180,7 +182,7 @@ def build_corpus(
             cols["q"].append(np.pad(d[OBJECT_Q][kf], ((0, 0), (0, jmax - d[OBJECT_Q].shape[1]))))
             cols["obj"].append(np.full(K, b_idx))
             cols["joint"].append(np.full(K, j))
-            oi = object_inputs(obj, j, np.asarray(d[START], dtype=np.float64), config.object_points)
+            oi = object_inputs(obj, j, motion_start(d), config.object_points)
             goal = float(np.asarray(d[GOAL])[j])
             rows.append(
                 {
