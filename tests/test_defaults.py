@@ -190,6 +190,8 @@ def test_a_retrained_language_model_is_packed_beside_the_kept_policies(tmp_path)
         with pytest.raises(InvalidArgumentError, match=match):
             args.func(args)
     assert not (tmp_path / "x").exists()
+    with pytest.raises(InvalidArgumentError, match="demos"):
+        pack(PackConfig(str(lm), {"laptop": str(old)}, data, None, str(tmp_path / "x"), recipe))
     (old / store.IMITATION_DIR / "box" / "policy.json").write_text("{}")
     with pytest.raises(store.ShippedModelError, match=r"box/policy\.json"):
         pack(

@@ -155,7 +155,8 @@ def _sample(cfg: PackConfig, categories: list[str]):
         kept = smp.load_episodes(store.sample_path(store.SAMPLE_EPISODES, cfg.keep_policies))
         return records, smp.episodes_by_category(kept)
     specs = {
-        c: episode_specs(cfg.demos, "test", c, cfg.episodes_per_category) for c in cfg.imitation
+        c: episode_specs(str(cfg.demos), "test", c, cfg.episodes_per_category)
+        for c in cfg.imitation
     }
     return records, specs
 
@@ -197,12 +198,17 @@ def _kept(cfg: PackConfig) -> dict | None:
 
     Raises:
         ShippedModelError: no manifest there, or files that fail their checksums.
-        InvalidArgumentError: ``imitation`` runs given as well.
+        InvalidArgumentError: ``imitation`` runs given as well, or neither ``keep_policies``
+            nor ``demos``.
     """
-    if cfg.keep_policies is None:
-        return None
     from haoi_envs.errors import InvalidArgumentError
 
+    if cfg.keep_policies is None:
+        if cfg.demos is None:
+            raise InvalidArgumentError(
+                "imitation runs are packed with their demos root (demos), which is missing"
+            )
+        return None
     if cfg.imitation:
         raise InvalidArgumentError(
             "keep_policies keeps the policies of a packed models folder; give it or imitation "
@@ -306,7 +312,7 @@ def pack(cfg: PackConfig, progress: bool = True) -> dict:
     # 4. the held-out evaluation of the packed policies (the card's numbers)
     held_out: dict[str, dict] = {}
     if kept is None:
-        for row in evaluate_policies(pols, cfg.demos, cfg.policy_eval_episodes, evaluate):
+        for row in evaluate_policies(pols, str(cfg.demos), cfg.policy_eval_episodes, evaluate):
             held_out[row["category"]] = row
     else:
         held_out = kept["held_out"]["imitation"]
@@ -326,17 +332,18 @@ def pack(cfg: PackConfig, progress: bool = True) -> dict:
             f"the packed models weigh {total / 2**20:.1f} MiB, over the "
             f"{store.SIZE_LIMIT_BYTES / 2**20:.0f} MiB limit"
         )
+    sources: dict[str, Any]
     if kept is None:
         sources = {
             "imitation": {c: os.path.abspath(r) for c, r in cfg.imitation.items()},
-            "demos": os.path.abspath(cfg.demos),
+            "demos": os.path.abspath(str(cfg.demos)),
         }
     else:
         sources = {
             "imitation": kept["sources"]["imitation"],
             "demos": kept["sources"]["demos"],
             "policies_kept_from": {
-                "folder": os.path.abspath(cfg.keep_policies),
+                "folder": os.path.abspath(str(cfg.keep_policies)),
                 "packed_at_commit": kept["packed_at_commit"],
             },
         }
