@@ -119,14 +119,11 @@ def cmd_pack(args: argparse.Namespace) -> int:
 
     if os.path.exists(args.out) and not args.overwrite:
         raise InvalidArgumentError(f"--out {args.out!r} exists; pass --overwrite to replace it")
-    if (args.keep_policies is None) == (not args.imitation):
+    if args.keep_policies is None and not args.imitation:
         raise InvalidArgumentError(
             "give the policies either as --imitation CATEGORY=RUN ... (with --demos) or as "
-            "--keep-policies MODELS, not "
-            + ("both" if args.keep_policies is not None else "neither")
+            "--keep-policies MODELS, not neither"
         )
-    if args.imitation and args.demos is None:
-        raise InvalidArgumentError("--imitation needs --demos, the demos root they were trained on")
     runs = {}
     for item in args.imitation:
         if "=" not in item:

@@ -206,7 +206,8 @@ def _kept(cfg: PackConfig) -> dict | None:
     if cfg.keep_policies is None:
         if cfg.demos is None:
             raise InvalidArgumentError(
-                "imitation runs are packed with their demos root (demos), which is missing"
+                "packing imitation runs needs --demos (PackConfig.demos), the demos root they "
+                "were trained on"
             )
         return None
     if cfg.imitation:
@@ -245,6 +246,7 @@ def pack(cfg: PackConfig, progress: bool = True) -> dict:
     t0 = time.perf_counter()
     kept = _kept(cfg)
     cats = list(kept["imitation"]) if kept is not None else list(cfg.imitation)
+    written = [] if kept is not None else cats  # the policies this pack writes and measures
     out = Path(cfg.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     splits = load_manifest(cfg.data).splits
@@ -288,7 +290,7 @@ def pack(cfg: PackConfig, progress: bool = True) -> dict:
     shutil.copyfile(cfg.recipe, tmp / store.RECIPE_FILE)
 
     def measure_packed() -> tuple[dict, dict]:
-        tp, pols = _load(tmp, cats if kept is None else [])
+        tp, pols = _load(tmp, written)
         m = smp.measure(tp, pols, records, specs)
         if kept is not None:
             m["policy_success"] = kept["sample"]["packed"]["policy_success"]
@@ -303,7 +305,7 @@ def pack(cfg: PackConfig, progress: bool = True) -> dict:
             shutil.rmtree(tmp / store.LM_DIR)
             _write_lm(cfg.lm, tmp / store.LM_DIR, False)
             half["lm"] = False
-        for c in cats if kept is None else []:
+        for c in written:
             if any(m.startswith(f"imitation policy {c}:") for m in moved):
                 _write_policy(cfg.imitation[c], tmp / store.IMITATION_DIR / c, False)
                 half[c] = False
